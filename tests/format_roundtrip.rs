@@ -1,0 +1,198 @@
+//! Write/read round trips, writer validation and atomic file output.
+
+use ntc_format::*;
+use ntc_tests::golden_material;
+
+#[test]
+fn golden_material_round_trips_bit_exactly() {
+    let m = golden_material();
+    let bytes = m.to_bytes().unwrap();
+    let back = Material::from_bytes(&bytes, &Limits::default()).unwrap();
+    assert_eq!(back, m);
+    assert_eq!(back.to_bytes().unwrap(), bytes);
+}
+
+#[test]
+fn f32_weights_and_unknown_codes_round_trip() {
+    let mut m = golden_material();
+    m.network.precision = WeightPrecision::F32;
+    m.network.layers[0].weights[0] = 0.1; // not representable in f16
+    m.texture_set.channels[5].semantic = Semantic::Unknown(200);
+    m.texture_set.channels[5].color_space = ColorSpace::Unknown(9);
+    m.texture_set.sources[2].sample_format = SampleFormat::Unknown(42);
+    m.texture_set.addressing = Addressing::Clamp;
+    let back = Material::from_bytes(&m.to_bytes().unwrap(), &Limits::default()).unwrap();
+    assert_eq!(back, m);
+    assert_eq!(back.network.layers[0].weights[0], 0.1);
+}
+
+#[test]
+fn f16_storage_rounds_to_nearest() {
+    let mut m = golden_material();
+    m.network.layers[0].weights[0] = 0.1;
+    let back = Material::from_bytes(&m.to_bytes().unwrap(), &Limits::default()).unwrap();
+    let w = back.network.layers[0].weights[0];
+    assert_eq!(w, half::f16::from_f32(0.1).to_f32());
+    assert!((w - 0.1).abs() < 1e-4);
+}
+
+#[test]
+fn one_texel_material_round_trips_and_decodes() {
+    let mut m = golden_material();
+    m.texture_set.width = 1;
+    m.texture_set.height = 1;
+    m.texture_set.mip_count = 1;
+    m.latents.levels.truncate(1);
+    m.latents.levels[0].last_mip = 0;
+    let back = Material::from_bytes(&m.to_bytes().unwrap(), &Limits::default()).unwrap();
+    assert_eq!(back, m);
+    let image = ReferenceDecoder::new(&back)
+        .unwrap()
+        .decode_mip(0, &Limits::default())
+        .unwrap();
+    assert_eq!((image.width, image.height, image.data.len()), (1, 1, 6));
+    assert!(image.data.iter().all(|v| (0.0..=1.0).contains(v)));
+}
+
+#[test]
+fn the_writer_refuses_inconsistent_materials() {
+    type Edit = Box<dyn Fn(&mut Material)>;
+    let cases: Vec<(&str, Edit)> = vec![
+        (
+            "layer inputs",
+            Box::new(|m| m.network.layers[0].inputs += 1),
+        ),
+        (
+            "network outputs",
+            Box::new(|m| m.texture_set.channels.pop().map(drop).unwrap()),
+        ),
+        (
+            "mip coverage",
+            Box::new(|m| m.latents.levels[1].last_mip = 2),
+        ),
+        ("mip count", Box::new(|m| m.texture_set.mip_count = 5)),
+        (
+            "code range",
+            Box::new(|m| m.latents.levels[0].g0.codes[0] = 4),
+        ),
+        (
+            "code count",
+            Box::new(|m| m.latents.levels[0].g1.codes.push(0)),
+        ),
+        (
+            "channel source",
+            Box::new(|m| m.texture_set.channels[0].source = Some(9)),
+        ),
+        (
+            "channel component",
+            Box::new(|m| m.texture_set.channels[5].component = 1),
+        ),
+        (
+            "shared component",
+            Box::new(|m| m.texture_set.channels[1].component = 0),
+        ),
+        (
+            "grid channels",
+            Box::new(|m| {
+                let g = &mut m.latents.levels[1].g0;
+                g.channels = 5;
+                g.codes = vec![0; 10];
+            }),
+        ),
+        (
+            "nan weight",
+            Box::new(|m| m.network.layers[1].biases[0] = f32::NAN),
+        ),
+        (
+            "f16 overflow",
+            Box::new(|m| m.network.layers[1].biases[0] = 1e6),
+        ),
+        (
+            "nan mapping",
+            Box::new(|m| m.texture_set.channels[0].mapping.scale = f32::INFINITY),
+        ),
+        (
+            "long name",
+            Box::new(|m| m.texture_set.channels[0].name = "x".repeat(2000)),
+        ),
+        (
+            "inverted mask",
+            Box::new(|m| m.texture_set.sources[2].inverted = 0b10),
+        ),
+    ];
+    for (what, edit) in cases {
+        let mut m = golden_material();
+        edit(&mut m);
+        let err = m.to_bytes().expect_err(what);
+        assert!(!err.to_string().is_empty(), "{what}");
+        assert!(
+            ReferenceDecoder::new(&m).is_err(),
+            "{what}: decoder accepted it"
+        );
+    }
+}
+
+#[test]
+fn files_are_written_atomically() {
+    let dir = std::env::temp_dir().join(format!("ntc-roundtrip-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.ntc");
+    let m = golden_material();
+    m.write_to_path(&path).unwrap();
+    assert_eq!(
+        Material::read_from_path(&path, &Limits::default()).unwrap(),
+        m
+    );
+
+    // A failed write (an invalid material) leaves the existing file as it was.
+    let before = std::fs::read(&path).unwrap();
+    let mut bad = golden_material();
+    bad.network.layers[0].inputs = 1;
+    assert!(bad.write_to_path(&path).is_err());
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+
+    // Overwriting replaces the whole file, and no temporary files are left behind.
+    let mut other = golden_material();
+    other.metadata.clear();
+    other.write_to_path(&path).unwrap();
+    assert_eq!(
+        Material::read_from_path(&path, &Limits::default()).unwrap(),
+        other
+    );
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("m.ntc")]);
+
+    // Writing into a folder that does not exist names the file.
+    let err = m.write_to_path(dir.join("no/such/dir/m.ntc")).unwrap_err();
+    assert!(err.to_string().contains("no/such/dir"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bppc_counts_every_byte() {
+    let m = golden_material();
+    let bytes = m.to_bytes().unwrap();
+    let expected = bytes.len() as f64 * 8.0 / (13.0 * 7.0 * 6.0);
+    assert!((m.bppc().unwrap() - expected).abs() < 1e-12);
+}
+
+#[test]
+fn decode_mip_respects_limits_and_range() {
+    let m = golden_material();
+    let d = ReferenceDecoder::new(&m).unwrap();
+    let tiny = Limits {
+        max_alloc: 100,
+        ..Limits::default()
+    };
+    assert!(matches!(
+        d.decode_mip(0, &tiny),
+        Err(Error::LimitExceeded { .. })
+    ));
+    assert!(matches!(
+        d.decode_mip(4, &Limits::default()),
+        Err(Error::InvalidValue { .. })
+    ));
+}
