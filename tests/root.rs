@@ -4,3 +4,4 @@ mod alloc_counter;
 mod format_golden;
 mod format_hostile;
 mod format_roundtrip;
+mod train_model;

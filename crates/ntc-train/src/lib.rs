@@ -1,17 +1,86 @@
 //! The pure-Rust CPU trainer for neural texture compression, and the `ntc` command-line tool.
 //!
-//! Today this crate holds the parts of the `ntc` tool that need no training: [`info`]
-//! describes a `.ntc` file. The trainer (loading material folders, the model of
-//! `docs/FORMAT.md` trained with manual backprop and Adam) is the next piece of work; it
-//! writes files through `ntc_format` and is tested against its `ReferenceDecoder`.
+//! The pipeline: [`load`] reads a material folder or manifest into stored values and their
+//! mip chain; [`train::init_model`] lays out the feature levels of a [`profile::Shape`];
+//! [`train::train`] optimises latents and network (simulated quantization, Adam, cosine
+//! annealing, rounding and a network-only finetune); [`material_from_model`] packs the
+//! result as an `ntc_format::Material`. [`eval`] measures it and [`decompress`] writes the
+//! maps back as images.
+//!
+//! The forward pass ([`model::Model`]) computes what `ntc_format::ReferenceDecoder`
+//! computes, with the same summation order; tests check it, and check every gradient
+//! against finite differences.
 //!
 //! ```
-//! # fn demo(m: &ntc_format::Material) -> Result<(), ntc_format::Error> {
-//! let text = ntc_train::info::describe(m, 1234)?;
-//! assert!(text.contains("channels"));
+//! use ntc_train::{load::{Mip, mip_chain}, profile::Shape, train};
+//! # fn main() -> anyhow::Result<()> {
+//! // A tiny 16x16 two-channel gradient, trained for a few steps.
+//! let data: Vec<f32> = (0..16 * 16).flat_map(|i| [(i % 16) as f32 / 15.0, 0.5]).collect();
+//! let channel = |i: u8| ntc_train::load::ChannelInfo {
+//!     name: format!("c{i}"), semantic: ntc_format::Semantic::Other,
+//!     color_space: ntc_format::ColorSpace::Linear, source: 0, component: i,
+//! };
+//! let set = ntc_train::load::TextureSetData {
+//!     width: 16, height: 16, channels: vec![channel(0), channel(1)], sources: vec![],
+//!     mips: mip_chain(Mip { width: 16, height: 16, data }, 2),
+//! };
+//! let mut model = train::init_model(&set, &Shape::profile("0.5")?, 1);
+//! let config = train::TrainConfig { steps: 5, batch: 256, threads: 1, ..Default::default() };
+//! let report = train::train(&mut model, &set, &config, |_| {})?;
+//! assert_eq!(report.steps, 5);
 //! # Ok(()) }
 //! ```
 
 #![warn(missing_docs)]
 
+pub mod decompress;
+pub mod eval;
 pub mod info;
+pub mod load;
+pub mod model;
+pub mod profile;
+pub mod rng;
+pub mod train;
+
+use ntc_format::{Channel, Material, OutputMapping, TextureSet};
+
+/// Packs a trained model and the texture set it was trained on as a `.ntc` material
+/// (latents rounded to their codes, weights to f16).
+pub fn material_from_model(
+    model: &model::Model,
+    data: &load::TextureSetData,
+    metadata: Vec<(String, String)>,
+) -> Material {
+    let (latents, network) = model.to_parts();
+    Material {
+        texture_set: TextureSet {
+            width: model.width,
+            height: model.height,
+            mip_count: model.mip_count,
+            addressing: model.addressing,
+            channels: data
+                .channels
+                .iter()
+                .map(|c| Channel {
+                    name: c.name.clone(),
+                    semantic: c.semantic,
+                    color_space: c.color_space,
+                    source: Some(c.source as u8),
+                    component: c.component,
+                    mapping: OutputMapping::default(),
+                })
+                .collect(),
+            sources: data.sources.clone(),
+        },
+        latents,
+        network,
+        metadata,
+    }
+}
+
+/// Decodes every mip of `material` with the fast batched path on all threads of the
+/// current rayon pool.
+pub fn decode_all(material: &Material) -> Vec<Vec<f32>> {
+    let model = model::Model::from_material(material);
+    (0..model.mip_count).map(|m| model.decode_mip(m)).collect()
+}

@@ -1,0 +1,798 @@
+//! The trainable model: continuous latent grids and an f32 MLP, with a batched forward pass
+//! and its manual backward pass over tiles of texels.
+//!
+//! The forward pass computes exactly what `ntc_format::ReferenceDecoder` computes (same
+//! input layout, same summation order), using the format crate's own convention functions
+//! (`grid_axis`, `positional_encoding`, `lod_input`); a test checks they agree.
+
+use ntc_format::{
+    Activation, Addressing, Architecture, FeatureLevel, Grid as FileGrid, LatentLayout, Latents,
+    Layer, Material, Network, OutputMapping, WeightPrecision, dequantize, grid_axis, input_len,
+    lod_input, positional_encoding, quantize,
+};
+
+use crate::rng::Rng;
+
+/// Texels processed together through all layers, so activations stay in L1/L2.
+pub const TILE: usize = 64;
+
+/// The instruction set of the tile kernels, chosen at run time.
+///
+/// `Scalar` computes exactly what `ntc_format::ReferenceDecoder` computes (same operations
+/// in the same order). The x86 kernels are the same loops compiled for AVX2 or AVX-512 with
+/// fused multiply-adds, which round once instead of twice: they agree with the reference
+/// within a few f32 ulps of each sum (the tests bound it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// Portable code, no fused multiply-add.
+    Scalar,
+    /// AVX2 + FMA.
+    Avx2,
+    /// AVX-512 (F, VL) + FMA.
+    Avx512,
+}
+
+impl Kernel {
+    /// Whether this CPU can run the kernel.
+    pub fn is_supported(self) -> bool {
+        match self {
+            Kernel::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                is_x86_feature_detected!("avx512f")
+                    && is_x86_feature_detected!("avx512vl")
+                    && is_x86_feature_detected!("fma")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The best kernel this CPU runs, unless `NTC_KERNEL` (`scalar`, `avx2`, `avx512`) asks
+    /// for a supported other one.
+    pub fn detect() -> Kernel {
+        let wanted = match std::env::var("NTC_KERNEL").as_deref() {
+            Ok("scalar") => Some(Kernel::Scalar),
+            Ok("avx2") => Some(Kernel::Avx2),
+            Ok("avx512") => Some(Kernel::Avx512),
+            _ => None,
+        };
+        if let Some(k) = wanted.filter(|k| k.is_supported()) {
+            return k;
+        }
+        [Kernel::Avx512, Kernel::Avx2]
+            .into_iter()
+            .find(|k| k.is_supported())
+            .unwrap_or(Kernel::Scalar)
+    }
+}
+
+/// Multiply-add as the kernels compute it.
+trait Madd {
+    fn madd(a: f32, b: f32, c: f32) -> f32;
+}
+
+/// `a * b + c`, rounded twice (what the reference decoder does).
+struct Plain;
+impl Madd for Plain {
+    #[inline(always)]
+    fn madd(a: f32, b: f32, c: f32) -> f32 {
+        a * b + c
+    }
+}
+
+/// `fma(a, b, c)`, rounded once; only used where the CPU has FMA.
+#[cfg(target_arch = "x86_64")]
+struct Fused;
+#[cfg(target_arch = "x86_64")]
+impl Madd for Fused {
+    #[inline(always)]
+    fn madd(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
+}
+
+/// A latent grid with continuous values during training.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LatentGrid {
+    /// Cells across.
+    pub width: u32,
+    /// Cells down.
+    pub height: u32,
+    /// Values per cell.
+    pub channels: u32,
+    /// Quantization bits.
+    pub bits: u8,
+    /// `width * height * channels` values, cell-major as in the file.
+    pub values: Vec<f32>,
+}
+
+impl LatentGrid {
+    /// Quantization step `1 / 2^bits`.
+    pub fn step(&self) -> f32 {
+        1.0 / (1u32 << self.bits) as f32
+    }
+
+    /// The training clamp range `[-(N-1)/2 Q, N/2 Q]`.
+    pub fn range(&self) -> (f32, f32) {
+        let n = (1u32 << self.bits) as f32;
+        (-(n - 1.0) / 2.0 / n, 0.5)
+    }
+
+    /// Rounds every value to its quantization level (the values the file will store).
+    pub fn quantize_in_place(&mut self) {
+        let bits = self.bits;
+        for v in &mut self.values {
+            *v = dequantize(quantize(*v, bits), bits);
+        }
+    }
+}
+
+/// A feature level of the model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelLevel {
+    /// First mip predicted.
+    pub first_mip: u32,
+    /// Last mip predicted.
+    pub last_mip: u32,
+    /// High-resolution grid.
+    pub g0: LatentGrid,
+    /// Low-resolution grid.
+    pub g1: LatentGrid,
+}
+
+/// A fully connected layer in f32. `w` is `outputs x inputs` row-major, `wt` its transpose
+/// (kept in sync by [`Model::sync_transposed`]) for the forward pass.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dense {
+    /// Inputs.
+    pub inputs: usize,
+    /// Outputs.
+    pub outputs: usize,
+    /// Activation.
+    pub activation: Activation,
+    /// Weights, `outputs x inputs`.
+    pub w: Vec<f32>,
+    /// Biases.
+    pub b: Vec<f32>,
+    /// Weights transposed, `inputs x outputs`.
+    pub wt: Vec<f32>,
+}
+
+/// The whole model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    /// Width of mip 0.
+    pub width: u32,
+    /// Height of mip 0.
+    pub height: u32,
+    /// Mips.
+    pub mip_count: u32,
+    /// Addressing.
+    pub addressing: Addressing,
+    /// Feature levels.
+    pub levels: Vec<ModelLevel>,
+    /// The MLP.
+    pub layers: Vec<Dense>,
+    /// Per-channel output mapping (identity while training).
+    pub mapping: Vec<OutputMapping>,
+    kernel: Kernel,
+}
+
+/// The sampling of one texel: where its inputs came from, for the backward scatter.
+#[derive(Clone, Copy, Debug, Default)]
+struct TexelTaps {
+    g0: [usize; 4],
+    g1: [usize; 4],
+    g1_weight: [f32; 4],
+}
+
+/// Scratch buffers for one tile.
+#[derive(Clone, Debug)]
+pub struct TileWork {
+    /// `acts[0]` is the input (`TILE x K`); `acts[l + 1]` the output of layer `l`.
+    acts: Vec<Vec<f32>>,
+    /// Pre-activations of each layer.
+    zs: Vec<Vec<f32>>,
+    /// Gradients w.r.t. `acts`.
+    grads: Vec<Vec<f32>>,
+    taps: Vec<TexelTaps>,
+}
+
+/// Gradient of one latent grid.
+#[derive(Clone, Debug, Default)]
+pub struct LatentGrad {
+    /// Gradient per value (allocated on first use).
+    pub values: Vec<f32>,
+}
+
+impl LatentGrad {
+    /// Allocates the gradient for `grid` if it is not yet.
+    pub fn ensure(&mut self, grid: &LatentGrid) {
+        if self.values.len() != grid.values.len() {
+            self.values = vec![0.0; grid.values.len()];
+        }
+    }
+}
+
+/// Gradient accumulators for the MLP and one level's grids.
+#[derive(Clone, Debug)]
+pub struct Grads {
+    /// Per layer, `outputs x inputs`.
+    pub w: Vec<Vec<f32>>,
+    /// Per layer.
+    pub b: Vec<Vec<f32>>,
+    /// Per level, G0 gradient.
+    pub g0: Vec<LatentGrad>,
+    /// Per level, G1 gradient.
+    pub g1: Vec<LatentGrad>,
+}
+
+#[inline]
+fn activation_grad(act: Activation, z: f32) -> f32 {
+    match act {
+        Activation::HardGelu => {
+            if z < -1.5 {
+                0.0
+            } else if z > 1.5 {
+                1.0
+            } else {
+                (2.0 * z + 1.5) / 3.0
+            }
+        }
+        _ => 1.0,
+    }
+}
+
+impl Model {
+    /// A fresh model with the given levels and hidden layer widths, initialised from `rng`.
+    pub fn new(
+        width: u32,
+        height: u32,
+        mip_count: u32,
+        levels: Vec<ModelLevel>,
+        hidden: &[usize],
+        channels: usize,
+        rng: &mut Rng,
+    ) -> Model {
+        let k = input_len(levels[0].g0.channels, levels[0].g1.channels) as usize;
+        let mut sizes = vec![k];
+        sizes.extend_from_slice(hidden);
+        sizes.push(channels);
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(l, io)| {
+                let (inputs, outputs) = (io[0], io[1]);
+                // PyTorch's default Linear initialisation: U(-1/sqrt(in), 1/sqrt(in)).
+                let bound = 1.0 / (inputs as f32).sqrt();
+                let mut layer = Dense {
+                    inputs,
+                    outputs,
+                    activation: if l + 2 < sizes.len() {
+                        Activation::HardGelu
+                    } else {
+                        Activation::Identity
+                    },
+                    w: (0..inputs * outputs)
+                        .map(|_| rng.uniform(-bound, bound))
+                        .collect(),
+                    b: (0..outputs).map(|_| rng.uniform(-bound, bound)).collect(),
+                    wt: Vec::new(),
+                };
+                layer.wt = vec![0.0; inputs * outputs];
+                layer
+            })
+            .collect();
+        let mut model = Model {
+            width,
+            height,
+            mip_count,
+            addressing: Addressing::Wrap,
+            levels,
+            layers,
+            mapping: vec![OutputMapping::default(); channels],
+            kernel: Kernel::detect(),
+        };
+        model.sync_transposed();
+        model
+    }
+
+    /// The kernel the tile loops run.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Runs the tile loops with `kernel`; `false` (and no change) if this CPU lacks it.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> bool {
+        let ok = kernel.is_supported();
+        if ok {
+            self.kernel = kernel;
+        }
+        ok
+    }
+
+    /// Number of output channels.
+    pub fn channels(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.outputs)
+    }
+
+    /// Network input length.
+    pub fn input_len(&self) -> usize {
+        self.layers[0].inputs
+    }
+
+    /// Index of the level predicting `mip`.
+    pub fn level_of(&self, mip: u32) -> usize {
+        self.levels
+            .iter()
+            .position(|l| (l.first_mip..=l.last_mip).contains(&mip))
+            .expect("every mip has a level")
+    }
+
+    /// Size of `mip`.
+    pub fn mip_size(&self, mip: u32) -> (u32, u32) {
+        ntc_format::mip_size(self.width, self.height, mip)
+    }
+
+    /// Rebuilds every layer's transposed weights after an update.
+    pub fn sync_transposed(&mut self) {
+        for l in &mut self.layers {
+            for o in 0..l.outputs {
+                for i in 0..l.inputs {
+                    l.wt[i * l.outputs + o] = l.w[o * l.inputs + i];
+                }
+            }
+        }
+    }
+
+    /// Multiply-adds of one forward evaluation.
+    pub fn multiply_adds(&self) -> u64 {
+        self.layers
+            .iter()
+            .map(|l| (l.inputs * l.outputs) as u64)
+            .sum()
+    }
+
+    /// Scratch buffers for this model's tiles.
+    pub fn tile_work(&self) -> TileWork {
+        let mut acts = vec![vec![0.0; TILE * self.input_len()]];
+        let mut zs = Vec::new();
+        for l in &self.layers {
+            acts.push(vec![0.0; TILE * l.outputs]);
+            zs.push(vec![0.0; TILE * l.outputs]);
+        }
+        let grads = acts.clone();
+        TileWork {
+            acts,
+            zs,
+            grads,
+            taps: vec![TexelTaps::default(); TILE],
+        }
+    }
+
+    /// Zeroed gradient accumulators (latent ones are allocated lazily per level).
+    pub fn grads(&self) -> Grads {
+        Grads {
+            w: self.layers.iter().map(|l| vec![0.0; l.w.len()]).collect(),
+            b: self.layers.iter().map(|l| vec![0.0; l.b.len()]).collect(),
+            g0: vec![LatentGrad::default(); self.levels.len()],
+            g1: vec![LatentGrad::default(); self.levels.len()],
+        }
+    }
+
+    /// Fills the tile's inputs for `texels` (at most [`TILE`]) of `mip`. With `noise`, each
+    /// latent value read gets uniform noise of one quantization step's width (simulated
+    /// quantization), drawn from the per-texel generators.
+    fn gather(&self, mip: u32, texels: &[(u32, u32)], noise: Option<&[Rng]>, work: &mut TileWork) {
+        let (w, h) = self.mip_size(mip);
+        let level = &self.levels[self.level_of(mip)];
+        let (g0, g1) = (&level.g0, &level.g1);
+        let (c0, c1) = (g0.channels as usize, g1.channels as usize);
+        let k = self.input_len();
+        let lod = lod_input(mip, self.mip_count);
+        let (q0, q1) = (g0.step(), g1.step());
+        for (t, &(x, y)) in texels.iter().enumerate() {
+            let mut rng = noise.map(|n| n[t].clone());
+            let row = &mut work.acts[0][t * k..(t + 1) * k];
+            let taps = &mut work.taps[t];
+
+            let sx = grid_axis(x, w, g0.width, self.addressing);
+            let sy = grid_axis(y, h, g0.height, self.addressing);
+            let cells = [
+                (sx.i0, sy.i0),
+                (sx.i1, sy.i0),
+                (sx.i0, sy.i1),
+                (sx.i1, sy.i1),
+            ];
+            for (n, &(cx, cy)) in cells.iter().enumerate() {
+                let base = (cy as usize * g0.width as usize + cx as usize) * c0;
+                taps.g0[n] = base;
+                let out = &mut row[n * c0..(n + 1) * c0];
+                out.copy_from_slice(&g0.values[base..base + c0]);
+                if let Some(r) = rng.as_mut() {
+                    for v in out.iter_mut() {
+                        *v += r.uniform(-0.5 * q0, 0.5 * q0);
+                    }
+                }
+            }
+
+            let sx = grid_axis(x, w, g1.width, self.addressing);
+            let sy = grid_axis(y, h, g1.height, self.addressing);
+            let cells = [
+                (sx.i0, sy.i0),
+                (sx.i1, sy.i0),
+                (sx.i0, sy.i1),
+                (sx.i1, sy.i1),
+            ];
+            for (n, &(cx, cy)) in cells.iter().enumerate() {
+                taps.g1[n] = (cy as usize * g1.width as usize + cx as usize) * c1;
+            }
+            let (fx, fy) = (sx.frac, sy.frac);
+            taps.g1_weight = [
+                (1.0 - fx) * (1.0 - fy),
+                fx * (1.0 - fy),
+                (1.0 - fx) * fy,
+                fx * fy,
+            ];
+            let out = &mut row[4 * c0..4 * c0 + c1];
+            for (c, o) in out.iter_mut().enumerate() {
+                let mut v = [0.0f32; 4];
+                for (n, v) in v.iter_mut().enumerate() {
+                    *v = g1.values[taps.g1[n] + c];
+                    if let Some(r) = rng.as_mut() {
+                        *v += r.uniform(-0.5 * q1, 0.5 * q1);
+                    }
+                }
+                let top = v[0] * (1.0 - fx) + v[1] * fx;
+                let bottom = v[2] * (1.0 - fx) + v[3] * fx;
+                *o = top * (1.0 - fy) + bottom * fy;
+            }
+            let pe = positional_encoding(x, y);
+            row[4 * c0 + c1..4 * c0 + c1 + 12].copy_from_slice(&pe);
+            row[k - 1] = lod;
+        }
+    }
+
+    /// Runs the layers on the first `n` rows of the tile.
+    fn forward_tile(&self, n: usize, work: &mut TileWork) {
+        match self.kernel {
+            // SAFETY: `kernel` is only ever set to a kernel `is_supported` confirmed.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.forward_tile_avx512(n, work) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { self.forward_tile_avx2(n, work) },
+            _ => self.forward_tile_impl::<Plain>(n, work),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    fn forward_tile_avx512(&self, n: usize, work: &mut TileWork) {
+        self.forward_tile_impl::<Fused>(n, work)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn forward_tile_avx2(&self, n: usize, work: &mut TileWork) {
+        self.forward_tile_impl::<Fused>(n, work)
+    }
+
+    #[inline(always)]
+    fn forward_tile_impl<M: Madd>(&self, n: usize, work: &mut TileWork) {
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (before, after) = work.acts.split_at_mut(l + 1);
+            let input = &before[l];
+            let output = &mut after[0];
+            let z = &mut work.zs[l];
+            let (ni, no) = (layer.inputs, layer.outputs);
+            for t in 0..n {
+                let zrow = &mut z[t * no..(t + 1) * no];
+                zrow.copy_from_slice(&layer.b);
+                for (i, &x) in input[t * ni..(t + 1) * ni].iter().enumerate() {
+                    if x == 0.0 {
+                        continue;
+                    }
+                    let wrow = &layer.wt[i * no..(i + 1) * no];
+                    for (zo, &wo) in zrow.iter_mut().zip(wrow) {
+                        *zo = M::madd(x, wo, *zo);
+                    }
+                }
+                let orow = &mut output[t * no..(t + 1) * no];
+                for (o, &zv) in orow.iter_mut().zip(zrow.iter()) {
+                    *o = layer.activation.apply(zv);
+                }
+            }
+        }
+    }
+
+    /// Backpropagates the output gradient already in `work.grads[last]` through the first
+    /// `n` rows, accumulating into `grads`; with `level`, scatters the input gradient into
+    /// that level's latent gradients.
+    fn backward_tile(
+        &self,
+        n: usize,
+        work: &mut TileWork,
+        grads: &mut Grads,
+        level: Option<usize>,
+    ) {
+        match self.kernel {
+            // SAFETY: `kernel` is only ever set to a kernel `is_supported` confirmed.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { self.backward_tile_avx512(n, work, grads, level) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { self.backward_tile_avx2(n, work, grads, level) },
+            _ => self.backward_tile_impl::<Plain>(n, work, grads, level),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    fn backward_tile_avx512(
+        &self,
+        n: usize,
+        work: &mut TileWork,
+        grads: &mut Grads,
+        level: Option<usize>,
+    ) {
+        self.backward_tile_impl::<Fused>(n, work, grads, level)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn backward_tile_avx2(
+        &self,
+        n: usize,
+        work: &mut TileWork,
+        grads: &mut Grads,
+        level: Option<usize>,
+    ) {
+        self.backward_tile_impl::<Fused>(n, work, grads, level)
+    }
+
+    #[inline(always)]
+    fn backward_tile_impl<M: Madd>(
+        &self,
+        n: usize,
+        work: &mut TileWork,
+        grads: &mut Grads,
+        level: Option<usize>,
+    ) {
+        let last = self.layers.len();
+        for l in (0..last).rev() {
+            let layer = &self.layers[l];
+            let (ni, no) = (layer.inputs, layer.outputs);
+            let (gb, ga) = work.grads.split_at_mut(l + 1);
+            let dout = &mut ga[0];
+            let din = &mut gb[l];
+            let need_din = l > 0 || level.is_some();
+            if need_din {
+                din[..n * ni].fill(0.0);
+            }
+            let input = &work.acts[l];
+            let z = &work.zs[l];
+            let (dw, db) = (&mut grads.w[l], &mut grads.b[l]);
+            for t in 0..n {
+                let arow = &input[t * ni..(t + 1) * ni];
+                for o in 0..no {
+                    let g = dout[t * no + o] * activation_grad(layer.activation, z[t * no + o]);
+                    if g == 0.0 {
+                        continue;
+                    }
+                    db[o] += g;
+                    let dwrow = &mut dw[o * ni..(o + 1) * ni];
+                    for (d, &a) in dwrow.iter_mut().zip(arow) {
+                        *d = M::madd(g, a, *d);
+                    }
+                    if need_din {
+                        let wrow = &layer.w[o * ni..(o + 1) * ni];
+                        let drow = &mut din[t * ni..(t + 1) * ni];
+                        for (d, &w) in drow.iter_mut().zip(wrow) {
+                            *d = M::madd(g, w, *d);
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(j) = level {
+            let lv = &self.levels[j];
+            let (c0, c1) = (lv.g0.channels as usize, lv.g1.channels as usize);
+            let (g0, g1) = (&mut grads.g0[j], &mut grads.g1[j]);
+            g0.ensure(&lv.g0);
+            g1.ensure(&lv.g1);
+            let k = self.input_len();
+            for t in 0..n {
+                let d = &work.grads[0][t * k..(t + 1) * k];
+                let taps = &work.taps[t];
+                for (corner, &base) in taps.g0.iter().enumerate() {
+                    let dst = &mut g0.values[base..base + c0];
+                    for (g, &v) in dst.iter_mut().zip(&d[corner * c0..(corner + 1) * c0]) {
+                        *g += v;
+                    }
+                }
+                for (corner, &base) in taps.g1.iter().enumerate() {
+                    let wgt = taps.g1_weight[corner];
+                    let dst = &mut g1.values[base..base + c1];
+                    for (g, &v) in dst.iter_mut().zip(&d[4 * c0..4 * c0 + c1]) {
+                        *g += wgt * v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Network outputs (before the channel mapping) for `texels` of `mip`, into `out`
+    /// (`texels.len() x channels`). `work` must come from [`Model::tile_work`].
+    pub fn forward(&self, mip: u32, texels: &[(u32, u32)], work: &mut TileWork, out: &mut [f32]) {
+        let c = self.channels();
+        for (chunk, out) in texels.chunks(TILE).zip(out.chunks_mut(TILE * c)) {
+            self.gather(mip, chunk, None, work);
+            self.forward_tile(chunk.len(), work);
+            out[..chunk.len() * c]
+                .copy_from_slice(&work.acts[self.layers.len()][..chunk.len() * c]);
+        }
+    }
+
+    /// One training pass over `texels` of `mip` with targets `target`
+    /// (`texels.len() x channels`): accumulates the gradient of
+    /// `sum (y - target)^2 * loss_scale` into `grads` and returns the sum of squared errors.
+    /// `noise` holds one generator per texel when latents are trained with simulated
+    /// quantization; `train_latents` scatters into the level's latent gradients.
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_pass(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        target: &[f32],
+        noise: Option<&[Rng]>,
+        train_latents: bool,
+        loss_scale: f32,
+        work: &mut TileWork,
+        grads: &mut Grads,
+    ) -> f64 {
+        let c = self.channels();
+        let last = self.layers.len();
+        let level = train_latents.then(|| self.level_of(mip));
+        let mut sse = 0.0f64;
+        for (i, chunk) in texels.chunks(TILE).enumerate() {
+            let n = chunk.len();
+            let noise = noise.map(|r| &r[i * TILE..i * TILE + n]);
+            self.gather(mip, chunk, noise, work);
+            self.forward_tile(n, work);
+            let y = &work.acts[last];
+            let tgt = &target[i * TILE * c..(i * TILE + n) * c];
+            let dy = &mut work.grads[last];
+            for ((d, &yv), &tv) in dy[..n * c].iter_mut().zip(&y[..n * c]).zip(tgt) {
+                let e = yv - tv;
+                sse += f64::from(e * e);
+                *d = 2.0 * e * loss_scale;
+            }
+            self.backward_tile(n, work, grads, level);
+        }
+        sse
+    }
+
+    /// Rounds all latents to their quantization levels.
+    pub fn quantize_latents(&mut self) {
+        for l in &mut self.levels {
+            l.g0.quantize_in_place();
+            l.g1.quantize_in_place();
+        }
+    }
+
+    /// The model as a `.ntc` material's latents and network (weights stored in f16).
+    pub fn to_parts(&self) -> (Latents, Network) {
+        let grid = |g: &LatentGrid| FileGrid {
+            width: g.width,
+            height: g.height,
+            channels: g.channels,
+            bits: g.bits,
+            codes: g.values.iter().map(|&v| quantize(v, g.bits)).collect(),
+        };
+        let latents = Latents {
+            layout: LatentLayout::TwoGridPyramid,
+            levels: self
+                .levels
+                .iter()
+                .map(|l| FeatureLevel {
+                    first_mip: l.first_mip,
+                    last_mip: l.last_mip,
+                    g0: grid(&l.g0),
+                    g1: grid(&l.g1),
+                })
+                .collect(),
+        };
+        let network = Network {
+            architecture: Architecture::Mlp,
+            precision: WeightPrecision::F16,
+            layers: self
+                .layers
+                .iter()
+                .map(|l| Layer {
+                    inputs: l.inputs as u32,
+                    outputs: l.outputs as u32,
+                    activation: l.activation,
+                    weights: l.w.iter().map(|&v| WeightPrecision::F16.round(v)).collect(),
+                    biases: l.b.iter().map(|&v| WeightPrecision::F16.round(v)).collect(),
+                })
+                .collect(),
+        };
+        (latents, network)
+    }
+
+    /// The model that decodes `material` (dequantized latents, weights as stored), for the
+    /// fast batched decode of `eval` and `decompress`.
+    pub fn from_material(material: &Material) -> Model {
+        let t = &material.texture_set;
+        let grid = |g: &FileGrid| LatentGrid {
+            width: g.width,
+            height: g.height,
+            channels: g.channels,
+            bits: g.bits,
+            values: g.codes.iter().map(|&c| dequantize(c, g.bits)).collect(),
+        };
+        let mut model = Model {
+            width: t.width,
+            height: t.height,
+            mip_count: t.mip_count,
+            addressing: t.addressing,
+            levels: material
+                .latents
+                .levels
+                .iter()
+                .map(|l| ModelLevel {
+                    first_mip: l.first_mip,
+                    last_mip: l.last_mip,
+                    g0: grid(&l.g0),
+                    g1: grid(&l.g1),
+                })
+                .collect(),
+            layers: material
+                .network
+                .layers
+                .iter()
+                .map(|l| Dense {
+                    inputs: l.inputs as usize,
+                    outputs: l.outputs as usize,
+                    activation: l.activation,
+                    w: l.weights.clone(),
+                    b: l.biases.clone(),
+                    wt: vec![0.0; l.weights.len()],
+                })
+                .collect(),
+            mapping: t.channels.iter().map(|c| c.mapping).collect(),
+            kernel: Kernel::detect(),
+        };
+        model.sync_transposed();
+        model
+    }
+
+    /// Decodes every texel of `mip` (stored values, mapped and clamped), on all threads of
+    /// the current rayon pool.
+    pub fn decode_mip(&self, mip: u32) -> Vec<f32> {
+        use rayon::prelude::*;
+        let (w, h) = self.mip_size(mip);
+        let c = self.channels();
+        let mut out = vec![0.0f32; w as usize * h as usize * c];
+        out.par_chunks_mut(w as usize * c)
+            .enumerate()
+            .for_each_init(
+                || (self.tile_work(), Vec::with_capacity(w as usize)),
+                |(work, texels), (y, row)| {
+                    texels.clear();
+                    texels.extend((0..w).map(|x| (x, y as u32)));
+                    self.forward(mip, texels, work, row);
+                    for texel in row.chunks_exact_mut(c) {
+                        for (v, m) in texel.iter_mut().zip(&self.mapping) {
+                            *v = m.apply(*v);
+                        }
+                    }
+                },
+            );
+        out
+    }
+}

@@ -1,0 +1,483 @@
+//! The training loop: LOD sampling, simulated quantization, Adam with cosine annealing,
+//! the final rounding and the network-only finetune (`../shared/DESIGN.md`, paper §4.2, §5.1).
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, ensure};
+use rayon::prelude::*;
+
+use crate::load::TextureSetData;
+use crate::model::{Grads, LatentGrad, LatentGrid, Model, ModelLevel, TileWork};
+use crate::profile::{Shape, level_layout};
+use crate::rng::Rng;
+
+/// Settings of one training run.
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    /// Optimiser steps in all (the last `finetune_fraction` with frozen, rounded latents).
+    pub steps: u32,
+    /// Texels per step.
+    pub batch: usize,
+    /// Seed of every random draw.
+    pub seed: u64,
+    /// Worker threads (the result depends on it: each thread sums its own share).
+    pub threads: usize,
+    /// Adam learning rate of the latents.
+    pub lr_latents: f32,
+    /// Adam learning rate of the network.
+    pub lr_network: f32,
+    /// Share of steps, at the end, that train the network on the rounded latents.
+    pub finetune_fraction: f32,
+    /// Share of steps whose mip is drawn uniformly instead of by area.
+    pub uniform_lod_fraction: f32,
+    /// Fit the run to about this long: after a few timed steps the step count is set to what
+    /// fits (never above `steps`), and corrected once a quarter of the way in.
+    pub time_budget: Option<Duration>,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            steps: 8000,
+            batch: 8192,
+            seed: 0,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            lr_latents: 0.03,
+            lr_network: 0.005,
+            finetune_fraction: 0.05,
+            uniform_lod_fraction: 0.05,
+            time_budget: None,
+        }
+    }
+}
+
+/// What the progress callback sees.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// Steps done.
+    pub step: u32,
+    /// Steps planned (may drop once, early, to fit a time budget).
+    pub steps: u32,
+    /// Smoothed training MSE over recent steps.
+    pub loss: f64,
+    /// `10 log10(1 / loss)`: a rough PSNR estimate (noisy latents, sampled mips).
+    pub psnr_estimate: f64,
+    /// Time since training started.
+    pub elapsed: Duration,
+    /// True once the latents are rounded and frozen.
+    pub finetuning: bool,
+}
+
+/// The result of a training run.
+#[derive(Clone, Debug)]
+pub struct TrainReport {
+    /// Steps done.
+    pub steps: u32,
+    /// Texel-samples processed.
+    pub texel_samples: u64,
+    /// Wall time of the loop.
+    pub elapsed: Duration,
+    /// Last smoothed loss.
+    pub loss: f64,
+}
+
+/// Adam state for one parameter vector.
+#[derive(Clone, Debug, Default)]
+struct Adam {
+    m: Vec<f32>,
+    v: Vec<f32>,
+    t: u32,
+}
+
+const BETA1: f32 = 0.9;
+const BETA2: f32 = 0.999;
+const EPS: f32 = 1e-8;
+
+impl Adam {
+    fn new(len: usize) -> Adam {
+        Adam {
+            m: vec![0.0; len],
+            v: vec![0.0; len],
+            t: 0,
+        }
+    }
+
+    /// Bias-corrected step factors for the next update.
+    fn advance(&mut self) -> (f32, f32) {
+        self.t += 1;
+        (
+            1.0 / (1.0 - BETA1.powi(self.t as i32)),
+            1.0 / (1.0 - BETA2.powi(self.t as i32)),
+        )
+    }
+}
+
+#[inline]
+fn adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], lr: f32, c1: f32, c2: f32) {
+    for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+        *m = BETA1 * *m + (1.0 - BETA1) * g;
+        *v = BETA2 * *v + (1.0 - BETA2) * g * g;
+        *p -= lr * (*m * c1) / ((*v * c2).sqrt() + EPS);
+    }
+}
+
+/// A fresh model of `shape` for `data`, initialised from `seed`: latents uniform in
+/// `±1/4 Q`-ish small values, PyTorch-style network weights, and output biases at each
+/// channel's mean so training starts from the average material.
+pub fn init_model(data: &TextureSetData, shape: &Shape, seed: u64) -> Model {
+    let mip_count = data.mips.len() as u32;
+    let mut rng = Rng::stream(seed, 0x1417, 0);
+    let init = 0.1f32;
+    let levels = level_layout(data.width, data.height, mip_count, shape.g0_shift)
+        .into_iter()
+        .map(|l| {
+            let mut grid = |(w, h): (u32, u32), channels: u32, bits: u8| {
+                let mut g = LatentGrid {
+                    width: w,
+                    height: h,
+                    channels,
+                    bits,
+                    values: Vec::new(),
+                };
+                let (lo, hi) = g.range();
+                g.values = (0..w as usize * h as usize * channels as usize)
+                    .map(|_| rng.uniform(-init, init).clamp(lo, hi))
+                    .collect();
+                g
+            };
+            ModelLevel {
+                first_mip: l.first_mip,
+                last_mip: l.last_mip,
+                g0: grid(l.g0, shape.c0, shape.b0),
+                g1: grid(l.g1, shape.c1, shape.b1),
+            }
+        })
+        .collect();
+    let c = data.channel_count();
+    let mut model = Model::new(
+        data.width,
+        data.height,
+        mip_count,
+        levels,
+        &shape.hidden,
+        c,
+        &mut rng,
+    );
+    let mip0 = &data.mips[0].data;
+    let texels = (mip0.len() / c) as f64;
+    let last = model.layers.last_mut().expect("at least one layer");
+    for ch in 0..c {
+        let mean: f64 = mip0.iter().skip(ch).step_by(c).map(|&v| f64::from(v)).sum();
+        last.b[ch] = (mean / texels) as f32;
+    }
+    model.sync_transposed();
+    model
+}
+
+/// Per-thread state.
+struct Worker {
+    work: TileWork,
+    grads: Grads,
+    texels: Vec<(u32, u32)>,
+    targets: Vec<f32>,
+    noise: Vec<Rng>,
+}
+
+/// Texels per pass of a worker (bounds its scratch memory).
+const PASS: usize = 1024;
+
+/// Draws the mip of `step`: `floor(-log4 U)` (proportional to area), or uniform for a
+/// `uniform_fraction` share of steps.
+pub fn sample_mip(seed: u64, step: u32, mip_count: u32, uniform_fraction: f32) -> u32 {
+    let mut rng = Rng::stream(seed, u64::from(step), 0x10D);
+    if rng.unit() < uniform_fraction {
+        return rng.below(mip_count);
+    }
+    let u = 1.0 - rng.unit(); // (0, 1]
+    let lod = (-(u.ln()) / 4f32.ln()).floor() as u32;
+    lod.min(mip_count - 1)
+}
+
+/// Trains `model` on `data`. `progress` is called after every step.
+///
+/// # Errors
+/// A model that does not fit the data, or a thread pool that cannot start.
+pub fn train(
+    model: &mut Model,
+    data: &TextureSetData,
+    config: &TrainConfig,
+    mut progress: impl FnMut(&Progress),
+) -> Result<TrainReport> {
+    ensure!(
+        model.channels() == data.channel_count(),
+        "model has {} outputs, the texture set {} channels",
+        model.channels(),
+        data.channel_count()
+    );
+    ensure!(config.steps >= 1, "at least one training step is needed");
+    ensure!(config.batch >= 1, "the batch must hold at least one texel");
+    let threads = config.threads.max(1);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    train_in_pool(model, data, config, threads, &pool, &mut progress)
+}
+
+fn train_in_pool(
+    model: &mut Model,
+    data: &TextureSetData,
+    config: &TrainConfig,
+    threads: usize,
+    pool: &rayon::ThreadPool,
+    progress: &mut impl FnMut(&Progress),
+) -> Result<TrainReport> {
+    let c = model.channels();
+    let mut workers: Vec<Worker> = (0..threads)
+        .map(|_| Worker {
+            work: model.tile_work(),
+            grads: model.grads(),
+            texels: Vec::with_capacity(PASS),
+            targets: Vec::with_capacity(PASS * c),
+            noise: Vec::with_capacity(PASS),
+        })
+        .collect();
+    let mut adam_w: Vec<Adam> = model.layers.iter().map(|l| Adam::new(l.w.len())).collect();
+    let mut adam_b: Vec<Adam> = model.layers.iter().map(|l| Adam::new(l.b.len())).collect();
+    let mut adam_g0: Vec<Adam> = model
+        .levels
+        .iter()
+        .map(|l| Adam::new(l.g0.values.len()))
+        .collect();
+    let mut adam_g1: Vec<Adam> = model
+        .levels
+        .iter()
+        .map(|l| Adam::new(l.g1.values.len()))
+        .collect();
+
+    let start = Instant::now();
+    let mut steps = config.steps;
+    let mut finetune_start = finetune_start(steps, config.finetune_fraction);
+    let mut frozen = false;
+    let mut smoothed = f64::NAN;
+    let mut texel_samples = 0u64;
+    let mut warm: Option<Duration> = None;
+    let mut step = 0;
+    while step < steps {
+        if !frozen && step >= finetune_start {
+            model.quantize_latents();
+            frozen = true;
+        }
+        let progress_fraction = step as f32 / steps as f32;
+        let anneal = 0.5 * (1.0 + (std::f32::consts::PI * progress_fraction).cos());
+        let mip = sample_mip(
+            config.seed,
+            step,
+            model.mip_count,
+            config.uniform_lod_fraction,
+        );
+        let (w, h) = model.mip_size(mip);
+        let batch = config
+            .batch
+            .min((w as usize * h as usize).max(crate::model::TILE));
+        let per_worker = batch.div_ceil(threads);
+        let loss_scale = 1.0 / (batch * c) as f32;
+        let target = &data.mips[mip as usize];
+        let train_latents = !frozen;
+        let model_ref = &*model;
+
+        let sse: f64 = pool
+            .install(|| {
+                workers
+                    .par_iter_mut()
+                    .enumerate()
+                    .map(|(k, worker)| {
+                        let begin = (k * per_worker).min(batch);
+                        let end = ((k + 1) * per_worker).min(batch);
+                        let mut sse = 0.0;
+                        let mut i = begin;
+                        while i < end {
+                            let n = PASS.min(end - i);
+                            worker.texels.clear();
+                            worker.targets.clear();
+                            worker.noise.clear();
+                            for j in i..i + n {
+                                let mut r = Rng::stream(config.seed, u64::from(step), j as u64);
+                                let (x, y) = (r.below(w), r.below(h));
+                                worker.texels.push((x, y));
+                                let at = (y as usize * w as usize + x as usize) * c;
+                                worker.targets.extend_from_slice(&target.data[at..at + c]);
+                                if train_latents {
+                                    worker.noise.push(r);
+                                }
+                            }
+                            sse += model_ref.train_pass(
+                                mip,
+                                &worker.texels,
+                                &worker.targets,
+                                train_latents.then_some(&worker.noise[..]),
+                                train_latents,
+                                loss_scale,
+                                &mut worker.work,
+                                &mut worker.grads,
+                            );
+                            i += n;
+                        }
+                        sse
+                    })
+                    .collect::<Vec<f64>>()
+            })
+            .into_iter()
+            .sum();
+        texel_samples += batch as u64;
+
+        // Network: sum the workers' gradients in order, then Adam.
+        let lr = config.lr_network * anneal;
+        for l in 0..model.layers.len() {
+            let (first, rest) = workers.split_at_mut(1);
+            let g = &mut first[0].grads;
+            for other in rest.iter_mut() {
+                for (a, b) in g.w[l].iter_mut().zip(other.grads.w[l].iter_mut()) {
+                    *a += *b;
+                    *b = 0.0;
+                }
+                for (a, b) in g.b[l].iter_mut().zip(other.grads.b[l].iter_mut()) {
+                    *a += *b;
+                    *b = 0.0;
+                }
+            }
+            let layer = &mut model.layers[l];
+            let (c1, c2) = adam_w[l].advance();
+            let Adam { m, v, .. } = &mut adam_w[l];
+            adam_update(&mut layer.w, &g.w[l], m, v, lr, c1, c2);
+            let (c1, c2) = adam_b[l].advance();
+            let Adam { m, v, .. } = &mut adam_b[l];
+            adam_update(&mut layer.b, &g.b[l], m, v, lr, c1, c2);
+            g.w[l].fill(0.0);
+            g.b[l].fill(0.0);
+        }
+        model.sync_transposed();
+
+        // Latents of the level this step used: reduce, Adam, clamp to the quantization range.
+        if train_latents {
+            let j = model.level_of(mip);
+            let lr = config.lr_latents * anneal;
+            let level = &mut model.levels[j];
+            pool.install(|| {
+                update_grid(
+                    &mut level.g0,
+                    &mut workers,
+                    |g| &mut g.g0[j],
+                    &mut adam_g0[j],
+                    lr,
+                );
+                update_grid(
+                    &mut level.g1,
+                    &mut workers,
+                    |g| &mut g.g1[j],
+                    &mut adam_g1[j],
+                    lr,
+                );
+            });
+        }
+
+        let mse = sse / (batch * c) as f64;
+        smoothed = if smoothed.is_nan() {
+            mse
+        } else {
+            0.95 * smoothed + 0.05 * mse
+        };
+        step += 1;
+
+        // Fit a time budget: time the steps after a short warm-up, then set the plan to
+        // what fits; check again a quarter of the way in, while the schedule can still
+        // absorb the change.
+        if let Some(budget) = config.time_budget {
+            const WARMUP: u32 = 4;
+            if step == WARMUP {
+                warm = Some(start.elapsed());
+            }
+            let check = step == WARMUP + 16 || (step > WARMUP + 16 && step == steps / 4);
+            if let (Some(warm), true) = (warm, check) {
+                let elapsed = start.elapsed();
+                let per_step = (elapsed - warm).as_secs_f64() / f64::from(step - WARMUP);
+                let left = (budget.as_secs_f64() - elapsed.as_secs_f64()).max(0.0);
+                let fit = step + (left / per_step).floor() as u32;
+                steps = fit.clamp(step + 1, config.steps);
+                if !frozen {
+                    finetune_start = self::finetune_start(steps, config.finetune_fraction);
+                }
+            }
+        }
+        progress(&Progress {
+            step,
+            steps,
+            loss: smoothed,
+            psnr_estimate: 10.0 * (1.0 / smoothed).log10(),
+            elapsed: start.elapsed(),
+            finetuning: frozen,
+        });
+    }
+    if !frozen {
+        model.quantize_latents();
+    }
+    Ok(TrainReport {
+        steps,
+        texel_samples,
+        elapsed: start.elapsed(),
+        loss: smoothed,
+    })
+}
+
+fn finetune_start(steps: u32, fraction: f32) -> u32 {
+    let finetune = ((steps as f32 * fraction).ceil() as u32).min(steps.saturating_sub(1));
+    steps - finetune
+}
+
+/// Sums the workers' gradients for one grid (in worker order, so results do not depend on
+/// scheduling), applies Adam and the quantization-range clamp, and zeroes the gradients:
+/// one pass over the grid, in parallel chunks.
+fn update_grid(
+    grid: &mut LatentGrid,
+    workers: &mut [Worker],
+    select: impl Fn(&mut Grads) -> &mut LatentGrad,
+    adam: &mut Adam,
+    lr: f32,
+) {
+    const CHUNK: usize = 1 << 13;
+    let (c1, c2) = adam.advance();
+    let (lo, hi) = grid.range();
+    let mut per_worker: Vec<std::slice::ChunksMut<'_, f32>> = workers
+        .iter_mut()
+        .map(|w| {
+            let g = select(&mut w.grads);
+            g.ensure(grid);
+            g.values.chunks_mut(CHUNK)
+        })
+        .collect();
+    let jobs: Vec<_> = grid
+        .values
+        .chunks_mut(CHUNK)
+        .zip(adam.m.chunks_mut(CHUNK))
+        .zip(adam.v.chunks_mut(CHUNK))
+        .map(|((p, m), v)| {
+            let g: Vec<&mut [f32]> = per_worker
+                .iter_mut()
+                .map(|c| c.next().expect("gradients as long as the grid"))
+                .collect();
+            (p, m, v, g)
+        })
+        .collect();
+    jobs.into_par_iter().for_each(|(p, m, v, mut g)| {
+        for i in 0..p.len() {
+            let mut sum = 0.0f32;
+            for gw in g.iter_mut() {
+                sum += gw[i];
+                gw[i] = 0.0;
+            }
+            m[i] = BETA1 * m[i] + (1.0 - BETA1) * sum;
+            v[i] = BETA2 * v[i] + (1.0 - BETA2) * sum * sum;
+            let step = lr * (m[i] * c1) / ((v[i] * c2).sqrt() + EPS);
+            p[i] = (p[i] - step).clamp(lo, hi);
+        }
+    });
+}

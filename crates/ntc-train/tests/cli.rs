@@ -1,0 +1,315 @@
+//! The `ntc` command line end to end, on small generated material folders: loading
+//! conventions, compress / info / decompress / eval, and clear failures on bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use image::{ImageBuffer, Luma, Rgb, Rgba};
+
+fn ntc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ntc"))
+        .args(args)
+        .output()
+        .expect("run ntc")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn assert_fails(o: &Output, needle: &str) {
+    assert!(
+        !o.status.success(),
+        "expected failure, got success: {}",
+        stdout(o)
+    );
+    let err = stderr(o);
+    assert!(
+        err.contains(needle),
+        "stderr does not mention {needle:?}: {err}"
+    );
+}
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        let dir = std::env::temp_dir().join(format!("ntc-cli-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    fn s(&self, name: &str) -> String {
+        self.path(name).display().to_string()
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A 32x32 material: sRGB colour, a DirectX normal map with a meaningless alpha, roughness
+/// stored as grey RGB, and a 16-bit height map.
+fn write_material(dir: &Path, size: u32) {
+    let f = |x: u32, y: u32, k: f32| {
+        let (u, v) = (x as f32 / size as f32, y as f32 / size as f32);
+        (0.5 + 0.4 * (std::f32::consts::TAU * (u * k + v)).sin()).clamp(0.0, 1.0)
+    };
+    let q8 = |v: f32| (v * 255.0).round() as u8;
+    ImageBuffer::from_fn(size, size, |x, y| {
+        Rgb([q8(f(x, y, 1.0)), q8(f(y, x, 2.0)), q8(0.3)])
+    })
+    .save(dir.join("Test_color.png"))
+    .unwrap();
+    ImageBuffer::from_fn(size, size, |x, y| {
+        Rgba([q8(f(x, y, 1.0)), q8(0.25 + 0.5 * f(y, x, 1.0)), 255, 7])
+    })
+    .save(dir.join("Test_normal.png"))
+    .unwrap();
+    ImageBuffer::from_fn(size, size, |x, y| {
+        let g = q8(f(x, y, 3.0));
+        Rgb([g, g, g])
+    })
+    .save(dir.join("Test_roughness.png"))
+    .unwrap();
+    ImageBuffer::from_fn(size, size, |x, y| Luma([(f(x, y, 0.5) * 65535.0) as u16]))
+        .save(dir.join("Test_height.png"))
+        .unwrap();
+    // Not a map: must be ignored.
+    std::fs::write(dir.join("README.txt"), "hello").unwrap();
+}
+
+#[test]
+fn compress_info_decompress_eval_end_to_end() {
+    let t = TempDir::new("e2e");
+    let mat = t.path("mat");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 32);
+    let out = t.s("mat.ntc");
+    let o = ntc(&[
+        "compress",
+        mat.to_str().unwrap(),
+        "-o",
+        &out,
+        "--profile",
+        "2.25",
+        "--steps",
+        "150",
+        "--batch",
+        "512",
+        "--normal-y-down",
+        "--threads",
+        "2",
+    ]);
+    assert!(o.status.success(), "compress failed: {}", stderr(&o));
+    assert!(
+        stdout(&o).contains("PSNR") && stdout(&o).contains("BPPC"),
+        "{}",
+        stdout(&o)
+    );
+    // Plain progress lines when stderr is not a terminal.
+    assert!(stderr(&o).contains("step 150/150"), "{}", stderr(&o));
+
+    let o = ntc(&["info", &out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info = stdout(&o);
+    for needle in [
+        "32 x 32",
+        "8 channels",
+        "color.r",
+        "normal.y",
+        "roughness",
+        "height",
+        "srgb",
+    ] {
+        assert!(info.contains(needle), "info lacks {needle:?}:\n{info}");
+    }
+
+    let o = ntc(&["eval", &out, mat.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("one JSON object");
+    for key in ["psnr", "bppc", "psnr_per_channel", "psnr_per_mip"] {
+        assert!(json.get(key).is_some(), "eval --json lacks {key}: {json}");
+    }
+    let psnr = json["psnr"].as_f64().unwrap();
+    assert!(psnr > 25.0, "PSNR {psnr}");
+    assert_eq!(json["psnr_per_channel"].as_object().unwrap().len(), 8);
+    // Mips down to 4x4: 32, 16, 8, 4.
+    assert_eq!(json["psnr_per_mip"].as_array().unwrap().len(), 4);
+
+    let dec = t.path("dec");
+    let o = ntc(&[
+        "decompress",
+        &out,
+        "-o",
+        dec.to_str().unwrap(),
+        "--all-mips",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let color = image::open(dec.join("Test_color.png")).unwrap();
+    assert_eq!(color.color(), image::ColorType::Rgb8);
+    let height = image::open(dec.join("Test_height.png")).unwrap();
+    assert_eq!(
+        height.color(),
+        image::ColorType::L16,
+        "16-bit source comes back 16-bit"
+    );
+    let rough = image::open(dec.join("Test_roughness.png")).unwrap();
+    assert_eq!(
+        rough.color(),
+        image::ColorType::L8,
+        "grey map comes back grey"
+    );
+    assert!(dec.join("Test_color_mip5.png").is_file());
+    // The DirectX green channel is restored: compare with the original.
+    let orig = image::open(mat.join("Test_normal.png")).unwrap().to_rgb8();
+    let back = image::open(dec.join("Test_normal.png")).unwrap().to_rgb8();
+    let mean_err: f64 = orig
+        .pixels()
+        .zip(back.pixels())
+        .map(|(a, b)| (f64::from(a[1]) - f64::from(b[1])).abs())
+        .sum::<f64>()
+        / 1024.0;
+    assert!(
+        mean_err < 12.0,
+        "normal green differs by {mean_err} on average"
+    );
+
+    // Existing files are not replaced without --force.
+    let o = ntc(&["decompress", &out, "-o", dec.to_str().unwrap()]);
+    assert_fails(&o, "already exists");
+    let o = ntc(&[
+        "decompress",
+        &out,
+        "-o",
+        dec.to_str().unwrap(),
+        "--force",
+        "--format",
+        "exr",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dec.join("Test_height.exr").is_file());
+}
+
+#[test]
+fn manifests_declare_maps_explicitly() {
+    let t = TempDir::new("manifest");
+    write_material(&t.0, 16);
+    std::fs::write(
+        t.path("m.toml"),
+        "normal_y_down = true\n\
+         [[map]]\nfile = \"Test_color.png\"\nsemantic = \"albedo\"\n\
+         [[map]]\nfile = \"Test_roughness.png\"\nsemantic = \"roughness\"\ncolor_space = \"linear\"\n",
+    )
+    .unwrap();
+    let out = t.s("m.ntc");
+    let o = ntc(&[
+        "compress",
+        &t.s("m.toml"),
+        "-o",
+        &out,
+        "--steps",
+        "5",
+        "--batch",
+        "64",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info = stdout(&ntc(&["info", &out]));
+    assert!(info.contains("4 channels"), "{info}");
+
+    std::fs::write(
+        t.path("bad.toml"),
+        "[[map]]\nfile = \"Test_color.png\"\nsemantic = \"glitter\"\n",
+    )
+    .unwrap();
+    assert_fails(&ntc(&["compress", &t.s("bad.toml"), "-o", &out]), "glitter");
+    std::fs::write(
+        t.path("typo.toml"),
+        "[[map]]\nfile = \"x.png\"\nsemantik = \"albedo\"\n",
+    )
+    .unwrap();
+    assert_fails(
+        &ntc(&["compress", &t.s("typo.toml"), "-o", &out]),
+        "typo.toml",
+    );
+}
+
+#[test]
+fn bad_input_fails_with_a_message_naming_the_problem() {
+    let t = TempDir::new("bad");
+    let mat = t.path("mat");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 16);
+    let m = mat.to_str().unwrap();
+    let out = t.s("out.ntc");
+
+    assert_fails(&ntc(&["compress", &t.s("missing"), "-o", &out]), "missing");
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--profile", "3"]),
+        "unknown profile",
+    );
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--steps", "0"]),
+        "--steps",
+    );
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--time-budget=-1"]),
+        "--time-budget",
+    );
+    assert_fails(&ntc(&["compress", m, "-o", &out, "--b0", "3"]), "b0");
+    // The output may not be one of the inputs.
+    let color = mat.join("Test_color.png");
+    let before = std::fs::read(&color).unwrap();
+    assert_fails(
+        &ntc(&["compress", m, "-o", color.to_str().unwrap()]),
+        "input",
+    );
+    assert_eq!(std::fs::read(&color).unwrap(), before, "input untouched");
+
+    // Maps of different sizes name the files, unless --resize.
+    ImageBuffer::from_fn(8, 8, |_, _| Luma([9u8]))
+        .save(mat.join("Test_ao.png"))
+        .unwrap();
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--steps", "2"]),
+        "Test_ao.png is 8x8",
+    );
+    let o = ntc(&[
+        "compress", m, "-o", &out, "--steps", "2", "--batch", "64", "--resize",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // An unreadable image names the file.
+    std::fs::write(mat.join("Test_metalness.png"), b"not a png").unwrap();
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--resize"]),
+        "Test_metalness.png",
+    );
+
+    // Invalid .ntc files.
+    std::fs::write(t.path("junk.ntc"), b"definitely not ntc").unwrap();
+    assert_fails(&ntc(&["info", &t.s("junk.ntc")]), "not a valid .ntc");
+    assert_fails(&ntc(&["eval", &t.s("junk.ntc"), m]), "junk.ntc");
+    assert_fails(
+        &ntc(&["decompress", &t.s("nope.ntc"), "-o", &t.s("d")]),
+        "nope.ntc",
+    );
+    // An empty folder.
+    let empty = t.path("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert_fails(
+        &ntc(&["compress", empty.to_str().unwrap(), "-o", &out]),
+        "no material maps",
+    );
+}

@@ -1,0 +1,311 @@
+//! The trainer's model against the specification: finite-difference gradient checks for
+//! every parameter kind, its forward pass against `ReferenceDecoder`, and short training
+//! runs that must learn.
+
+use ntc_format::{Limits, Material, ReferenceDecoder};
+use ntc_train::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
+use ntc_train::model::{Kernel, Model};
+use ntc_train::profile::Shape;
+use ntc_train::rng::Rng;
+use ntc_train::train::{TrainConfig, init_model, train};
+
+/// A smooth, non-trivial `w x h` set of `c` channels (sums of sines), with its mip chain.
+fn synthetic_set(w: u32, h: u32, c: usize) -> TextureSetData {
+    let mut data = Vec::with_capacity(w as usize * h as usize * c);
+    for y in 0..h {
+        for x in 0..w {
+            for ch in 0..c {
+                let (fx, fy) = (x as f32 / w as f32, y as f32 / h as f32);
+                let k = ch as f32 + 1.0;
+                let v = 0.5
+                    + 0.25 * (std::f32::consts::TAU * (k * fx + 0.5 * fy)).sin()
+                    + 0.15 * (std::f32::consts::TAU * (2.0 * fy - k * 0.3 * fx)).cos();
+                data.push(v.clamp(0.0, 1.0));
+            }
+        }
+    }
+    let channels = (0..c)
+        .map(|i| ChannelInfo {
+            name: format!("c{i}"),
+            semantic: ntc_format::Semantic::Other,
+            color_space: ntc_format::ColorSpace::Linear,
+            source: 0,
+            component: i as u8,
+        })
+        .collect();
+    TextureSetData {
+        width: w,
+        height: h,
+        channels,
+        sources: vec![ntc_format::SourceMap {
+            name: "synthetic.png".into(),
+            components: c as u8,
+            sample_format: ntc_format::SampleFormat::U8,
+            inverted: 0,
+        }],
+        mips: mip_chain(
+            Mip {
+                width: w,
+                height: h,
+                data,
+            },
+            c,
+        ),
+    }
+}
+
+fn small_shape() -> Shape {
+    Shape {
+        g0_shift: 2,
+        c0: 3,
+        b0: 4,
+        c1: 2,
+        b1: 4,
+        hidden: vec![12, 10],
+    }
+}
+
+/// Sum of squared errors of `model` on `texels` of `mip` (no noise), and its gradients.
+fn sse_and_grads(
+    model: &Model,
+    data: &TextureSetData,
+    mip: u32,
+    texels: &[(u32, u32)],
+) -> (f64, ntc_train::model::Grads) {
+    let c = model.channels();
+    let m = &data.mips[mip as usize];
+    let target: Vec<f32> = texels
+        .iter()
+        .flat_map(|&(x, y)| {
+            let at = (y * m.width + x) as usize * c;
+            m.data[at..at + c].to_vec()
+        })
+        .collect();
+    let mut work = model.tile_work();
+    let mut grads = model.grads();
+    let sse = model.train_pass(mip, texels, &target, None, true, 1.0, &mut work, &mut grads);
+    (sse, grads)
+}
+
+/// Agreement of a central finite difference (step 1e-3, f32 forward) with an analytic
+/// gradient: `|analytic - numeric| <= 2% of the kind's largest gradient + 5e-4`. The
+/// absolute term covers f32 rounding of the loss divided by the step (~1e-4 here) and the
+/// rare hardGELU kink inside the step.
+const GRAD_TOLERANCE: f64 = 2e-2;
+const GRAD_ABSOLUTE: f64 = 5e-4;
+
+fn check(kind: &str, analytic: f32, numeric: f64, scale: f64) {
+    let err = ((f64::from(analytic) - numeric).abs() - GRAD_ABSOLUTE).max(0.0) / scale;
+    assert!(
+        err <= GRAD_TOLERANCE,
+        "{kind}: analytic {analytic:e}, finite difference {numeric:e}, error {err:e} (scale {scale:e})"
+    );
+}
+
+#[test]
+fn gradients_match_finite_differences_for_every_parameter_kind() {
+    let data = synthetic_set(24, 20, 3);
+    let mut model = init_model(&data, &small_shape(), 3);
+    // Move off the initial point so hidden units are active in all regimes.
+    let config = TrainConfig {
+        steps: 20,
+        batch: 256,
+        threads: 1,
+        seed: 5,
+        ..Default::default()
+    };
+    train(&mut model, &data, &config, |_| {}).unwrap();
+    // Back to continuous latents (training ended by rounding them).
+    let mut rng = Rng::new(9);
+    for l in &mut model.levels {
+        for v in l.g0.values.iter_mut().chain(l.g1.values.iter_mut()) {
+            *v += rng.uniform(-0.02, 0.02);
+        }
+    }
+    for mip in [0u32, 1, 3] {
+        let (w, h) = model.mip_size(mip);
+        let texels: Vec<(u32, u32)> = (0..40).map(|_| (rng.below(w), rng.below(h))).collect();
+        let (base, grads) = sse_and_grads(&model, &data, mip, &texels);
+        assert!(base > 0.0);
+        let eps = 1e-3f32;
+        let numeric = |model: &mut Model, set: &dyn Fn(&mut Model, f32)| -> f64 {
+            set(model, eps);
+            model.sync_transposed();
+            let plus = sse_and_grads(model, &data, mip, &texels).0;
+            set(model, -2.0 * eps);
+            model.sync_transposed();
+            let minus = sse_and_grads(model, &data, mip, &texels).0;
+            set(model, eps);
+            model.sync_transposed();
+            (plus - minus) / (2.0 * f64::from(eps))
+        };
+        // Scale for relative errors: the largest gradient of the kind (tiny gradients are
+        // compared with it, as finite differences cannot resolve them better).
+        for l in 0..model.layers.len() {
+            let scale_w = grads.w[l]
+                .iter()
+                .fold(1e-3f64, |a, &g| a.max(f64::from(g.abs())));
+            for i in (0..model.layers[l].w.len()).step_by(7).take(25) {
+                let num = numeric(&mut model, &|m, d| m.layers[l].w[i] += d);
+                check(
+                    &format!("mip {mip} layer {l} weight {i}"),
+                    grads.w[l][i],
+                    num,
+                    scale_w,
+                );
+            }
+            let scale_b = grads.b[l]
+                .iter()
+                .fold(1e-3f64, |a, &g| a.max(f64::from(g.abs())));
+            for i in 0..model.layers[l].b.len() {
+                let num = numeric(&mut model, &|m, d| m.layers[l].b[i] += d);
+                check(
+                    &format!("mip {mip} layer {l} bias {i}"),
+                    grads.b[l][i],
+                    num,
+                    scale_b,
+                );
+            }
+        }
+        let j = model.level_of(mip);
+        for (grid, g) in [(0, &grads.g0[j].values), (1, &grads.g1[j].values)] {
+            let scale = g.iter().fold(1e-3f64, |a, &v| a.max(f64::from(v.abs())));
+            // The touched latents, and a few untouched ones (gradient 0).
+            let touched: Vec<usize> = (0..g.len()).filter(|&i| g[i] != 0.0).collect();
+            assert!(!touched.is_empty(), "mip {mip} G{grid}: no latent gradient");
+            for &i in touched.iter().step_by(touched.len().div_ceil(30)).chain(
+                (0..g.len())
+                    .filter(|&i| g[i] == 0.0)
+                    .take(3)
+                    .collect::<Vec<_>>()
+                    .iter(),
+            ) {
+                let num = numeric(&mut model, &|m, d| {
+                    let lv = &mut m.levels[j];
+                    if grid == 0 {
+                        lv.g0.values[i] += d
+                    } else {
+                        lv.g1.values[i] += d
+                    }
+                });
+                check(
+                    &format!("mip {mip} level {j} G{grid} latent {i}"),
+                    g[i],
+                    num,
+                    scale,
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn trainer_forward_equals_the_reference_decoder_on_the_written_file() {
+    let data = synthetic_set(19, 11, 4);
+    let mut model = init_model(&data, &Shape::profile("0.5").unwrap(), 1);
+    let config = TrainConfig {
+        steps: 30,
+        batch: 128,
+        threads: 2,
+        ..Default::default()
+    };
+    train(&mut model, &data, &config, |_| {}).unwrap();
+    let material = ntc_train::material_from_model(&model, &data, vec![]);
+    let bytes = material.to_bytes().unwrap();
+    let read = Material::from_bytes(&bytes, &Limits::default()).unwrap();
+    let reference = ReferenceDecoder::new(&read).unwrap();
+    // The trained latents are exactly the stored codes.
+    let fast = Model::from_material(&read);
+    for (a, b) in model.levels.iter().zip(&fast.levels) {
+        assert_eq!(a.g0.values, b.g0.values);
+        assert_eq!(a.g1.values, b.g1.values);
+    }
+    let mut scalar = fast.clone();
+    assert!(scalar.set_kernel(Kernel::Scalar));
+    // Same operations in the same order: the scalar path agrees bit for bit.
+    assert_eq!(worst_difference(&scalar, &reference), 0.0);
+    // The dispatched SIMD path (fused multiply-adds) within 1e-5 of the stored values.
+    let worst = worst_difference(&fast, &reference);
+    eprintln!(
+        "{:?} kernel vs reference: max |diff| {worst:e}",
+        fast.kernel()
+    );
+    assert!(
+        worst <= 1e-5,
+        "{:?} kernel differs from the reference by {worst:e}",
+        fast.kernel()
+    );
+}
+
+fn worst_difference(fast: &Model, reference: &ReferenceDecoder<'_>) -> f32 {
+    let read = reference.material();
+    let mut worst = 0.0f32;
+    let mut texel = vec![0.0; 4];
+    for mip in 0..read.texture_set.mip_count {
+        let decoded = fast.decode_mip(mip);
+        let (w, h) = read.texture_set.mip_size(mip);
+        for y in 0..h {
+            for x in 0..w {
+                reference.decode_texel(mip, x, y, &mut texel);
+                let at = (y * w + x) as usize * 4;
+                for (a, b) in texel.iter().zip(&decoded[at..at + 4]) {
+                    worst = worst.max((a - b).abs());
+                }
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn a_short_run_learns_a_smooth_set() {
+    let data = synthetic_set(64, 64, 3);
+    let mut shape = Shape::profile("2.25").unwrap();
+    shape.hidden = vec![32, 32];
+    let mut model = init_model(&data, &shape, 7);
+    let mut losses = Vec::new();
+    let config = TrainConfig {
+        steps: 400,
+        batch: 512,
+        threads: 2,
+        seed: 7,
+        ..Default::default()
+    };
+    let report = train(&mut model, &data, &config, |p| losses.push(p.loss)).unwrap();
+    assert_eq!(report.steps, 400);
+    assert_eq!(losses.len(), 400);
+    let material = ntc_train::material_from_model(&model, &data, vec![]);
+    let q = ntc_train::eval::quality(&data, &ntc_train::decode_all(&material));
+    eprintln!(
+        "short run: loss {:.3e} -> {:.3e}, PSNR {:.2} dB",
+        losses[10], losses[399], q.psnr
+    );
+    assert!(
+        losses[399] < losses[10] / 4.0,
+        "loss {} -> {}",
+        losses[10],
+        losses[399]
+    );
+    assert!(q.psnr > 30.0, "PSNR after 400 steps: {:.2} dB", q.psnr);
+}
+
+#[test]
+fn training_is_deterministic_for_a_seed_and_thread_count() {
+    let data = synthetic_set(32, 16, 2);
+    let run = |threads| {
+        let mut model = init_model(&data, &small_shape(), 11);
+        let config = TrainConfig {
+            steps: 25,
+            batch: 300,
+            threads,
+            seed: 11,
+            ..Default::default()
+        };
+        train(&mut model, &data, &config, |_| {}).unwrap();
+        ntc_train::material_from_model(&model, &data, vec![])
+            .to_bytes()
+            .unwrap()
+    };
+    assert_eq!(run(2), run(2));
+    assert_eq!(run(1), run(1));
+}
