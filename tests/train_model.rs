@@ -309,3 +309,80 @@ fn training_is_deterministic_for_a_seed_and_thread_count() {
     assert_eq!(run(2), run(2));
     assert_eq!(run(1), run(1));
 }
+
+/// Largest `|a - b|` over two gradient sets, relative to the largest magnitude in `b`.
+fn grads_distance(a: &ntc_train::model::Grads, b: &ntc_train::model::Grads) -> f64 {
+    let pairs =
+        a.w.iter()
+            .zip(&b.w)
+            .chain(a.b.iter().zip(&b.b))
+            .chain(a.g0.iter().zip(&b.g0).map(|(x, y)| (&x.values, &y.values)))
+            .chain(a.g1.iter().zip(&b.g1).map(|(x, y)| (&x.values, &y.values)));
+    let mut worst = 0.0f64;
+    for (x, y) in pairs {
+        assert_eq!(x.len(), y.len());
+        let scale = y.iter().fold(1e-6f64, |m, &v| m.max(f64::from(v.abs())));
+        for (p, q) in x.iter().zip(y) {
+            worst = worst.max(f64::from((p - q).abs()) / scale);
+        }
+    }
+    worst
+}
+
+/// Every dispatched kernel (portable, AVX2, AVX-512: those this CPU has) against the
+/// scalar reference-order path, on random inputs: outputs within 1e-5 absolute, gradients
+/// within 1e-4 of each tensor's largest value, the loss within 1e-5 relative.
+#[test]
+fn every_kernel_agrees_with_the_scalar_path() {
+    let data = synthetic_set(40, 24, 5);
+    let mut rng = Rng::new(21);
+    for profile in ["0.2", "1.0"] {
+        let mut scalar = init_model(&data, &Shape::profile(profile).unwrap(), 2);
+        // Random weights of realistic size, so every hardGELU regime is exercised.
+        for l in &mut scalar.layers {
+            let ip = l.in_stride();
+            for o in 0..l.outputs {
+                for i in 0..l.inputs {
+                    l.w[o * ip + i] = rng.uniform(-0.3, 0.3);
+                }
+                l.b[o] = rng.uniform(-1.0, 1.0);
+            }
+        }
+        scalar.sync_transposed();
+        assert!(scalar.set_kernel(Kernel::Scalar));
+        for mip in [0u32, 2] {
+            let (w, h) = scalar.mip_size(mip);
+            let texels: Vec<(u32, u32)> = (0..150).map(|_| (rng.below(w), rng.below(h))).collect();
+            let (sse, grads) = sse_and_grads(&scalar, &data, mip, &texels);
+            let mut out_ref = vec![0.0; texels.len() * 5];
+            scalar.forward(mip, &texels, &mut scalar.tile_work(), &mut out_ref);
+            for kernel in Kernel::ALL {
+                let mut m = scalar.clone();
+                if !m.set_kernel(kernel) {
+                    eprintln!("{kernel:?}: not supported on this CPU, not compared");
+                    continue;
+                }
+                let (sse_k, grads_k) = sse_and_grads(&m, &data, mip, &texels);
+                let mut out = vec![0.0; texels.len() * 5];
+                m.forward(mip, &texels, &mut m.tile_work(), &mut out);
+                let out_err = out
+                    .iter()
+                    .zip(&out_ref)
+                    .fold(0.0f32, |a, (x, y)| a.max((x - y).abs()));
+                let grad_err = grads_distance(&grads_k, &grads);
+                eprintln!(
+                    "profile {profile} mip {mip} {kernel:?}: outputs {out_err:e}, gradients {grad_err:e}"
+                );
+                assert!(out_err <= 1e-5, "{kernel:?} outputs differ by {out_err:e}");
+                assert!(
+                    grad_err <= 1e-4,
+                    "{kernel:?} gradients differ by {grad_err:e}"
+                );
+                assert!(
+                    ((sse_k - sse) / sse).abs() <= 1e-5,
+                    "{kernel:?} loss {sse_k} vs {sse}"
+                );
+            }
+        }
+    }
+}

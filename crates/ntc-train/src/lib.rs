@@ -33,9 +33,11 @@
 
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod decompress;
 pub mod eval;
 pub mod info;
+pub mod kernels;
 pub mod load;
 pub mod model;
 pub mod profile;

@@ -11,50 +11,59 @@ use ntc_format::{
     lod_input, positional_encoding, quantize,
 };
 
+use crate::kernels::{Init, Isa, Product, padded, product};
 use crate::rng::Rng;
 
 /// Texels processed together through all layers, so activations stay in L1/L2.
 pub const TILE: usize = 64;
 
-/// The instruction set of the tile kernels, chosen at run time.
+/// The kernels the tile loops run, chosen at run time.
 ///
 /// `Scalar` computes exactly what `ntc_format::ReferenceDecoder` computes (same operations
-/// in the same order). The x86 kernels are the same loops compiled for AVX2 or AVX-512 with
-/// fused multiply-adds, which round once instead of twice: they agree with the reference
-/// within a few f32 ulps of each sum (the tests bound it).
+/// in the same order, no fused multiply-add): it is the executable check of the others.
+/// The rest run the register-blocked products of [`crate::kernels`], which sum in another
+/// order and with fused multiply-adds; tests bound their distance to `Scalar`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kernel {
-    /// Portable code, no fused multiply-add.
+    /// Reference-order loops.
     Scalar,
-    /// AVX2 + FMA.
+    /// Blocked kernels in portable Rust.
+    Portable,
+    /// Blocked kernels, AVX2 + FMA.
     Avx2,
-    /// AVX-512 (F, VL) + FMA.
+    /// Blocked kernels, AVX-512 + FMA.
     Avx512,
 }
 
 impl Kernel {
-    /// Whether this CPU can run the kernel.
-    pub fn is_supported(self) -> bool {
+    /// Every kernel, slowest first.
+    pub const ALL: [Kernel; 4] = [
+        Kernel::Scalar,
+        Kernel::Portable,
+        Kernel::Avx2,
+        Kernel::Avx512,
+    ];
+
+    fn isa(self) -> Option<Isa> {
         match self {
-            Kernel::Scalar => true,
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => {
-                is_x86_feature_detected!("avx512f")
-                    && is_x86_feature_detected!("avx512vl")
-                    && is_x86_feature_detected!("fma")
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => false,
+            Kernel::Scalar => None,
+            Kernel::Portable => Some(Isa::Portable),
+            Kernel::Avx2 => Some(Isa::Avx2),
+            Kernel::Avx512 => Some(Isa::Avx512),
         }
     }
 
-    /// The best kernel this CPU runs, unless `NTC_KERNEL` (`scalar`, `avx2`, `avx512`) asks
-    /// for a supported other one.
+    /// Whether this CPU can run the kernel.
+    pub fn is_supported(self) -> bool {
+        self.isa().is_none_or(Isa::is_supported)
+    }
+
+    /// The fastest kernel this CPU runs, unless `NTC_KERNEL` (`scalar`, `portable`, `avx2`,
+    /// `avx512`) names a supported other one.
     pub fn detect() -> Kernel {
         let wanted = match std::env::var("NTC_KERNEL").as_deref() {
             Ok("scalar") => Some(Kernel::Scalar),
+            Ok("portable") => Some(Kernel::Portable),
             Ok("avx2") => Some(Kernel::Avx2),
             Ok("avx512") => Some(Kernel::Avx512),
             _ => None,
@@ -65,32 +74,7 @@ impl Kernel {
         [Kernel::Avx512, Kernel::Avx2]
             .into_iter()
             .find(|k| k.is_supported())
-            .unwrap_or(Kernel::Scalar)
-    }
-}
-
-/// Multiply-add as the kernels compute it.
-trait Madd {
-    fn madd(a: f32, b: f32, c: f32) -> f32;
-}
-
-/// `a * b + c`, rounded twice (what the reference decoder does).
-struct Plain;
-impl Madd for Plain {
-    #[inline(always)]
-    fn madd(a: f32, b: f32, c: f32) -> f32 {
-        a * b + c
-    }
-}
-
-/// `fma(a, b, c)`, rounded once; only used where the CPU has FMA.
-#[cfg(target_arch = "x86_64")]
-struct Fused;
-#[cfg(target_arch = "x86_64")]
-impl Madd for Fused {
-    #[inline(always)]
-    fn madd(a: f32, b: f32, c: f32) -> f32 {
-        a.mul_add(b, c)
+            .unwrap_or(Kernel::Portable)
     }
 }
 
@@ -143,8 +127,8 @@ pub struct ModelLevel {
     pub g1: LatentGrid,
 }
 
-/// A fully connected layer in f32. `w` is `outputs x inputs` row-major, `wt` its transpose
-/// (kept in sync by [`Model::sync_transposed`]) for the forward pass.
+/// A fully connected layer in f32, stored with rows padded to a multiple of 16 floats
+/// (padding is zero and stays zero: it has no gradient).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dense {
     /// Inputs.
@@ -153,12 +137,62 @@ pub struct Dense {
     pub outputs: usize,
     /// Activation.
     pub activation: Activation,
-    /// Weights, `outputs x inputs`.
+    /// Weights, `outputs x padded(inputs)`: weight `(o, i)` at `o * padded(inputs) + i`.
     pub w: Vec<f32>,
-    /// Biases.
+    /// Biases, `padded(outputs)`.
     pub b: Vec<f32>,
-    /// Weights transposed, `inputs x outputs`.
+    /// Weights transposed for the forward pass, `inputs x padded(outputs)`; rebuilt by
+    /// [`Model::sync_transposed`].
     pub wt: Vec<f32>,
+}
+
+impl Dense {
+    /// Padded input stride.
+    pub fn in_stride(&self) -> usize {
+        padded(self.inputs)
+    }
+
+    /// Padded output stride.
+    pub fn out_stride(&self) -> usize {
+        padded(self.outputs)
+    }
+
+    /// Weight `(o, i)`.
+    pub fn weight(&self, o: usize, i: usize) -> f32 {
+        self.w[o * self.in_stride() + i]
+    }
+
+    fn from_rows(
+        inputs: usize,
+        outputs: usize,
+        activation: Activation,
+        w: &[f32],
+        b: &[f32],
+    ) -> Dense {
+        let (ip, op) = (padded(inputs), padded(outputs));
+        let mut wp = vec![0.0; outputs * ip];
+        for o in 0..outputs {
+            wp[o * ip..o * ip + inputs].copy_from_slice(&w[o * inputs..(o + 1) * inputs]);
+        }
+        let mut bp = vec![0.0; op];
+        bp[..outputs].copy_from_slice(b);
+        Dense {
+            inputs,
+            outputs,
+            activation,
+            w: wp,
+            b: bp,
+            wt: vec![0.0; inputs * op],
+        }
+    }
+
+    /// Weights without padding, `outputs x inputs`.
+    pub fn weights_unpadded(&self) -> Vec<f32> {
+        let ip = self.in_stride();
+        (0..self.outputs)
+            .flat_map(|o| self.w[o * ip..o * ip + self.inputs].iter().copied())
+            .collect()
+    }
 }
 
 /// The whole model.
@@ -230,17 +264,40 @@ pub struct Grads {
     pub g1: Vec<LatentGrad>,
 }
 
-#[inline]
+/// A 32-bit linear congruential generator for quantization noise: three operations per
+/// draw, seeded per texel from the counter-based stream (Numerical Recipes constants).
+struct NoiseRng(u32);
+
+impl NoiseRng {
+    #[inline]
+    fn new(seed: u64) -> NoiseRng {
+        NoiseRng((seed ^ (seed >> 32)) as u32)
+    }
+
+    /// Uniform in `[-half, half)`.
+    #[inline]
+    fn symmetric(&mut self, half: f32) -> f32 {
+        self.0 = self.0.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        ((self.0 >> 8) as f32 * (1.0 / (1u32 << 23) as f32) - 1.0) * half
+    }
+}
+
+/// hardGELU, written with selects so loops over it vectorise; the same value as
+/// `ntc_format::hard_gelu` (same expression).
+#[inline(always)]
+fn hard_gelu_select(x: f32) -> f32 {
+    let mid = x / 3.0 * (x + 1.5);
+    let y = if x > 1.5 { x } else { mid };
+    if x < -1.5 { 0.0 } else { y }
+}
+
+#[inline(always)]
 fn activation_grad(act: Activation, z: f32) -> f32 {
     match act {
         Activation::HardGelu => {
-            if z < -1.5 {
-                0.0
-            } else if z > 1.5 {
-                1.0
-            } else {
-                (2.0 * z + 1.5) / 3.0
-            }
+            let mid = (2.0 * z + 1.5) / 3.0;
+            let d = if z > 1.5 { 1.0 } else { mid };
+            if z < -1.5 { 0.0 } else { d }
         }
         _ => 1.0,
     }
@@ -268,22 +325,16 @@ impl Model {
                 let (inputs, outputs) = (io[0], io[1]);
                 // PyTorch's default Linear initialisation: U(-1/sqrt(in), 1/sqrt(in)).
                 let bound = 1.0 / (inputs as f32).sqrt();
-                let mut layer = Dense {
-                    inputs,
-                    outputs,
-                    activation: if l + 2 < sizes.len() {
-                        Activation::HardGelu
-                    } else {
-                        Activation::Identity
-                    },
-                    w: (0..inputs * outputs)
-                        .map(|_| rng.uniform(-bound, bound))
-                        .collect(),
-                    b: (0..outputs).map(|_| rng.uniform(-bound, bound)).collect(),
-                    wt: Vec::new(),
+                let w: Vec<f32> = (0..inputs * outputs)
+                    .map(|_| rng.uniform(-bound, bound))
+                    .collect();
+                let b: Vec<f32> = (0..outputs).map(|_| rng.uniform(-bound, bound)).collect();
+                let activation = if l + 2 < sizes.len() {
+                    Activation::HardGelu
+                } else {
+                    Activation::Identity
                 };
-                layer.wt = vec![0.0; inputs * outputs];
-                layer
+                Dense::from_rows(inputs, outputs, activation, &w, &b)
             })
             .collect();
         let mut model = Model {
@@ -340,9 +391,10 @@ impl Model {
     /// Rebuilds every layer's transposed weights after an update.
     pub fn sync_transposed(&mut self) {
         for l in &mut self.layers {
+            let (ip, op) = (l.in_stride(), l.out_stride());
             for o in 0..l.outputs {
                 for i in 0..l.inputs {
-                    l.wt[i * l.outputs + o] = l.w[o * l.inputs + i];
+                    l.wt[i * op + o] = l.w[o * ip + i];
                 }
             }
         }
@@ -356,13 +408,13 @@ impl Model {
             .sum()
     }
 
-    /// Scratch buffers for this model's tiles.
+    /// Scratch buffers for this model's tiles (rows padded like the weights).
     pub fn tile_work(&self) -> TileWork {
-        let mut acts = vec![vec![0.0; TILE * self.input_len()]];
+        let mut acts = vec![vec![0.0; TILE * padded(self.input_len())]];
         let mut zs = Vec::new();
         for l in &self.layers {
-            acts.push(vec![0.0; TILE * l.outputs]);
-            zs.push(vec![0.0; TILE * l.outputs]);
+            acts.push(vec![0.0; TILE * l.out_stride()]);
+            zs.push(vec![0.0; TILE * l.out_stride()]);
         }
         let grads = acts.clone();
         TileWork {
@@ -387,16 +439,18 @@ impl Model {
     /// latent value read gets uniform noise of one quantization step's width (simulated
     /// quantization), drawn from the per-texel generators.
     fn gather(&self, mip: u32, texels: &[(u32, u32)], noise: Option<&[Rng]>, work: &mut TileWork) {
+        let noise = noise.map(|n| &n[..texels.len()]);
         let (w, h) = self.mip_size(mip);
         let level = &self.levels[self.level_of(mip)];
         let (g0, g1) = (&level.g0, &level.g1);
         let (c0, c1) = (g0.channels as usize, g1.channels as usize);
         let k = self.input_len();
+        let kp = padded(k);
         let lod = lod_input(mip, self.mip_count);
         let (q0, q1) = (g0.step(), g1.step());
         for (t, &(x, y)) in texels.iter().enumerate() {
-            let mut rng = noise.map(|n| n[t].clone());
-            let row = &mut work.acts[0][t * k..(t + 1) * k];
+            let mut rng = noise.map(|n| NoiseRng::new(n[t].clone().next_u64()));
+            let row = &mut work.acts[0][t * kp..t * kp + k];
             let taps = &mut work.taps[t];
 
             let sx = grid_axis(x, w, g0.width, self.addressing);
@@ -411,10 +465,19 @@ impl Model {
                 let base = (cy as usize * g0.width as usize + cx as usize) * c0;
                 taps.g0[n] = base;
                 let out = &mut row[n * c0..(n + 1) * c0];
-                out.copy_from_slice(&g0.values[base..base + c0]);
-                if let Some(r) = rng.as_mut() {
-                    for v in out.iter_mut() {
-                        *v += r.uniform(-0.5 * q0, 0.5 * q0);
+                let src = &g0.values[base..base + c0];
+                // Element loops rather than copy_from_slice: these rows are a few floats,
+                // where a memcpy call costs more than the copy.
+                match rng.as_mut() {
+                    Some(r) => {
+                        for (o, &v) in out.iter_mut().zip(src) {
+                            *o = v + r.symmetric(0.5 * q0);
+                        }
+                    }
+                    None => {
+                        for (o, &v) in out.iter_mut().zip(src) {
+                            *o = v;
+                        }
                     }
                 }
             }
@@ -443,7 +506,7 @@ impl Model {
                 for (n, v) in v.iter_mut().enumerate() {
                     *v = g1.values[taps.g1[n] + c];
                     if let Some(r) = rng.as_mut() {
-                        *v += r.uniform(-0.5 * q1, 0.5 * q1);
+                        *v += r.symmetric(0.5 * q1);
                     }
                 }
                 let top = v[0] * (1.0 - fx) + v[1] * fx;
@@ -458,52 +521,54 @@ impl Model {
 
     /// Runs the layers on the first `n` rows of the tile.
     fn forward_tile(&self, n: usize, work: &mut TileWork) {
-        match self.kernel {
-            // SAFETY: `kernel` is only ever set to a kernel `is_supported` confirmed.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { self.forward_tile_avx512(n, work) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { self.forward_tile_avx2(n, work) },
-            _ => self.forward_tile_impl::<Plain>(n, work),
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    fn forward_tile_avx512(&self, n: usize, work: &mut TileWork) {
-        self.forward_tile_impl::<Fused>(n, work)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn forward_tile_avx2(&self, n: usize, work: &mut TileWork) {
-        self.forward_tile_impl::<Fused>(n, work)
-    }
-
-    #[inline(always)]
-    fn forward_tile_impl<M: Madd>(&self, n: usize, work: &mut TileWork) {
         for (l, layer) in self.layers.iter().enumerate() {
             let (before, after) = work.acts.split_at_mut(l + 1);
             let input = &before[l];
             let output = &mut after[0];
             let z = &mut work.zs[l];
             let (ni, no) = (layer.inputs, layer.outputs);
-            for t in 0..n {
-                let zrow = &mut z[t * no..(t + 1) * no];
-                zrow.copy_from_slice(&layer.b);
-                for (i, &x) in input[t * ni..(t + 1) * ni].iter().enumerate() {
-                    if x == 0.0 {
-                        continue;
-                    }
-                    let wrow = &layer.wt[i * no..(i + 1) * no];
-                    for (zo, &wo) in zrow.iter_mut().zip(wrow) {
-                        *zo = M::madd(x, wo, *zo);
+            let (ip, op) = (layer.in_stride(), layer.out_stride());
+            match self.kernel.isa() {
+                Some(isa) => product(
+                    isa,
+                    &mut Product {
+                        a: input,
+                        a_row: ip,
+                        a_k: 1,
+                        w: &layer.wt,
+                        w_row: op,
+                        out: z,
+                        out_row: op,
+                        rows: n,
+                        cols: op,
+                        depth: ni,
+                        init: Init::Bias(&layer.b),
+                    },
+                ),
+                None => {
+                    // The reference decoder's order: bias, then inputs ascending.
+                    for t in 0..n {
+                        let zrow = &mut z[t * op..(t + 1) * op];
+                        zrow.copy_from_slice(&layer.b);
+                        for (i, &x) in input[t * ip..t * ip + ni].iter().enumerate() {
+                            let wrow = &layer.wt[i * op..i * op + no];
+                            for (zo, &wo) in zrow.iter_mut().zip(wrow) {
+                                *zo += x * wo;
+                            }
+                        }
                     }
                 }
-                let orow = &mut output[t * no..(t + 1) * no];
-                for (o, &zv) in orow.iter_mut().zip(zrow.iter()) {
-                    *o = layer.activation.apply(zv);
+            }
+            match layer.activation {
+                Activation::HardGelu => {
+                    for (o, &zv) in output[..n * op].iter_mut().zip(&z[..n * op]) {
+                        *o = hard_gelu_select(zv);
+                    }
+                }
+                act => {
+                    for (o, &zv) in output[..n * op].iter_mut().zip(&z[..n * op]) {
+                        *o = act.apply(zv);
+                    }
                 }
             }
         }
@@ -519,80 +584,89 @@ impl Model {
         grads: &mut Grads,
         level: Option<usize>,
     ) {
-        match self.kernel {
-            // SAFETY: `kernel` is only ever set to a kernel `is_supported` confirmed.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { self.backward_tile_avx512(n, work, grads, level) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { self.backward_tile_avx2(n, work, grads, level) },
-            _ => self.backward_tile_impl::<Plain>(n, work, grads, level),
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    fn backward_tile_avx512(
-        &self,
-        n: usize,
-        work: &mut TileWork,
-        grads: &mut Grads,
-        level: Option<usize>,
-    ) {
-        self.backward_tile_impl::<Fused>(n, work, grads, level)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn backward_tile_avx2(
-        &self,
-        n: usize,
-        work: &mut TileWork,
-        grads: &mut Grads,
-        level: Option<usize>,
-    ) {
-        self.backward_tile_impl::<Fused>(n, work, grads, level)
-    }
-
-    #[inline(always)]
-    fn backward_tile_impl<M: Madd>(
-        &self,
-        n: usize,
-        work: &mut TileWork,
-        grads: &mut Grads,
-        level: Option<usize>,
-    ) {
         let last = self.layers.len();
         for l in (0..last).rev() {
             let layer = &self.layers[l];
             let (ni, no) = (layer.inputs, layer.outputs);
+            let (ip, op) = (layer.in_stride(), layer.out_stride());
             let (gb, ga) = work.grads.split_at_mut(l + 1);
-            let dout = &mut ga[0];
+            let dz = &mut ga[0];
             let din = &mut gb[l];
             let need_din = l > 0 || level.is_some();
-            if need_din {
-                din[..n * ni].fill(0.0);
-            }
             let input = &work.acts[l];
-            let z = &work.zs[l];
+            // dZ = dA * act'(Z), in place.
+            if layer.activation == Activation::HardGelu {
+                for (d, &zv) in dz[..n * op].iter_mut().zip(&work.zs[l][..n * op]) {
+                    *d *= activation_grad(Activation::HardGelu, zv);
+                }
+            }
             let (dw, db) = (&mut grads.w[l], &mut grads.b[l]);
             for t in 0..n {
-                let arow = &input[t * ni..(t + 1) * ni];
-                for o in 0..no {
-                    let g = dout[t * no + o] * activation_grad(layer.activation, z[t * no + o]);
-                    if g == 0.0 {
-                        continue;
-                    }
-                    db[o] += g;
-                    let dwrow = &mut dw[o * ni..(o + 1) * ni];
-                    for (d, &a) in dwrow.iter_mut().zip(arow) {
-                        *d = M::madd(g, a, *d);
-                    }
+                for (b, &g) in db.iter_mut().zip(&dz[t * op..t * op + no]) {
+                    *b += g;
+                }
+            }
+            match self.kernel.isa() {
+                Some(isa) => {
+                    // dW += dZ^T A
+                    product(
+                        isa,
+                        &mut Product {
+                            a: dz,
+                            a_row: 1,
+                            a_k: op,
+                            w: input,
+                            w_row: ip,
+                            out: dw,
+                            out_row: ip,
+                            rows: no,
+                            cols: ip,
+                            depth: n,
+                            init: Init::Accumulate,
+                        },
+                    );
+                    // dA = dZ W
                     if need_din {
-                        let wrow = &layer.w[o * ni..(o + 1) * ni];
-                        let drow = &mut din[t * ni..(t + 1) * ni];
-                        for (d, &w) in drow.iter_mut().zip(wrow) {
-                            *d = M::madd(g, w, *d);
+                        product(
+                            isa,
+                            &mut Product {
+                                a: dz,
+                                a_row: op,
+                                a_k: 1,
+                                w: &layer.w,
+                                w_row: ip,
+                                out: din,
+                                out_row: ip,
+                                rows: n,
+                                cols: ip,
+                                depth: no,
+                                init: Init::Zero,
+                            },
+                        );
+                    }
+                }
+                None => {
+                    if need_din {
+                        din[..n * ip].fill(0.0);
+                    }
+                    for t in 0..n {
+                        let arow = &input[t * ip..t * ip + ni];
+                        for o in 0..no {
+                            let g = dz[t * op + o];
+                            if g == 0.0 {
+                                continue;
+                            }
+                            let dwrow = &mut dw[o * ip..o * ip + ni];
+                            for (d, &a) in dwrow.iter_mut().zip(arow) {
+                                *d += g * a;
+                            }
+                            if need_din {
+                                let wrow = &layer.w[o * ip..o * ip + ni];
+                                let drow = &mut din[t * ip..t * ip + ni];
+                                for (d, &w) in drow.iter_mut().zip(wrow) {
+                                    *d += g * w;
+                                }
+                            }
                         }
                     }
                 }
@@ -604,9 +678,9 @@ impl Model {
             let (g0, g1) = (&mut grads.g0[j], &mut grads.g1[j]);
             g0.ensure(&lv.g0);
             g1.ensure(&lv.g1);
-            let k = self.input_len();
+            let kp = padded(self.input_len());
             for t in 0..n {
-                let d = &work.grads[0][t * k..(t + 1) * k];
+                let d = &work.grads[0][t * kp..(t + 1) * kp];
                 let taps = &work.taps[t];
                 for (corner, &base) in taps.g0.iter().enumerate() {
                     let dst = &mut g0.values[base..base + c0];
@@ -632,8 +706,11 @@ impl Model {
         for (chunk, out) in texels.chunks(TILE).zip(out.chunks_mut(TILE * c)) {
             self.gather(mip, chunk, None, work);
             self.forward_tile(chunk.len(), work);
-            out[..chunk.len() * c]
-                .copy_from_slice(&work.acts[self.layers.len()][..chunk.len() * c]);
+            let y = &work.acts[self.layers.len()];
+            let op = padded(c);
+            for (t, o) in out[..chunk.len() * c].chunks_exact_mut(c).enumerate() {
+                o.copy_from_slice(&y[t * op..t * op + c]);
+            }
         }
     }
 
@@ -666,10 +743,17 @@ impl Model {
             let y = &work.acts[last];
             let tgt = &target[i * TILE * c..(i * TILE + n) * c];
             let dy = &mut work.grads[last];
-            for ((d, &yv), &tv) in dy[..n * c].iter_mut().zip(&y[..n * c]).zip(tgt) {
-                let e = yv - tv;
-                sse += f64::from(e * e);
-                *d = 2.0 * e * loss_scale;
+            let op = padded(c);
+            for t in 0..n {
+                let rows = dy[t * op..t * op + c]
+                    .iter_mut()
+                    .zip(&y[t * op..t * op + c])
+                    .zip(&tgt[t * c..(t + 1) * c]);
+                for ((d, &yv), &tv) in rows {
+                    let e = yv - tv;
+                    sse += f64::from(e * e);
+                    *d = 2.0 * e * loss_scale;
+                }
             }
             self.backward_tile(n, work, grads, level);
         }
@@ -716,8 +800,15 @@ impl Model {
                     inputs: l.inputs as u32,
                     outputs: l.outputs as u32,
                     activation: l.activation,
-                    weights: l.w.iter().map(|&v| WeightPrecision::F16.round(v)).collect(),
-                    biases: l.b.iter().map(|&v| WeightPrecision::F16.round(v)).collect(),
+                    weights: l
+                        .weights_unpadded()
+                        .iter()
+                        .map(|&v| WeightPrecision::F16.round(v))
+                        .collect(),
+                    biases: l.b[..l.outputs]
+                        .iter()
+                        .map(|&v| WeightPrecision::F16.round(v))
+                        .collect(),
                 })
                 .collect(),
         };
@@ -755,13 +846,14 @@ impl Model {
                 .network
                 .layers
                 .iter()
-                .map(|l| Dense {
-                    inputs: l.inputs as usize,
-                    outputs: l.outputs as usize,
-                    activation: l.activation,
-                    w: l.weights.clone(),
-                    b: l.biases.clone(),
-                    wt: vec![0.0; l.weights.len()],
+                .map(|l| {
+                    Dense::from_rows(
+                        l.inputs as usize,
+                        l.outputs as usize,
+                        l.activation,
+                        &l.weights,
+                        &l.biases,
+                    )
                 })
                 .collect(),
             mapping: t.channels.iter().map(|c| c.mapping).collect(),

@@ -305,7 +305,9 @@ fn train_in_pool(
                                 let (x, y) = (r.below(w), r.below(h));
                                 worker.texels.push((x, y));
                                 let at = (y as usize * w as usize + x as usize) * c;
-                                worker.targets.extend_from_slice(&target.data[at..at + c]);
+                                for &v in &target.data[at..at + c] {
+                                    worker.targets.push(v);
+                                }
                                 if train_latents {
                                     worker.noise.push(r);
                                 }
@@ -468,16 +470,19 @@ fn update_grid(
         })
         .collect();
     jobs.into_par_iter().for_each(|(p, m, v, mut g)| {
-        for i in 0..p.len() {
-            let mut sum = 0.0f32;
-            for gw in g.iter_mut() {
-                sum += gw[i];
-                gw[i] = 0.0;
+        // Straight loops over slices, so each vectorises: sum into the first worker's
+        // gradient, then Adam, then clear.
+        let (first, rest) = g.split_first_mut().expect("at least one worker");
+        for other in rest.iter_mut() {
+            for (a, b) in first.iter_mut().zip(other.iter_mut()) {
+                *a += *b;
+                *b = 0.0;
             }
-            m[i] = BETA1 * m[i] + (1.0 - BETA1) * sum;
-            v[i] = BETA2 * v[i] + (1.0 - BETA2) * sum * sum;
-            let step = lr * (m[i] * c1) / ((v[i] * c2).sqrt() + EPS);
-            p[i] = (p[i] - step).clamp(lo, hi);
         }
+        adam_update(p, first, m, v, lr, c1, c2);
+        for x in p.iter_mut() {
+            *x = x.clamp(lo, hi);
+        }
+        first.fill(0.0);
     });
 }

@@ -57,6 +57,31 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Measure training speed: texel-samples/s, GFLOP/s and the fraction of this machine's
+    /// FMA peak, measured on the spot, for each kernel and thread count.
+    BenchTrain {
+        /// Profile to train.
+        #[arg(long, default_value = "0.5")]
+        profile: String,
+        /// Channels of the synthetic set.
+        #[arg(long, default_value_t = 9)]
+        channels: usize,
+        /// Side of the synthetic set in texels.
+        #[arg(long, default_value_t = 1024)]
+        size: u32,
+        /// Steps to time per measurement.
+        #[arg(long, default_value_t = 100)]
+        steps: u32,
+        /// Texels per step.
+        #[arg(long, default_value_t = TrainConfig::default().batch)]
+        batch: usize,
+        /// Largest thread count (each count from 1 up is measured).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Also measure the scalar reference-order kernel (slow).
+        #[arg(long)]
+        scalar: bool,
+    },
     /// Measure a .ntc file against the original maps: PSNR pooled, per channel, per mip.
     Eval {
         /// The .ntc file.
@@ -461,9 +486,81 @@ fn evaluate(file: &Path, material_dir: &Path, json: bool, threads: Option<usize>
     Ok(())
 }
 
+fn bench_train(
+    profile: &str,
+    channels: usize,
+    size: u32,
+    steps: u32,
+    batch: usize,
+    threads: Option<usize>,
+    scalar: bool,
+) -> Result<()> {
+    use ntc_train::bench;
+    use ntc_train::model::Kernel;
+    let shape = Shape::profile(profile)?;
+    ensure!((1..=16).contains(&channels), "--channels must be 1..=16");
+    ensure!((8..=8192).contains(&size), "--size must be 8..=8192");
+    ensure!(
+        steps >= 1 && batch >= 1,
+        "--steps and --batch must be at least 1"
+    );
+    let max_threads = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let set = bench::synthetic_set(size, channels);
+    let model = train::init_model(&set, &shape, 1);
+    println!(
+        "profile {profile}, {channels} channels, {size}x{size}, batch {batch}: {} MLP multiply-adds per texel, {:.0} training FLOP per texel-sample",
+        model.multiply_adds(),
+        bench::training_flops_per_sample(&model)
+    );
+    println!(
+        "{:<9} {:>7} {:>16} {:>9} {:>12} {:>9}",
+        "kernel", "threads", "texel-samples/s", "GFLOP/s", "FMA peak", "of peak"
+    );
+    let kernels: Vec<Kernel> = Kernel::ALL
+        .into_iter()
+        .filter(|k| k.is_supported() && (scalar || *k != Kernel::Scalar))
+        .collect();
+    for kernel in kernels {
+        for t in 1..=max_threads {
+            // The peak right before the measurement, on the same threads: the machine is
+            // shared, so only the ratio of the two is meaningful.
+            let peak = bench::peak_for(kernel, t);
+            let m = bench::measure_training(&set, &shape, kernel, t, steps, batch)?;
+            let (peak_s, frac) = match peak {
+                Some(p) => (
+                    format!("{p:.0} GFLOP/s"),
+                    format!("{:.1}%", 100.0 * m.gflops / p),
+                ),
+                None => ("-".to_string(), "-".to_string()),
+            };
+            println!(
+                "{:<9} {:>7} {:>16.0} {:>9.1} {:>12} {:>9}",
+                format!("{kernel:?}"),
+                t,
+                m.samples_per_second,
+                m.gflops,
+                peak_s,
+                frac
+            );
+        }
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Compress(args) => compress(args),
+        Command::BenchTrain {
+            profile,
+            channels,
+            size,
+            steps,
+            batch,
+            threads,
+            scalar,
+        } => bench_train(&profile, channels, size, steps, batch, threads, scalar),
         Command::Info { file } => {
             let (material, bytes) = read_material(&file)?;
             print!("{}", info::describe(&material, bytes)?);

@@ -1,0 +1,527 @@
+//! Register-blocked matrix kernels for the MLP's forward and backward passes over a tile of
+//! texels, with AVX-512, AVX2 and portable instantiations chosen at run time.
+//!
+//! Everything the MLP does per tile is one shape of product,
+//! `out[r][j] (+)= sum_k a(r, k) * w[k][j]`, with `a` read through two strides (so the same
+//! kernel computes `A W^T`, `dZ W` and `dZ^T A`), `w` and `out` row-major with rows padded
+//! to a multiple of 16 floats. A block of `R` rows by `V` vectors of output stays in
+//! registers for the whole `k` loop: each step loads `V` vectors of `w`, broadcasts `R`
+//! values of `a` and issues `R * V` fused multiply-adds.
+
+/// Padded row length for `n` floats: a multiple of 16 (one AVX-512 vector).
+#[inline]
+pub const fn padded(n: usize) -> usize {
+    n.div_ceil(16) * 16
+}
+
+/// How the output block starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Init<'a> {
+    /// From zero.
+    Zero,
+    /// From what `out` holds (accumulate).
+    Accumulate,
+    /// From a bias row (length at least the padded output width).
+    Bias(&'a [f32]),
+}
+
+/// One matrix product: `out[r][j] (+)= sum_{k < depth} a[r * a_row + k * a_k] * w[k * w_row + j]`
+/// for `r < rows`, `j < cols` (`cols` a multiple of 16).
+#[derive(Debug)]
+pub struct Product<'a> {
+    /// Left operand.
+    pub a: &'a [f32],
+    /// Stride of `a` between rows of the output.
+    pub a_row: usize,
+    /// Stride of `a` along the reduction.
+    pub a_k: usize,
+    /// Right operand, row-major.
+    pub w: &'a [f32],
+    /// Row stride of `w`.
+    pub w_row: usize,
+    /// Output, row-major.
+    pub out: &'a mut [f32],
+    /// Row stride of `out`.
+    pub out_row: usize,
+    /// Output rows.
+    pub rows: usize,
+    /// Output columns (a multiple of 16, at most the strides).
+    pub cols: usize,
+    /// Reduction length.
+    pub depth: usize,
+    /// Initial value of the output.
+    pub init: Init<'a>,
+}
+
+impl Product<'_> {
+    fn check(&self) {
+        assert!(
+            self.cols.is_multiple_of(16) && self.cols <= self.w_row && self.cols <= self.out_row
+        );
+        if self.rows == 0 || self.cols == 0 {
+            return;
+        }
+        if self.depth > 0 {
+            let last_a = (self.rows - 1) * self.a_row + (self.depth - 1) * self.a_k;
+            assert!(last_a < self.a.len(), "a too short");
+            assert!(
+                (self.depth - 1) * self.w_row + self.cols <= self.w.len(),
+                "w too short"
+            );
+        }
+        assert!(
+            (self.rows - 1) * self.out_row + self.cols <= self.out.len(),
+            "out too short"
+        );
+        if let Init::Bias(b) = self.init {
+            assert!(b.len() >= self.cols, "bias too short");
+        }
+    }
+}
+
+/// A SIMD vector type the kernels are written over.
+trait Simd {
+    const LANES: usize;
+    type V: Copy;
+    /// # Safety
+    /// The CPU supports the instruction set.
+    unsafe fn zero() -> Self::V;
+    /// # Safety
+    /// As `zero`.
+    unsafe fn splat(x: f32) -> Self::V;
+    /// # Safety
+    /// `p` points to `LANES` readable floats.
+    unsafe fn load(p: *const f32) -> Self::V;
+    /// # Safety
+    /// `p` points to `LANES` writable floats.
+    unsafe fn store(p: *mut f32, v: Self::V);
+    /// # Safety
+    /// As `zero`.
+    unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+}
+
+/// Plain Rust: eight-float arrays, which the compiler vectorises for the target it has.
+struct Portable;
+
+impl Simd for Portable {
+    const LANES: usize = 8;
+    type V = [f32; 8];
+    #[inline(always)]
+    unsafe fn zero() -> [f32; 8] {
+        [0.0; 8]
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> [f32; 8] {
+        [x; 8]
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> [f32; 8] {
+        // SAFETY: the caller guarantees 8 readable floats.
+        unsafe { p.cast::<[f32; 8]>().read_unaligned() }
+    }
+    #[inline(always)]
+    unsafe fn store(p: *mut f32, v: [f32; 8]) {
+        // SAFETY: the caller guarantees 8 writable floats.
+        unsafe { p.cast::<[f32; 8]>().write_unaligned(v) }
+    }
+    #[inline(always)]
+    unsafe fn fma(a: [f32; 8], b: [f32; 8], c: [f32; 8]) -> [f32; 8] {
+        let mut out = c;
+        for i in 0..8 {
+            out[i] += a[i] * b[i];
+        }
+        out
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::Simd;
+    use std::arch::x86_64::*;
+
+    pub struct Avx2;
+    impl Simd for Avx2 {
+        const LANES: usize = 8;
+        type V = __m256;
+        #[inline(always)]
+        unsafe fn zero() -> __m256 {
+            // SAFETY: the caller runs with AVX.
+            unsafe { _mm256_setzero_ps() }
+        }
+        #[inline(always)]
+        unsafe fn splat(x: f32) -> __m256 {
+            // SAFETY: as above.
+            unsafe { _mm256_set1_ps(x) }
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> __m256 {
+            // SAFETY: the caller guarantees 8 readable floats.
+            unsafe { _mm256_loadu_ps(p) }
+        }
+        #[inline(always)]
+        unsafe fn store(p: *mut f32, v: __m256) {
+            // SAFETY: the caller guarantees 8 writable floats.
+            unsafe { _mm256_storeu_ps(p, v) }
+        }
+        #[inline(always)]
+        unsafe fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
+            // SAFETY: the caller runs with FMA.
+            unsafe { _mm256_fmadd_ps(a, b, c) }
+        }
+    }
+
+    pub struct Avx512;
+    impl Simd for Avx512 {
+        const LANES: usize = 16;
+        type V = __m512;
+        #[inline(always)]
+        unsafe fn zero() -> __m512 {
+            // SAFETY: the caller runs with AVX-512F.
+            unsafe { _mm512_setzero_ps() }
+        }
+        #[inline(always)]
+        unsafe fn splat(x: f32) -> __m512 {
+            // SAFETY: as above.
+            unsafe { _mm512_set1_ps(x) }
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> __m512 {
+            // SAFETY: the caller guarantees 16 readable floats.
+            unsafe { _mm512_loadu_ps(p) }
+        }
+        #[inline(always)]
+        unsafe fn store(p: *mut f32, v: __m512) {
+            // SAFETY: the caller guarantees 16 writable floats.
+            unsafe { _mm512_storeu_ps(p, v) }
+        }
+        #[inline(always)]
+        unsafe fn fma(a: __m512, b: __m512, c: __m512) -> __m512 {
+            // SAFETY: the caller runs with AVX-512F.
+            unsafe { _mm512_fmadd_ps(a, b, c) }
+        }
+    }
+}
+
+/// One `R x (V * LANES)` block of the product at row `r0`, column `c0`.
+///
+/// # Safety
+/// The CPU supports `S`; `p.check()` passed and the block lies inside `rows x cols`.
+#[inline(always)]
+unsafe fn block<S: Simd, const R: usize, const V: usize>(
+    p: &mut Product<'_>,
+    r0: usize,
+    c0: usize,
+) {
+    let l = S::LANES;
+    let a = p.a.as_ptr();
+    let w = p.w.as_ptr();
+    let out = p.out.as_mut_ptr();
+    // SAFETY: all offsets are inside the slices, as `check` and the caller established.
+    unsafe {
+        let mut acc = [[S::zero(); V]; R];
+        for (r, row) in acc.iter_mut().enumerate() {
+            for (v, x) in row.iter_mut().enumerate() {
+                let col = c0 + v * l;
+                *x = match p.init {
+                    Init::Zero => S::zero(),
+                    Init::Accumulate => S::load(out.add((r0 + r) * p.out_row + col)),
+                    Init::Bias(b) => S::load(b.as_ptr().add(col)),
+                };
+            }
+        }
+        for k in 0..p.depth {
+            let wk = w.add(k * p.w_row + c0);
+            let mut wv = [S::zero(); V];
+            for (v, x) in wv.iter_mut().enumerate() {
+                *x = S::load(wk.add(v * l));
+            }
+            let ak = a.add(r0 * p.a_row + k * p.a_k);
+            for (r, row) in acc.iter_mut().enumerate() {
+                let x = S::splat(*ak.add(r * p.a_row));
+                for v in 0..V {
+                    row[v] = S::fma(x, wv[v], row[v]);
+                }
+            }
+        }
+        for (r, row) in acc.iter().enumerate() {
+            for (v, x) in row.iter().enumerate() {
+                S::store(out.add((r0 + r) * p.out_row + c0 + v * l), *x);
+            }
+        }
+    }
+}
+
+/// All rows of one column block of `V` vectors: blocks of `R` rows, then single rows.
+///
+/// # Safety
+/// As [`block`].
+#[inline(always)]
+unsafe fn column<S: Simd, const R: usize, const V: usize>(p: &mut Product<'_>, c0: usize) {
+    let mut r = 0;
+    while r + R <= p.rows {
+        // SAFETY: rows r..r+R exist.
+        unsafe { block::<S, R, V>(p, r, c0) };
+        r += R;
+    }
+    while r < p.rows {
+        // SAFETY: row r exists.
+        unsafe { block::<S, 1, V>(p, r, c0) };
+        r += 1;
+    }
+}
+
+macro_rules! product_for {
+    ($name:ident, $simd:ty, $feature:literal, $r4:literal, $r2:literal, $r1:literal) => {
+        #[cfg_attr(target_arch = "x86_64", target_feature(enable = $feature))]
+        fn $name(p: &mut Product<'_>) {
+            let lanes = <$simd as Simd>::LANES;
+            let mut c0 = 0;
+            while c0 < p.cols {
+                let vectors = match (p.cols - c0) / lanes {
+                    1 => 1,
+                    2 | 3 => 2,
+                    _ => 4,
+                };
+                // SAFETY: `check` passed (see `product`), the column block is inside `cols`,
+                // and this function only runs where its instruction set was detected.
+                unsafe {
+                    match vectors {
+                        1 => column::<$simd, $r1, 1>(p, c0),
+                        2 => column::<$simd, $r2, 2>(p, c0),
+                        _ => column::<$simd, $r4, 4>(p, c0),
+                    }
+                }
+                c0 += vectors * lanes;
+            }
+        }
+    };
+}
+
+// Register budgets: AVX-512 has 32 vector registers (6x4 + 4 + 1), AVX2 16 (2x4 + 4 + 1).
+#[cfg(target_arch = "x86_64")]
+product_for!(
+    product_avx512,
+    x86::Avx512,
+    "avx512f,avx512vl,fma",
+    6,
+    8,
+    12
+);
+#[cfg(target_arch = "x86_64")]
+product_for!(product_avx2, x86::Avx2, "avx2,fma", 2, 4, 8);
+
+fn product_portable(p: &mut Product<'_>) {
+    let mut c0 = 0;
+    while c0 < p.cols {
+        // SAFETY: `check` passed; portable code has no CPU requirement.
+        unsafe { column::<Portable, 4, 2>(p, c0) };
+        c0 += 16;
+    }
+}
+
+/// Which instantiation runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// Portable Rust.
+    Portable,
+    /// AVX2 + FMA.
+    Avx2,
+    /// AVX-512 + FMA.
+    Avx512,
+}
+
+impl Isa {
+    /// Whether this CPU runs it.
+    pub fn is_supported(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                is_x86_feature_detected!("avx512f")
+                    && is_x86_feature_detected!("avx512vl")
+                    && is_x86_feature_detected!("fma")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+}
+
+/// Computes `p` with `isa`.
+///
+/// # Panics
+/// If the operands are too short for the shape, or `isa` is not supported by this CPU.
+pub fn product(isa: Isa, p: &mut Product<'_>) {
+    p.check();
+    assert!(isa.is_supported(), "{isa:?} is not supported on this CPU");
+    match isa {
+        // SAFETY: support was just checked.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { product_avx512(p) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { product_avx2(p) },
+        _ => product_portable(p),
+    }
+}
+
+/// FLOPs of `iterations` rounds of the peak loop: 24 independent chains of `lanes`-wide
+/// fused multiply-adds, 2 FLOPs each.
+fn peak_flops(iterations: u64, lanes: u64) -> f64 {
+    (iterations * 24 * lanes * 2) as f64
+}
+
+#[inline(always)]
+unsafe fn peak_loop<S: Simd>(iterations: u64) -> f32 {
+    // SAFETY: the caller runs with `S`'s instruction set.
+    unsafe {
+        let mut acc = [S::zero(); 24];
+        let (a, b) = (S::splat(0.999_999), S::splat(1e-7));
+        for _ in 0..iterations {
+            for x in acc.iter_mut() {
+                *x = S::fma(*x, a, b);
+            }
+        }
+        // Read every chain, so none can be optimised away.
+        let mut sum = 0.0f32;
+        let mut out = [0.0f32; 16];
+        for x in acc {
+            S::store(out.as_mut_ptr(), x);
+            sum += out[0];
+        }
+        sum
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+fn peak_avx512(iterations: u64) -> f32 {
+    // SAFETY: this function only runs where AVX-512F was detected.
+    unsafe { peak_loop::<x86::Avx512>(iterations) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn peak_avx2(iterations: u64) -> f32 {
+    // SAFETY: this function only runs where AVX2 and FMA were detected.
+    unsafe { peak_loop::<x86::Avx2>(iterations) }
+}
+
+/// The FP32 fused-multiply-add peak of `isa` on `threads` threads, measured for about
+/// `seconds`: GFLOP/s of 24 independent FMA chains per thread, the machine's ceiling for
+/// the kernels above. `None` for the portable path, which has no FMA to measure.
+pub fn peak_gflops(isa: Isa, threads: usize, seconds: f64) -> Option<f64> {
+    assert!(isa.is_supported(), "{isa:?} is not supported on this CPU");
+    let run: fn(u64) -> f32 = match isa {
+        // SAFETY: support was just checked.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => |n| unsafe { peak_avx512(n) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => |n| unsafe { peak_avx2(n) },
+        _ => return None,
+    };
+    let lanes = if isa == Isa::Avx512 { 16 } else { 8 };
+    // Calibrate on one thread, then run all threads together for the duration.
+    let mut iterations = 1u64 << 16;
+    loop {
+        let t = std::time::Instant::now();
+        std::hint::black_box(run(std::hint::black_box(iterations)));
+        let e = t.elapsed().as_secs_f64();
+        if e > 0.05 {
+            iterations = ((iterations as f64) * seconds / e).max(1.0) as u64;
+            break;
+        }
+        iterations *= 4;
+    }
+    let start = std::time::Instant::now();
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| std::hint::black_box(run(std::hint::black_box(iterations))));
+        }
+    });
+    Some(peak_flops(iterations, lanes) * threads as f64 / start.elapsed().as_secs_f64() / 1e9)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference(p: &Product<'_>, before: &[f32]) -> Vec<f32> {
+        let mut out = before.to_vec();
+        for r in 0..p.rows {
+            for j in 0..p.cols {
+                let mut acc = match p.init {
+                    Init::Zero => 0.0f64,
+                    Init::Accumulate => f64::from(before[r * p.out_row + j]),
+                    Init::Bias(b) => f64::from(b[j]),
+                };
+                for k in 0..p.depth {
+                    acc +=
+                        f64::from(p.a[r * p.a_row + k * p.a_k]) * f64::from(p.w[k * p.w_row + j]);
+                }
+                out[r * p.out_row + j] = acc as f32;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_isa_matches_a_plain_product() {
+        let mut rng = crate::rng::Rng::new(3);
+        for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+            if !isa.is_supported() {
+                eprintln!("{isa:?} not supported here: skipped");
+                continue;
+            }
+            for (rows, cols, depth) in [
+                (1, 16, 1),
+                (64, 64, 71),
+                (13, 48, 64),
+                (7, 16, 5),
+                (64, 80, 64),
+                (6, 32, 0),
+            ] {
+                for transposed in [false, true] {
+                    let a: Vec<f32> = (0..rows * depth + 1)
+                        .map(|_| rng.uniform(-1.0, 1.0))
+                        .collect();
+                    let w: Vec<f32> = (0..depth.max(1) * (cols + 16))
+                        .map(|_| rng.uniform(-1.0, 1.0))
+                        .collect();
+                    let bias: Vec<f32> = (0..cols).map(|_| rng.uniform(-1.0, 1.0)).collect();
+                    let before: Vec<f32> = (0..rows * (cols + 16))
+                        .map(|_| rng.uniform(-1.0, 1.0))
+                        .collect();
+                    for init in [Init::Zero, Init::Accumulate, Init::Bias(&bias)] {
+                        let mut out = before.clone();
+                        let (a_row, a_k) = if transposed { (1, rows) } else { (depth, 1) };
+                        let mut p = Product {
+                            a: &a,
+                            a_row,
+                            a_k,
+                            w: &w,
+                            w_row: cols + 16,
+                            out: &mut out,
+                            out_row: cols + 16,
+                            rows,
+                            cols,
+                            depth,
+                            init,
+                        };
+                        let want = reference(&p, &before);
+                        product(isa, &mut p);
+                        for (i, (g, e)) in out.iter().zip(&want).enumerate() {
+                            assert!(
+                                (g - e).abs() <= 1e-5 * (1.0 + depth as f32),
+                                "{isa:?} {rows}x{cols}x{depth} {init:?} t={transposed} [{i}]: {g} vs {e}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
