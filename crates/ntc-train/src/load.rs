@@ -592,15 +592,28 @@ pub fn load_reference(material: &ntc_format::Material, input: &Path) -> Result<T
     } else {
         input.parent().unwrap_or(Path::new(".")).to_path_buf()
     };
+    // A manifest may name files in other folders: find sources by file name among its maps.
+    let listed: Vec<PathBuf> = if input.is_dir() {
+        Vec::new()
+    } else {
+        discover(input, &LoadOptions::default())?
+            .into_iter()
+            .map(|m| m.path)
+            .collect()
+    };
     let t = &material.texture_set;
     let mut specs = Vec::new();
     for source in &t.sources {
-        let path = dir.join(&source.name);
+        let path = listed
+            .iter()
+            .find(|p| p.file_name().is_some_and(|n| n.to_string_lossy() == source.name))
+            .cloned()
+            .unwrap_or_else(|| dir.join(&source.name));
         ensure!(
             path.is_file(),
             "the material's source map {} is not in {}",
             source.name,
-            dir.display()
+            input.display()
         );
         specs.push(MapSpec {
             path,

@@ -227,6 +227,8 @@ fn manifests_declare_maps_explicitly() {
     assert!(o.status.success(), "{}", stderr(&o));
     let info = stdout(&ntc(&["info", &out]));
     assert!(info.contains("4 channels"), "{info}");
+    let o = ntc(&["eval", &out, &t.s("m.toml"), "--json"]);
+    assert!(o.status.success(), "eval against the manifest: {}", stderr(&o));
 
     std::fs::write(
         t.path("bad.toml"),
@@ -312,4 +314,42 @@ fn bad_input_fails_with_a_message_naming_the_problem() {
         &ntc(&["compress", empty.to_str().unwrap(), "-o", &out]),
         "no material maps",
     );
+}
+
+#[test]
+fn tga_and_exr_maps_load() {
+    let t = TempDir::new("formats");
+    let mat = t.path("mat");
+    std::fs::create_dir_all(&mat).unwrap();
+    ImageBuffer::from_fn(16, 16, |x, y| Rgb([(x * 16) as u8, (y * 16) as u8, 128u8]))
+        .save(mat.join("T_albedo.tga"))
+        .unwrap();
+    let height = ImageBuffer::from_fn(16, 16, |x, y| {
+        let v = (x + y) as f32 / 30.0;
+        Rgb([v, v, v])
+    });
+    image::DynamicImage::ImageRgb32F(height)
+        .save(mat.join("T_displacement.exr"))
+        .unwrap();
+    let out = t.s("t.ntc");
+    let o = ntc(&["compress", mat.to_str().unwrap(), "-o", &out, "--steps", "60", "--batch", "256"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info = stdout(&ntc(&["info", &out]));
+    assert!(info.contains("4 channels") && info.contains("T_displacement.exr"), "{info}");
+    let o = ntc(&["eval", &out, mat.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(json["psnr_per_channel"]["height"].as_f64().unwrap() > 20.0, "{json}");
+    // The float source comes back as EXR float on request.
+    let dec = t.path("dec");
+    let o = ntc(&["decompress", &out, "-o", dec.to_str().unwrap(), "--format", "exr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let back = image::open(dec.join("T_displacement.exr")).unwrap().to_rgb32f();
+    let mean_err: f32 = back
+        .enumerate_pixels()
+        .map(|(x, y, p)| (p[0] - (x + y) as f32 / 30.0).abs())
+        .sum::<f32>()
+        / 256.0;
+    // The value path through EXR (a few training steps: not a quality check).
+    assert!(mean_err < 0.1, "height differs by {mean_err} on average");
 }
