@@ -606,7 +606,10 @@ pub fn load_reference(material: &ntc_format::Material, input: &Path) -> Result<T
     for source in &t.sources {
         let path = listed
             .iter()
-            .find(|p| p.file_name().is_some_and(|n| n.to_string_lossy() == source.name))
+            .find(|p| {
+                p.file_name()
+                    .is_some_and(|n| n.to_string_lossy() == source.name)
+            })
             .cloned()
             .unwrap_or_else(|| dir.join(&source.name));
         ensure!(

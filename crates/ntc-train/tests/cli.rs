@@ -228,7 +228,11 @@ fn manifests_declare_maps_explicitly() {
     let info = stdout(&ntc(&["info", &out]));
     assert!(info.contains("4 channels"), "{info}");
     let o = ntc(&["eval", &out, &t.s("m.toml"), "--json"]);
-    assert!(o.status.success(), "eval against the manifest: {}", stderr(&o));
+    assert!(
+        o.status.success(),
+        "eval against the manifest: {}",
+        stderr(&o)
+    );
 
     std::fs::write(
         t.path("bad.toml"),
@@ -332,19 +336,43 @@ fn tga_and_exr_maps_load() {
         .save(mat.join("T_displacement.exr"))
         .unwrap();
     let out = t.s("t.ntc");
-    let o = ntc(&["compress", mat.to_str().unwrap(), "-o", &out, "--steps", "60", "--batch", "256"]);
+    let o = ntc(&[
+        "compress",
+        mat.to_str().unwrap(),
+        "-o",
+        &out,
+        "--steps",
+        "60",
+        "--batch",
+        "256",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let info = stdout(&ntc(&["info", &out]));
-    assert!(info.contains("4 channels") && info.contains("T_displacement.exr"), "{info}");
+    assert!(
+        info.contains("4 channels") && info.contains("T_displacement.exr"),
+        "{info}"
+    );
     let o = ntc(&["eval", &out, mat.to_str().unwrap(), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let json: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
-    assert!(json["psnr_per_channel"]["height"].as_f64().unwrap() > 20.0, "{json}");
+    assert!(
+        json["psnr_per_channel"]["height"].as_f64().unwrap() > 20.0,
+        "{json}"
+    );
     // The float source comes back as EXR float on request.
     let dec = t.path("dec");
-    let o = ntc(&["decompress", &out, "-o", dec.to_str().unwrap(), "--format", "exr"]);
+    let o = ntc(&[
+        "decompress",
+        &out,
+        "-o",
+        dec.to_str().unwrap(),
+        "--format",
+        "exr",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let back = image::open(dec.join("T_displacement.exr")).unwrap().to_rgb32f();
+    let back = image::open(dec.join("T_displacement.exr"))
+        .unwrap()
+        .to_rgb32f();
     let mean_err: f32 = back
         .enumerate_pixels()
         .map(|(x, y, p)| (p[0] - (x + y) as f32 / 30.0).abs())
