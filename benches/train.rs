@@ -17,7 +17,7 @@ const BATCH: usize = 8192;
 
 fn train_step(c: &mut Criterion) {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let set = synthetic_set(512, 9);
+    let set = synthetic_set(512, 512, 9);
     eprintln!(
         "train_step on {} ({threads} threads)",
         ntc_benches::cpu_name()

@@ -11,41 +11,48 @@ use crate::model::{Kernel, Model};
 use crate::profile::Shape;
 use crate::train::{TrainConfig, init_model, train};
 
-/// A smooth synthetic `size x size` set of `channels` channels (sums of sines per channel),
-/// for benchmarks: training cost depends on the shape, not the content.
-pub fn synthetic_set(size: u32, channels: usize) -> TextureSetData {
-    let mut data = Vec::with_capacity(size as usize * size as usize * channels);
-    for y in 0..size {
-        for x in 0..size {
-            for c in 0..channels {
-                let (u, v) = (x as f32 / size as f32, y as f32 / size as f32);
-                let k = c as f32 + 1.0;
-                data.push(
-                    0.5 + 0.4 * (std::f32::consts::TAU * (k * u + v * (3.0 - k * 0.2))).sin(),
-                );
+/// A smooth, non-trivial `w x h` set of `c` channels (sums of sines) with its mip chain and
+/// one source map, for tests and benchmarks (training cost depends on the shape only).
+pub fn synthetic_set(w: u32, h: u32, c: usize) -> TextureSetData {
+    let mut data = Vec::with_capacity(w as usize * h as usize * c);
+    for y in 0..h {
+        for x in 0..w {
+            for ch in 0..c {
+                let (fx, fy) = (x as f32 / w as f32, y as f32 / h as f32);
+                let k = ch as f32 + 1.0;
+                let v = 0.5
+                    + 0.25 * (std::f32::consts::TAU * (k * fx + 0.5 * fy)).sin()
+                    + 0.15 * (std::f32::consts::TAU * (2.0 * fy - k * 0.3 * fx)).cos();
+                data.push(v.clamp(0.0, 1.0));
             }
         }
     }
+    let channels = (0..c)
+        .map(|i| ChannelInfo {
+            name: format!("c{i}"),
+            semantic: ntc_format::Semantic::Other,
+            color_space: ntc_format::ColorSpace::Linear,
+            source: 0,
+            component: i as u8,
+        })
+        .collect();
     TextureSetData {
-        width: size,
-        height: size,
-        channels: (0..channels)
-            .map(|c| ChannelInfo {
-                name: format!("c{c}"),
-                semantic: ntc_format::Semantic::Other,
-                color_space: ntc_format::ColorSpace::Linear,
-                source: 0,
-                component: c as u8,
-            })
-            .collect(),
-        sources: vec![],
+        width: w,
+        height: h,
+        channels,
+        sources: vec![ntc_format::SourceMap {
+            name: "synthetic.png".into(),
+            components: c as u8,
+            sample_format: ntc_format::SampleFormat::U8,
+            inverted: 0,
+        }],
         mips: mip_chain(
             Mip {
-                width: size,
-                height: size,
+                width: w,
+                height: h,
                 data,
             },
-            channels,
+            c,
         ),
     }
 }

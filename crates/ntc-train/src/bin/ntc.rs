@@ -507,7 +507,7 @@ fn bench_train(
     let max_threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let set = bench::synthetic_set(size, channels);
+    let set = bench::synthetic_set(size, size, channels);
     let model = train::init_model(&set, &shape, 1);
     println!(
         "profile {profile}, {channels} channels, {size}x{size}, batch {batch}: {} MLP multiply-adds per texel, {:.0} training FLOP per texel-sample",
