@@ -394,7 +394,6 @@ struct Decoded {
     /// RGBA f32 in [0, 1], row-major.
     rgba: Vec<f32>,
     sample_format: SampleFormat,
-    file_components: u8,
 }
 
 fn decode_image(path: &Path) -> Result<Decoded> {
@@ -409,13 +408,7 @@ fn decode_image(path: &Path) -> Result<Decoded> {
     let color = img.color();
     let sample_format = match color.bytes_per_pixel() / color.channel_count() {
         1 => SampleFormat::U8,
-        2 => {
-            if matches!(color, image::ColorType::Rgb32F | image::ColorType::Rgba32F) {
-                SampleFormat::F32
-            } else {
-                SampleFormat::U16
-            }
-        }
+        2 => SampleFormat::U16,
         _ => SampleFormat::F32,
     };
     let (width, height) = (img.width(), img.height());
@@ -425,7 +418,6 @@ fn decode_image(path: &Path) -> Result<Decoded> {
         height,
         rgba,
         sample_format,
-        file_components: color.channel_count(),
     })
 }
 
@@ -488,7 +480,6 @@ pub fn load(specs: &[MapSpec], options: &LoadOptions) -> Result<TextureSetData> 
             .unwrap_or_default();
         // The decompressed file gets the components the map means (a grey map stored as
         // RGBA comes back grey), keeping the source's sample format.
-        let _ = d.file_components;
         sources.push(SourceMap {
             name: file_name,
             components: spec.channels as u8,
