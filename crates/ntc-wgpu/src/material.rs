@@ -1,0 +1,180 @@
+//! A material uploaded for decoding on the GPU.
+
+use ntc_format::{Addressing, Channel, Material};
+
+use crate::error::{Error, Result};
+use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision};
+use crate::shape::NetworkShape;
+
+/// The material uniform's contents (`NtcMaterial` in `shaders/ntc_decode.wgsl`), as words.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialUniform {
+    /// `MATERIAL_UNIFORM_SIZE / 4` words: u32 fields as themselves, f32 fields as bits.
+    pub words: Vec<u32>,
+}
+
+impl MaterialUniform {
+    const SIZE: usize = 0;
+    const COUNTS: usize = 4;
+    const LEVEL_OF_MIP: usize = 8;
+    const LEVELS: usize = 24;
+    const MAPPING: usize = 24 + 16 * 12;
+
+    /// Lays out `material`, with each grid's first word in the latent buffer from
+    /// `grid_words` (level 0's G0, G1, level 1's G0, ...).
+    pub(crate) fn new(material: &Material, grid_words: &[u32]) -> Self {
+        let t = &material.texture_set;
+        let mut w = vec![0u32; (MATERIAL_UNIFORM_SIZE / 4) as usize];
+        w[Self::SIZE..Self::SIZE + 4].copy_from_slice(&[
+            t.width,
+            t.height,
+            t.mip_count,
+            u32::from(t.addressing == Addressing::Clamp),
+        ]);
+        w[Self::COUNTS] = material.latents.levels.len() as u32;
+        w[Self::COUNTS + 1] = t.channels.len() as u32;
+        for (j, level) in material.latents.levels.iter().enumerate() {
+            for m in level.first_mip..=level.last_mip {
+                w[Self::LEVEL_OF_MIP + m as usize] = j as u32;
+            }
+            let base = Self::LEVELS + 12 * j;
+            for (k, g) in [&level.g0, &level.g1].into_iter().enumerate() {
+                w[base + 4 * k..base + 4 * k + 4].copy_from_slice(&[
+                    g.width,
+                    g.height,
+                    u32::from(g.bits).trailing_zeros(),
+                    grid_words[2 * j + k],
+                ]);
+            }
+            w[base + 8] = level.first_mip;
+            w[base + 9] = level.last_mip;
+        }
+        for (c, ch) in t.channels.iter().enumerate() {
+            w[Self::MAPPING + 4 * c] = ch.mapping.scale.to_bits();
+            w[Self::MAPPING + 4 * c + 1] = ch.mapping.offset.to_bits();
+        }
+        MaterialUniform { words: w }
+    }
+}
+
+/// Packs every grid at its stored bit depth, each starting on a u32 word: the latent
+/// buffer's words and the first word of each grid.
+pub(crate) fn pack_latents(material: &Material) -> Result<(Vec<u32>, Vec<u32>)> {
+    let mut words = Vec::new();
+    let mut starts = Vec::new();
+    for (j, level) in material.latents.levels.iter().enumerate() {
+        for (name, g) in [("G0", &level.g0), ("G1", &level.g1)] {
+            // The shader indexes values with u32 arithmetic.
+            if g.len() > u64::from(u32::MAX) {
+                return Err(Error::Unsupported(format!(
+                    "level {j} {name} holds {} values (at most 2^32 - 1)",
+                    g.len()
+                )));
+            }
+            starts.push(
+                u32::try_from(words.len())
+                    .map_err(|_| Error::Unsupported("latents over 16 GiB".into()))?,
+            );
+            let packed = g.packed();
+            words.extend(packed.chunks(4).map(|b| {
+                let mut q = [0u8; 4];
+                q[..b.len()].copy_from_slice(b);
+                u32::from_le_bytes(q)
+            }));
+        }
+    }
+    if words.is_empty() {
+        words.push(0);
+    }
+    Ok((words, starts))
+}
+
+/// The weight buffer's values in `vec4` order (see [`NetworkShape`]'s placement), as f32.
+pub(crate) fn weight_values(material: &Material, shape: &NetworkShape) -> Vec<f32> {
+    let (placements, len) = shape.placements();
+    let mut out = vec![0.0f32; 4 * len as usize];
+    for (layer, p) in material.network.layers.iter().zip(&placements) {
+        let n_in = layer.inputs as usize;
+        let row_len = 4 * p.in4 as usize;
+        for (o, row) in layer.weights.chunks_exact(n_in).enumerate() {
+            let at = 4 * p.weights as usize + o * row_len;
+            out[at..at + n_in].copy_from_slice(row);
+        }
+        let at = 4 * p.biases as usize;
+        out[at..at + layer.biases.len()].copy_from_slice(&layer.biases);
+    }
+    out
+}
+
+/// Encodes weight values at `precision`, little-endian.
+pub(crate) fn weight_bytes(values: &[f32], precision: Precision) -> Vec<u8> {
+    match precision {
+        Precision::F32 => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        Precision::F16 => values
+            .iter()
+            .flat_map(|&v| half::f16::from_f32(v).to_le_bytes())
+            .collect(),
+    }
+}
+
+/// A material resident on the GPU, compressed: its latents at their stored bit depth, its
+/// weights, and the bind group that the decode library reads them through.
+#[derive(Debug)]
+pub struct GpuMaterial {
+    pub(crate) shape: NetworkShape,
+    pub(crate) precision: Precision,
+    pub(crate) bind_group: wgpu::BindGroup,
+    pub(crate) buffers: [wgpu::Buffer; 3],
+    pub(crate) width: u32,
+    pub(crate) height: u32,
+    pub(crate) mip_count: u32,
+    pub(crate) channels: Vec<Channel>,
+    pub(crate) sources: Vec<ntc_format::SourceMap>,
+}
+
+impl GpuMaterial {
+    /// The bind group to set at the index the decode library was generated for.
+    pub fn bind_group(&self) -> &wgpu::BindGroup {
+        &self.bind_group
+    }
+
+    /// The network shape: shaders generated for an equal shape decode this material.
+    pub fn shape(&self) -> &NetworkShape {
+        &self.shape
+    }
+
+    /// The precision its weights were uploaded at.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// Mip 0's size in texels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Mips in the chain.
+    pub fn mip_count(&self) -> u32 {
+        self.mip_count
+    }
+
+    /// Mip `mip`'s size in texels.
+    pub fn mip_size(&self, mip: u32) -> (u32, u32) {
+        ntc_format::mip_size(self.width, self.height, mip)
+    }
+
+    /// The channels, in decode order (channel `c` of `NtcTexel` is `channels()[c]`).
+    pub fn channels(&self) -> &[Channel] {
+        &self.channels
+    }
+
+    /// GPU memory the material occupies, in bytes: uniform, latents and weights.
+    pub fn memory_bytes(&self) -> u64 {
+        self.buffers.iter().map(wgpu::Buffer::size).sum()
+    }
+
+    /// The latent buffer's size in bytes (codes at their stored bit depth).
+    pub fn latent_bytes(&self) -> u64 {
+        self.buffers[1].size()
+    }
+}

@@ -1,0 +1,261 @@
+//! The runtime: one per `wgpu::Device`.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use ntc_format::Material;
+use wgpu::util::DeviceExt as _;
+
+use crate::error::{Error, Result, scoped};
+use crate::material::{GpuMaterial, MaterialUniform, pack_latents, weight_bytes, weight_values};
+use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, shader_library};
+use crate::shape::NetworkShape;
+
+type PipelineCache = Arc<Mutex<HashMap<String, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>>>;
+
+/// How to create a [`Runtime`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RuntimeOptions {
+    /// The decoder's precision; `None` picks [`Precision::F16`] where the device has
+    /// [`wgpu::Features::SHADER_F16`] and [`Precision::F32`] otherwise.
+    pub precision: Option<Precision>,
+}
+
+/// Decodes `.ntc` materials on one `wgpu::Device` that the engine created and owns.
+///
+/// Cloning is cheap and shares the pipeline cache.
+#[derive(Clone, Debug)]
+pub struct Runtime {
+    pub(crate) device: wgpu::Device,
+    pub(crate) queue: wgpu::Queue,
+    pub(crate) precision: Precision,
+    pub(crate) layout: wgpu::BindGroupLayout,
+    pub(crate) pipelines: PipelineCache,
+}
+
+/// The device limits the runtime itself needs (a material may need more storage).
+fn check_limits(device: &wgpu::Device) -> Result<()> {
+    let l = device.limits();
+    let need = |limit: &'static str, what: &str, available: u32, required: u32| {
+        if available < required {
+            Err(Error::Limit {
+                limit,
+                what: what.to_string(),
+                required: required.into(),
+                available: available.into(),
+            })
+        } else {
+            Ok(())
+        }
+    };
+    need(
+        "max_storage_buffers_per_shader_stage",
+        "decoding (latents and weights)",
+        l.max_storage_buffers_per_shader_stage,
+        2,
+    )?;
+    need(
+        "max_uniform_buffer_binding_size",
+        "the material uniform",
+        u32::try_from(l.max_uniform_buffer_binding_size).unwrap_or(u32::MAX),
+        MATERIAL_UNIFORM_SIZE as u32,
+    )?;
+    need(
+        "max_bind_groups",
+        "the decode library next to an engine's group",
+        l.max_bind_groups,
+        2,
+    )?;
+    Ok(())
+}
+
+impl Runtime {
+    /// A runtime for `device` and its `queue`.
+    ///
+    /// # Errors
+    /// [`Error::MissingFeature`] if `options` asks for f16 and the device was created without
+    /// [`wgpu::Features::SHADER_F16`]; [`Error::Limit`] if the device cannot bind the
+    /// decoder's storage buffers (e.g. WebGL2-level limits).
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        options: &RuntimeOptions,
+    ) -> Result<Self> {
+        let has_f16 = device.features().contains(wgpu::Features::SHADER_F16);
+        let precision = match options.precision {
+            Some(Precision::F16) if !has_f16 => {
+                return Err(Error::MissingFeature {
+                    feature: wgpu::Features::SHADER_F16,
+                    needed_for: "Precision::F16",
+                });
+            }
+            Some(p) => p,
+            None if has_f16 => Precision::F16,
+            None => Precision::F32,
+        };
+        check_limits(device)?;
+        let layout = scoped(device, "creating the material bind group layout", || {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("ntc material"),
+                entries: &bind_group_layout_entries(precision),
+            })
+        })?;
+        Ok(Runtime {
+            device: device.clone(),
+            queue: queue.clone(),
+            precision,
+            layout,
+            pipelines: Arc::default(),
+        })
+    }
+
+    /// The device.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    /// The precision every material is uploaded and decoded at.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// The layout of every [`GpuMaterial::bind_group`]; put it in the engine's pipeline
+    /// layout at the group index the library was generated for.
+    pub fn bind_group_layout(&self) -> &wgpu::BindGroupLayout {
+        &self.layout
+    }
+
+    /// The decode library for `shape` with its bindings at `@group(group)`, at this runtime's
+    /// precision. See [`shader_library`].
+    pub fn shader_library(&self, shape: &NetworkShape, group: u32) -> String {
+        shader_library(shape, group, self.precision)
+    }
+
+    /// Uploads `material` for decoding: latents at their stored bit depth, weights at the
+    /// runtime's precision. The copies are queued on the runtime's queue.
+    ///
+    /// # Errors
+    /// [`Error::Unsupported`] for a network the GPU decoder does not run (see
+    /// [`NetworkShape::of`]), [`Error::Limit`] if the latents exceed the device's storage
+    /// buffer binding size, [`Error::Format`] if the material is invalid.
+    pub fn upload(&self, material: &Material) -> Result<GpuMaterial> {
+        // Materials built in memory have not been through the reader's validation.
+        ntc_format::ReferenceDecoder::new(material)?;
+        let shape = NetworkShape::of(material)?;
+        let (latents, starts) = pack_latents(material)?;
+        let weights = weight_bytes(&weight_values(material, &shape), self.precision);
+        let limits = self.device.limits();
+        for (what, bytes) in [
+            ("the latent grids", latents.len() as u64 * 4),
+            ("the network weights", weights.len() as u64),
+        ] {
+            let available = limits
+                .max_storage_buffer_binding_size
+                .min(limits.max_buffer_size);
+            if bytes > available {
+                return Err(Error::Limit {
+                    limit: "max_storage_buffer_binding_size",
+                    what: format!("{what} of this material"),
+                    required: bytes,
+                    available,
+                });
+            }
+        }
+        let uniform = MaterialUniform::new(material, &starts);
+        let t = &material.texture_set;
+        let device = &self.device;
+        let (buffers, bind_group) = scoped(device, "uploading a material", || {
+            let make = |label, contents: &[u8], usage| {
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents,
+                    usage,
+                })
+            };
+            let buffers = [
+                make(
+                    "ntc material uniform",
+                    bytemuck::cast_slice(&uniform.words),
+                    wgpu::BufferUsages::UNIFORM,
+                ),
+                make(
+                    "ntc latents",
+                    bytemuck::cast_slice(&latents),
+                    wgpu::BufferUsages::STORAGE,
+                ),
+                make("ntc weights", &weights, wgpu::BufferUsages::STORAGE),
+            ];
+            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("ntc material"),
+                layout: &self.layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: crate::binding::MATERIAL,
+                        resource: buffers[0].as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: crate::binding::LATENTS,
+                        resource: buffers[1].as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: crate::binding::WEIGHTS,
+                        resource: buffers[2].as_entire_binding(),
+                    },
+                ],
+            });
+            (buffers, bind_group)
+        })?;
+        Ok(GpuMaterial {
+            shape,
+            precision: self.precision,
+            bind_group,
+            buffers,
+            width: t.width,
+            height: t.height,
+            mip_count: t.mip_count,
+            channels: t.channels.clone(),
+            sources: t.sources.clone(),
+        })
+    }
+
+    /// A compute pipeline for `source` (cached by source text), entry point `entry`, with the
+    /// material's layout at group 0 and a layout of `pass_entries` at group 1.
+    pub(crate) fn compute_pipeline(
+        &self,
+        source: String,
+        entry: &'static str,
+        pass_entries: &[wgpu::BindGroupLayoutEntry],
+    ) -> Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout)> {
+        let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = cache.get(&source) {
+            return Ok(p.clone());
+        }
+        let device = &self.device;
+        let made = scoped(device, "compiling a decode kernel", || {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(entry),
+                source: wgpu::ShaderSource::Wgsl(source.as_str().into()),
+            });
+            let pass_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(entry),
+                entries: pass_entries,
+            });
+            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(entry),
+                bind_group_layouts: &[Some(&self.layout), Some(&pass_layout)],
+                immediate_size: 0,
+            });
+            let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            (pipeline, pass_layout)
+        })?;
+        cache.insert(source, made.clone());
+        Ok(made)
+    }
+}

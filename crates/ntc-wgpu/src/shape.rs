@@ -1,0 +1,147 @@
+//! The network shape a decoding shader is specialised for.
+
+use ntc_format::{Activation, Material};
+
+use crate::error::{Error, Result};
+
+/// Most layers the GPU decoder runs.
+pub const MAX_GPU_LAYERS: usize = 8;
+/// Widest layer (inputs or outputs) the GPU decoder runs: its activations live in registers.
+pub const MAX_GPU_LAYER_WIDTH: u32 = 256;
+/// Most feature levels a material may have on the GPU (16 mips cover 32768 texels).
+pub const MAX_GPU_LEVELS: usize = 16;
+
+/// One layer of a [`NetworkShape`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct LayerShape {
+    /// Inputs.
+    pub inputs: u32,
+    /// Outputs.
+    pub outputs: u32,
+    /// Whether hardGELU follows (otherwise none).
+    pub hard_gelu: bool,
+}
+
+/// Everything about a material that its decoding shader is compiled for: grid channel
+/// counts, the channel count and the layers. Materials trained with the same profile and the
+/// same channel count share a shape, and so share shaders and pipelines.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct NetworkShape {
+    /// Channels of every level's G0 grid.
+    pub g0_channels: u32,
+    /// Channels of every level's G1 grid.
+    pub g1_channels: u32,
+    /// Texture channels (network outputs).
+    pub channels: u32,
+    /// The layers, input first.
+    pub layers: Vec<LayerShape>,
+}
+
+/// Where one layer's weights and biases sit in the weight buffer, in `vec4` units.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct LayerPlacement {
+    pub in4: u32,
+    pub out4: u32,
+    pub weights: u32,
+    pub biases: u32,
+}
+
+impl NetworkShape {
+    /// The shape of `material`'s network.
+    ///
+    /// # Errors
+    /// [`Error::Unsupported`] if the network has more than [`MAX_GPU_LAYERS`] layers, a layer
+    /// wider than [`MAX_GPU_LAYER_WIDTH`], an activation the shader does not know, or more
+    /// than [`MAX_GPU_LEVELS`] feature levels.
+    pub fn of(material: &Material) -> Result<Self> {
+        let levels = &material.latents.levels;
+        if levels.len() > MAX_GPU_LEVELS {
+            return Err(Error::Unsupported(format!(
+                "{} feature levels (at most {MAX_GPU_LEVELS})",
+                levels.len()
+            )));
+        }
+        let layers = &material.network.layers;
+        if layers.is_empty() || layers.len() > MAX_GPU_LAYERS {
+            return Err(Error::Unsupported(format!(
+                "{} network layers (1..={MAX_GPU_LAYERS})",
+                layers.len()
+            )));
+        }
+        let mut shapes = Vec::with_capacity(layers.len());
+        for (i, l) in layers.iter().enumerate() {
+            if l.inputs > MAX_GPU_LAYER_WIDTH || l.outputs > MAX_GPU_LAYER_WIDTH {
+                return Err(Error::Unsupported(format!(
+                    "layer {i} is {}x{} (at most {MAX_GPU_LAYER_WIDTH} wide)",
+                    l.inputs, l.outputs
+                )));
+            }
+            let hard_gelu = match l.activation {
+                Activation::Identity => false,
+                Activation::HardGelu => true,
+                other => {
+                    return Err(Error::Unsupported(format!(
+                        "activation {other:?} of layer {i}"
+                    )));
+                }
+            };
+            shapes.push(LayerShape {
+                inputs: l.inputs,
+                outputs: l.outputs,
+                hard_gelu,
+            });
+        }
+        Ok(NetworkShape {
+            g0_channels: levels[0].g0.channels,
+            g1_channels: levels[0].g1.channels,
+            channels: material.texture_set.channels.len() as u32,
+            layers: shapes,
+        })
+    }
+
+    /// Network inputs: `4*C0 + C1 + 13`.
+    pub fn inputs(&self) -> u32 {
+        ntc_format::input_len(self.g0_channels, self.g1_channels)
+    }
+
+    /// `vec4`s of the widest activation vector.
+    pub(crate) fn max4(&self) -> u32 {
+        self.layers
+            .iter()
+            .map(|l| l.inputs.max(l.outputs))
+            .max()
+            .unwrap_or(1)
+            .div_ceil(4)
+    }
+
+    /// Placement of every layer in the weight buffer, and the buffer's length in `vec4`s.
+    ///
+    /// Layer `l` stores `4 * out4` rows of `in4` vec4s (inputs zero-padded to a multiple of 4,
+    /// rows zero-padded to a multiple of 4), then `out4` vec4s of biases.
+    pub(crate) fn placements(&self) -> (Vec<LayerPlacement>, u32) {
+        let mut at = 0;
+        let mut out = Vec::with_capacity(self.layers.len());
+        for l in &self.layers {
+            let in4 = l.inputs.div_ceil(4);
+            let out4 = l.outputs.div_ceil(4);
+            let weights = at;
+            let biases = weights + 4 * out4 * in4;
+            at = biases + out4;
+            out.push(LayerPlacement {
+                in4,
+                out4,
+                weights,
+                biases,
+            });
+        }
+        (out, at)
+    }
+
+    /// Multiply-adds per decoded texel (the network only, unpadded).
+    pub fn macs_per_texel(&self) -> u64 {
+        self.layers
+            .iter()
+            .map(|l| u64::from(l.inputs) * u64::from(l.outputs))
+            .sum()
+    }
+}

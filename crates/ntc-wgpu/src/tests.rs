@@ -1,0 +1,148 @@
+//! Shader validation with naga, and binding reflection against the Rust layouts.
+
+use naga::valid::{Capabilities, ValidationFlags, Validator};
+
+use crate::decode::{TextureEncoding, buffer_kernel, textures_kernel};
+use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, shader_library};
+use crate::shape::{LayerShape, NetworkShape};
+
+fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
+    let mut layers = Vec::new();
+    let mut inputs = ntc_format::input_len(c0, c1);
+    for &h in hidden {
+        layers.push(LayerShape {
+            inputs,
+            outputs: h,
+            hard_gelu: true,
+        });
+        inputs = h;
+    }
+    layers.push(LayerShape {
+        inputs,
+        outputs: channels,
+        hard_gelu: false,
+    });
+    NetworkShape {
+        g0_channels: c0,
+        g1_channels: c1,
+        channels,
+        layers,
+    }
+}
+
+/// The reference profiles' shapes with 9 channels, and odd ones (nothing a multiple of 4, a
+/// single layer, the 16-channel maximum).
+fn shapes() -> Vec<NetworkShape> {
+    vec![
+        shape(8, 12, 9, &[64, 64]),
+        shape(12, 20, 9, &[64, 64]),
+        shape(12, 10, 9, &[64, 64]),
+        shape(16, 12, 9, &[64, 64]),
+        shape(3, 5, 5, &[7, 33]),
+        shape(2, 2, 1, &[]),
+        shape(16, 16, 16, &[256, 128, 64]),
+    ]
+}
+
+fn validate(source: &str, precision: Precision) -> naga::Module {
+    let module = match naga::front::wgsl::parse_str(source) {
+        Ok(m) => m,
+        Err(e) => panic!("{}", e.emit_to_string(source)),
+    };
+    let caps = match precision {
+        Precision::F32 => Capabilities::empty(),
+        Precision::F16 => Capabilities::SHADER_FLOAT16,
+    };
+    if let Err(e) = Validator::new(ValidationFlags::all(), caps).validate(&module) {
+        panic!("{}", e.emit_to_string(source));
+    }
+    module
+}
+
+#[test]
+fn every_library_variant_and_kernel_validates() {
+    for s in shapes() {
+        for precision in [Precision::F32, Precision::F16] {
+            for group in [0, 1, 3] {
+                let lib = shader_library(&s, group, precision);
+                validate(&lib, precision);
+            }
+            let lib = shader_library(&s, 0, precision);
+            validate(&buffer_kernel(&lib), precision);
+            let all = [
+                (TextureEncoding::Srgb8, vec![0, 1, 2]),
+                (TextureEncoding::Unorm8, vec![0]),
+                (TextureEncoding::Float16, vec![0]),
+            ];
+            validate(&textures_kernel(&lib, &all), precision);
+        }
+    }
+}
+
+/// What a binding is, as both sides can say it.
+#[derive(Debug, PartialEq)]
+enum Kind {
+    Uniform { size: u64 },
+    ReadOnlyStorage { element_stride: u64 },
+}
+
+#[test]
+fn library_bindings_read_back_by_naga_equal_the_rust_layout() {
+    for precision in [Precision::F32, Precision::F16] {
+        let entries = bind_group_layout_entries(precision);
+        for group in [0, 2] {
+            let s = &shapes()[1];
+            let module = validate(&shader_library(s, group, precision), precision);
+            let mut layouter = naga::proc::Layouter::default();
+            layouter.update(module.to_ctx()).unwrap();
+            let mut found = Vec::new();
+            for (_, var) in module.global_variables.iter() {
+                let Some(b) = &var.binding else { continue };
+                let kind = match var.space {
+                    naga::AddressSpace::Uniform => Kind::Uniform {
+                        size: u64::from(layouter[var.ty].size),
+                    },
+                    naga::AddressSpace::Storage { access } => {
+                        assert_eq!(access, naga::StorageAccess::LOAD, "{:?}", var.name);
+                        let naga::TypeInner::Array { stride, .. } = module.types[var.ty].inner
+                        else {
+                            panic!("{:?} is not an array", var.name)
+                        };
+                        Kind::ReadOnlyStorage {
+                            element_stride: u64::from(stride),
+                        }
+                    }
+                    other => panic!("unexpected address space {other:?}"),
+                };
+                found.push((b.group, b.binding, kind));
+            }
+            found.sort_by_key(|f| f.1);
+            let expected: Vec<_> = entries
+                .iter()
+                .map(|e| {
+                    let wgpu::BindingType::Buffer {
+                        ty,
+                        min_binding_size,
+                        ..
+                    } = e.ty
+                    else {
+                        panic!("not a buffer")
+                    };
+                    let min = min_binding_size.map_or(0, |m| m.get());
+                    let kind = match ty {
+                        wgpu::BufferBindingType::Uniform => Kind::Uniform { size: min },
+                        wgpu::BufferBindingType::Storage { read_only: true } => {
+                            Kind::ReadOnlyStorage {
+                                element_stride: min,
+                            }
+                        }
+                        other => panic!("unexpected {other:?}"),
+                    };
+                    (group, e.binding, kind)
+                })
+                .collect();
+            assert_eq!(found, expected);
+        }
+    }
+    assert_eq!(MATERIAL_UNIFORM_SIZE, 1120);
+}

@@ -1,0 +1,219 @@
+//! Every mip decoded on the GPU against the scalar reference decoder, both precisions, both
+//! paths (decode to f32 buffers, and decode on load into textures).
+
+use libtest_mimic::Failed;
+use ntc_format::{Limits, MipImage, ReferenceDecoder};
+use ntc_wgpu::{Precision, Runtime, RuntimeOptions, TextureEncoding};
+
+use crate::{gpu, materials};
+
+pub const TESTS: &[(&str, crate::Test)] = &[
+    ("decode_f32_matches_the_reference_on_every_mip", decode_f32),
+    ("decode_f16_matches_the_reference_on_every_mip", decode_f16),
+    (
+        "decode_on_load_textures_match_the_reference",
+        decode_on_load,
+    ),
+];
+
+/// Stated tolerances, |GPU - reference| over every channel of every texel of every mip.
+/// f32: the same operations in another order (4-wide dot products, fused multiply-adds);
+/// measured on lavapipe: max 6e-7, mean 9e-8.
+const F32_MAX: f32 = 5e-6;
+const F32_MEAN: f64 = 5e-7;
+/// f16: activations, weights and dot products in binary16 (11-bit significands); measured
+/// on lavapipe: max 9.6e-4, mean 1.6e-4.
+const F16_MAX: f32 = 4e-3;
+const F16_MEAN: f64 = 5e-4;
+
+fn runtime(precision: Precision) -> Runtime {
+    let g = gpu();
+    Runtime::new(
+        &g.device,
+        &g.queue,
+        &RuntimeOptions {
+            precision: Some(precision),
+        },
+    )
+    .expect("runtime")
+}
+
+fn reference_mips(m: &ntc_format::Material) -> Vec<MipImage> {
+    let r = ReferenceDecoder::new(m).unwrap();
+    (0..m.texture_set.mip_count)
+        .map(|mip| r.decode_mip(mip, &Limits::default()).unwrap())
+        .collect()
+}
+
+fn compare(precision: Precision, max_bound: f32, mean_bound: f64) -> Result<(), Failed> {
+    let rt = runtime(precision);
+    for (name, m) in materials::all() {
+        let gpu_material = rt.upload(&m)?;
+        let mut worst = 0f32;
+        let (mut sum, mut n) = (0f64, 0usize);
+        for (mip, want) in reference_mips(&m).iter().enumerate() {
+            let got = rt.read_mip(&gpu_material, mip as u32)?;
+            assert_eq!(
+                (got.width, got.height, got.channels),
+                (want.width, want.height, want.channels)
+            );
+            for (i, (a, b)) in got.data.iter().zip(&want.data).enumerate() {
+                let d = (a - b).abs();
+                assert!(
+                    d <= max_bound,
+                    "{name}, {precision:?}: mip {mip} value {i} is {a}, reference {b}"
+                );
+                worst = worst.max(d);
+                sum += f64::from(d);
+                n += 1;
+            }
+        }
+        let mean = sum / n as f64;
+        eprintln!(
+            "{precision:?} on {}, {name}: max |gpu - reference| {worst:.3e}, mean {mean:.3e} over {n} values",
+            gpu().name
+        );
+        assert!(mean <= mean_bound, "{name}: mean error {mean:e}");
+    }
+    Ok(())
+}
+
+fn decode_f32() -> Result<(), Failed> {
+    compare(Precision::F32, F32_MAX, F32_MEAN)
+}
+
+fn decode_f16() -> Result<(), Failed> {
+    if !gpu().device.features().contains(wgpu::Features::SHADER_F16) {
+        return Err(format!("{} has no SHADER_F16", gpu().name).into());
+    }
+    compare(Precision::F16, F16_MAX, F16_MEAN)
+}
+
+/// Reads back mip `mip` of a decoded texture as f32 RGBA.
+fn read_texture(
+    rt: &Runtime,
+    texture: &wgpu::Texture,
+    encoding: TextureEncoding,
+    mip: u32,
+) -> Vec<[f32; 4]> {
+    let device = rt.device();
+    let size = texture
+        .size()
+        .mip_level_size(mip, wgpu::TextureDimension::D2);
+    let texel = match encoding {
+        TextureEncoding::Float16 => 8,
+        _ => 4,
+    };
+    let row = (size.width * texel).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: u64::from(row * size.height),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: mip,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: None,
+            },
+        },
+        size,
+    );
+    gpu().queue.submit([encoder.finish()]);
+    let bytes = ntc_wgpu::read_buffer(device, &buffer).unwrap();
+    let mut out = Vec::new();
+    for r in bytes.chunks_exact(row as usize) {
+        for x in 0..size.width as usize {
+            let t = &r[x * texel as usize..][..texel as usize];
+            out.push(match encoding {
+                TextureEncoding::Float16 => {
+                    let h: [half::f16; 4] = bytemuck::pod_read_unaligned(t);
+                    h.map(half::f16::to_f32)
+                }
+                _ => [0, 1, 2, 3].map(|i| f32::from(t[i]) / 255.0),
+            });
+        }
+    }
+    out
+}
+
+fn decode_on_load() -> Result<(), Failed> {
+    let rt = runtime(Precision::F32);
+    for (name, m) in materials::all() {
+        let gpu_material = rt.upload(&m)?;
+        let decoded = rt.decode_to_textures(&gpu_material)?;
+        let reference = reference_mips(&m);
+        // Every channel lands exactly once, four or fewer to a texture.
+        let mut seen = vec![0; m.texture_set.channels.len()];
+        for (k, t) in decoded.textures.iter().enumerate() {
+            assert!(!t.channels.is_empty() && t.channels.len() <= 4);
+            for (component, &c) in t.channels.iter().enumerate() {
+                seen[c] += 1;
+                assert_eq!(decoded.location(c).texture, k);
+                assert_eq!(decoded.location(c).component, component);
+                assert_eq!(
+                    t.encoding,
+                    TextureEncoding::for_channel(
+                        &m.texture_set.channels[c],
+                        &m.texture_set.sources
+                    )
+                );
+            }
+            assert_eq!(t.texture.mip_level_count(), m.texture_set.mip_count);
+            assert_eq!(t.view.texture().format(), t.encoding.storage_format());
+        }
+        assert!(seen.iter().all(|&s| s == 1), "{name}: {seen:?}");
+        let mut worst = 0f32;
+        for t in &decoded.textures {
+            // 8-bit: rounding to 1/255 (half a step) plus the f32 path's error; 16-bit float:
+            // one ulp of binary16 below 1 (2^-11: Vulkan lets the conversion truncate).
+            let bound = match t.encoding {
+                TextureEncoding::Float16 => 1.0 / 2048.0 + 1e-4,
+                _ => 0.5 / 255.0 + 1e-4,
+            };
+            for (mip, want) in reference.iter().enumerate() {
+                let got = read_texture(&rt, &t.texture, t.encoding, mip as u32);
+                for (i, texel) in got.iter().enumerate() {
+                    for (component, &v) in texel.iter().enumerate() {
+                        let expected = match t.channels.get(component) {
+                            Some(&c) => want.data[i * want.channels as usize + c],
+                            None if component == 3 => 1.0,
+                            None => 0.0,
+                        };
+                        let d = (v - expected).abs();
+                        worst = worst.max(d / bound);
+                        assert!(
+                            d <= bound,
+                            "{name}: {:?} texture, mip {mip}, texel {i}, component {component}: {v} vs {expected}",
+                            t.encoding
+                        );
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "{name}: {} textures ({}), {} bytes decoded vs {} compressed; worst error {:.2} of its bound",
+            decoded.textures.len(),
+            decoded
+                .textures
+                .iter()
+                .map(|t| format!("{:?}", t.encoding))
+                .collect::<Vec<_>>()
+                .join(", "),
+            decoded.memory_bytes(),
+            gpu_material.memory_bytes(),
+            worst
+        );
+    }
+    Ok(())
+}

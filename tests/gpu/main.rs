@@ -1,0 +1,99 @@
+//! Tests on a real wgpu adapter (Mesa lavapipe in CI). A custom harness, so that a machine
+//! without an adapter reports every test as *ignored* (skipped), never as passed; with
+//! `NTC_REQUIRE_GPU=1` (set by `.ci/run`) a missing adapter fails every test instead.
+
+mod decode;
+mod example;
+mod filtering;
+mod runtime;
+
+pub mod materials;
+
+use std::sync::OnceLock;
+
+use libtest_mimic::{Arguments, Failed, Trial};
+
+/// A device for the tests, and what it is.
+#[derive(Debug)]
+pub struct Gpu {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter: wgpu::Adapter,
+    pub name: String,
+}
+
+fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+fn adapter() -> Result<wgpu::Adapter, String> {
+    pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
+        &instance(),
+        None,
+    ))
+    .map_err(|e| format!("no wgpu adapter: {e}"))
+}
+
+/// Opens a device on the default adapter with `features` (those it has).
+pub fn open(features: wgpu::Features) -> Result<Gpu, String> {
+    let adapter = adapter()?;
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("ntc tests"),
+        required_features: adapter.features() & features,
+        required_limits: wgpu::Limits::default().using_resolution(adapter.limits()),
+        ..Default::default()
+    }))
+    .map_err(|e| format!("request_device failed: {e}"))?;
+    let name = adapter.get_info().name;
+    Ok(Gpu {
+        device,
+        queue,
+        adapter,
+        name,
+    })
+}
+
+/// The shared device with every feature the runtime can use.
+pub fn gpu() -> &'static Gpu {
+    static GPU: OnceLock<Gpu> = OnceLock::new();
+    GPU.get_or_init(|| open(wgpu::Features::SHADER_F16).expect("adapter vanished"))
+}
+
+type Test = fn() -> Result<(), Failed>;
+
+fn main() {
+    let args = Arguments::from_args();
+    let tests: Vec<(&str, Test)> = [
+        decode::TESTS,
+        filtering::TESTS,
+        runtime::TESTS,
+        example::TESTS,
+    ]
+    .concat();
+    let required = std::env::var("NTC_REQUIRE_GPU").is_ok_and(|v| v == "1");
+    let available = adapter();
+    match &available {
+        Ok(a) => eprintln!("GPU tests on: {:?}", a.get_info()),
+        Err(e) if required => eprintln!("NTC_REQUIRE_GPU=1 and {e}: every GPU test fails"),
+        Err(e) => {
+            eprintln!("{e}: every GPU test is skipped (ignored); NTC_REQUIRE_GPU=1 fails them")
+        }
+    }
+    let trials = tests
+        .into_iter()
+        .map(|(name, f)| match &available {
+            Ok(_) => Trial::test(name, f),
+            Err(e) if required => {
+                let e = e.clone();
+                Trial::test(name, move || Err(format!("NTC_REQUIRE_GPU=1: {e}").into()))
+            }
+            // Ignored; and if forced to run (`--include-ignored`) it fails rather than pass.
+            Err(e) => {
+                let e = e.clone();
+                Trial::test(name, move || Err(format!("skipped: {e}").into()))
+                    .with_ignored_flag(true)
+            }
+        })
+        .collect();
+    libtest_mimic::run(&args, trials).exit();
+}
