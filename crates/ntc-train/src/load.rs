@@ -129,6 +129,8 @@ pub struct LoadOptions {
     pub normal_y_down: bool,
     /// Resample maps of other sizes to the largest one instead of failing.
     pub resize: bool,
+    /// Downsample the set (Lanczos 3, aspect kept) so that its longer side is at most this.
+    pub max_size: Option<u32>,
 }
 
 /// One map to load: where it is and how to read it.
@@ -431,11 +433,22 @@ pub fn load(specs: &[MapSpec], options: &LoadOptions) -> Result<TextureSetData> 
     for spec in specs {
         decoded.push(decode_image(&spec.path)?);
     }
-    let (width, height) = decoded
+    let (mut width, mut height) = decoded
         .iter()
         .map(|d| (d.width, d.height))
         .max_by_key(|&(w, h)| u64::from(w) * u64::from(h))
         .context("no maps to load")?;
+    let mut downsample = false;
+    if let Some(max) = options.max_size {
+        ensure!(max >= 1, "the maximum size must be at least 1");
+        let longest = width.max(height);
+        if longest > max {
+            let scale =
+                |v: u32| ((u64::from(v) * u64::from(max)) / u64::from(longest)).max(1) as u32;
+            (width, height) = (scale(width), scale(height));
+            downsample = true;
+        }
+    }
     let sizes: Vec<String> = specs
         .iter()
         .zip(&decoded)
@@ -445,7 +458,7 @@ pub fn load(specs: &[MapSpec], options: &LoadOptions) -> Result<TextureSetData> 
         if (d.width, d.height) == (width, height) {
             continue;
         }
-        if !options.resize {
+        if !options.resize && !downsample {
             bail!(
                 "the maps have different sizes ({}); pass --resize to resample them to {width}x{height}",
                 sizes.join(", ")
@@ -459,7 +472,12 @@ pub fn load(specs: &[MapSpec], options: &LoadOptions) -> Result<TextureSetData> 
             height,
             image::imageops::FilterType::Lanczos3,
         );
-        d.rgba = resized.into_raw();
+        // Lanczos rings: keep values in the stored range.
+        d.rgba = resized
+            .into_raw()
+            .into_iter()
+            .map(|v| v.clamp(0.0, 1.0))
+            .collect();
         d.width = width;
         d.height = height;
     }

@@ -114,6 +114,11 @@ impl Runtime {
         &self.device
     }
 
+    /// The queue uploads and decode-on-load work are submitted to.
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
     /// The precision every material is uploaded and decoded at.
     pub fn precision(&self) -> Precision {
         self.precision

@@ -135,6 +135,9 @@ struct CompressArgs {
     /// Resample maps of different sizes to the largest instead of failing.
     #[arg(long)]
     resize: bool,
+    /// Downsample the set so that its longer side is at most this many texels.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=32768))]
+    max_size: Option<u32>,
     /// Texture addressing the material is trained for.
     #[arg(long, value_enum, default_value_t = AddressingArg::Wrap)]
     addressing: AddressingArg,
@@ -244,6 +247,7 @@ fn compress(args: CompressArgs) -> Result<()> {
     let options = LoadOptions {
         normal_y_down: args.normal_y_down,
         resize: args.resize,
+        max_size: args.max_size,
     };
     let specs = load::discover(&args.input, &options)?;
     let out = absolute(&args.output);

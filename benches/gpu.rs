@@ -1,0 +1,404 @@
+//! GPU decode benchmarks, on whichever adapter wgpu picks (`WGPU_ADAPTER_NAME`,
+//! `WGPU_BACKEND` choose one):
+//!
+//! - decode on load: every mip of a 1024^2 and a 2048^2 material into textures;
+//! - decode on sample: a full-screen 1920x1080 pass whose fragment shader calls
+//!   `ntc_sample_stochastic` once per pixel, against the same pass sampling the decoded
+//!   textures with a hardware trilinear sampler. The ratio of the two, measured in
+//!   alternation in one run, is the figure (printed with the adapter's name).
+//!
+//! `cargo bench -p ntc-benches --bench gpu`. The material is synthetic (random latents and
+//! weights, values do not change the cost) with the shape of profile 0.5 on 9 channels:
+//! 3 sRGB albedo channels and 6 linear 8-bit ones (three decoded textures).
+
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use ntc_format::{ColorSpace, Material, SampleFormat, Semantic, SourceMap};
+use ntc_wgpu::{GpuMaterial, Runtime, RuntimeOptions};
+
+const SCREEN: (u32, u32) = (1920, 1080);
+const TARGET: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+fn material(size: u32) -> Material {
+    let mut m = ntc_benches::synthetic_material(size, size, 9, 12, 20);
+    let t = &mut m.texture_set;
+    t.sources = (0..3)
+        .map(|i| SourceMap {
+            name: format!("map{i}.png"),
+            components: 3,
+            sample_format: SampleFormat::U8,
+            inverted: 0,
+        })
+        .collect();
+    for (i, ch) in t.channels.iter_mut().enumerate() {
+        ch.source = Some((i / 3) as u8);
+        ch.component = (i % 3) as u8;
+        if i < 3 {
+            ch.semantic = Semantic::Albedo;
+            ch.color_space = ColorSpace::Srgb;
+        }
+    }
+    m
+}
+
+struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    name: String,
+}
+
+fn open() -> Option<Gpu> {
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapter = match pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
+        &instance, None,
+    )) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("gpu benchmarks skipped: no wgpu adapter ({e})");
+            return None;
+        }
+    };
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("ntc benches"),
+        required_features: adapter.features() & wgpu::Features::SHADER_F16,
+        required_limits: wgpu::Limits::default().using_resolution(adapter.limits()),
+        ..Default::default()
+    }))
+    .expect("request_device");
+    let info = adapter.get_info();
+    Some(Gpu {
+        device,
+        queue,
+        name: format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type),
+    })
+}
+
+fn wait(gpu: &Gpu) {
+    gpu.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .expect("device lost");
+}
+
+fn decode_on_load(c: &mut Criterion) {
+    let Some(gpu) = open() else { return };
+    let runtime = Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default()).unwrap();
+    eprintln!(
+        "adapter: {}, decoder precision {:?}",
+        gpu.name,
+        runtime.precision()
+    );
+    let mut group = c.benchmark_group("gpu_decode_on_load");
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(10));
+    for size in [1024u32, 2048] {
+        let m = material(size);
+        let gm = runtime.upload(&m).unwrap();
+        let texels: u64 = (0..m.texture_set.mip_count)
+            .map(|i| {
+                let (w, h) = m.texture_set.mip_size(i);
+                u64::from(w) * u64::from(h)
+            })
+            .sum();
+        group.throughput(Throughput::Elements(texels));
+        let decoded = runtime.decode_to_textures(&gm).unwrap();
+        wait(&gpu);
+        eprintln!(
+            "{size}^2: {} bytes compressed in GPU memory, {} decoded",
+            gm.memory_bytes(),
+            decoded.memory_bytes()
+        );
+        if gpu.name.contains("llvmpipe") && size > 1024 {
+            // About a minute per decode on a CPU rasterizer: time one instead of criterion's
+            // minimum of ten.
+            let start = Instant::now();
+            drop(runtime.decode_to_textures(&gm).unwrap());
+            wait(&gpu);
+            let t = start.elapsed();
+            eprintln!(
+                "{size}^2 decode on load on {}: {:.2} s for {texels} texels ({:.3} Mtexel/s), one run",
+                gpu.name,
+                t.as_secs_f64(),
+                texels as f64 / t.as_secs_f64() / 1e6
+            );
+            continue;
+        }
+        group.bench_function(format!("{size}x{size}_profile0.5_9ch_all_mips"), |b| {
+            b.iter_custom(|iters| {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    let d = runtime.decode_to_textures(&gm).unwrap();
+                    wait(&gpu);
+                    drop(d);
+                }
+                start.elapsed()
+            })
+        });
+    }
+    group.finish();
+}
+
+/// A full-screen pass, either decoding per pixel or sampling ordinary textures.
+struct Pass {
+    pipeline: wgpu::RenderPipeline,
+    groups: Vec<(u32, wgpu::BindGroup)>,
+}
+
+const FULLSCREEN_VS: &str = "
+@vertex
+fn vs(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    let p = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u));
+    return vec4<f32>(p * 2.0 - 1.0, 0.0, 1.0);
+}
+";
+
+fn pipeline(
+    gpu: &Gpu,
+    source: String,
+    layouts: &[Option<&wgpu::BindGroupLayout>],
+) -> wgpu::RenderPipeline {
+    let device = &gpu.device;
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: None,
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    });
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: None,
+        bind_group_layouts: layouts,
+        immediate_size: 0,
+    });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: None,
+        layout: Some(&layout),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs"),
+            compilation_options: Default::default(),
+            targets: &[Some(TARGET.into())],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+fn ntc_pass(gpu: &Gpu, runtime: &Runtime, gm: &GpuMaterial) -> Pass {
+    let (w, _) = gm.size();
+    let source = runtime.shader_library(gm.shape(), 0)
+        + FULLSCREEN_VS
+        + &format!(
+            "
+@fragment
+fn fs(@builtin(position) p: vec4<f32>) -> @location(0) vec4<f32> {{
+    // One texel per pixel (LOD 0), the material tiled across the screen.
+    let uv = p.xy / {w}.0;
+    let t = ntc_sample_stochastic(uv, dpdx(uv), dpdy(uv), ntc_noise(vec2<u32>(p.xy), 0u, 0u));
+    return vec4<f32>(t.v[0].xyz, (t.v[0].w + t.v[1].x + t.v[1].y + t.v[1].z + t.v[1].w + t.v[2].x) / 6.0);
+}}
+"
+        );
+    Pass {
+        pipeline: pipeline(gpu, source, &[Some(runtime.bind_group_layout())]),
+        groups: vec![(0, gm.bind_group().clone())],
+    }
+}
+
+fn texture_pass(gpu: &Gpu, runtime: &Runtime, gm: &GpuMaterial) -> Pass {
+    let device = &gpu.device;
+    let decoded = runtime.decode_to_textures(gm).unwrap();
+    assert_eq!(decoded.textures.len(), 3);
+    let (w, _) = gm.size();
+    let mut entries: Vec<wgpu::BindGroupLayoutEntry> = (0..3)
+        .map(|i| wgpu::BindGroupLayoutEntry {
+            binding: i,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                view_dimension: wgpu::TextureViewDimension::D2,
+                multisampled: false,
+            },
+            count: None,
+        })
+        .collect();
+    entries.push(wgpu::BindGroupLayoutEntry {
+        binding: 3,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+        count: None,
+    });
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: None,
+        entries: &entries,
+    });
+    let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+        address_mode_u: wgpu::AddressMode::Repeat,
+        address_mode_v: wgpu::AddressMode::Repeat,
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        mipmap_filter: wgpu::MipmapFilterMode::Linear,
+        ..Default::default()
+    });
+    let mut group_entries: Vec<wgpu::BindGroupEntry<'_>> = decoded
+        .textures
+        .iter()
+        .enumerate()
+        .map(|(i, t)| wgpu::BindGroupEntry {
+            binding: i as u32,
+            resource: wgpu::BindingResource::TextureView(&t.view),
+        })
+        .collect();
+    group_entries.push(wgpu::BindGroupEntry {
+        binding: 3,
+        resource: wgpu::BindingResource::Sampler(&sampler),
+    });
+    let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &layout,
+        entries: &group_entries,
+    });
+    let source = FULLSCREEN_VS.to_string()
+        + &format!(
+            "
+@group(0) @binding(0) var t0: texture_2d<f32>;
+@group(0) @binding(1) var t1: texture_2d<f32>;
+@group(0) @binding(2) var t2: texture_2d<f32>;
+@group(0) @binding(3) var s: sampler;
+@fragment
+fn fs(@builtin(position) p: vec4<f32>) -> @location(0) vec4<f32> {{
+    let uv = p.xy / {w}.0;
+    let a = textureSample(t0, s, uv);
+    let b = textureSample(t1, s, uv);
+    let c = textureSample(t2, s, uv);
+    return vec4<f32>(a.xyz, (b.x + b.y + b.z + b.w + c.x + c.y) / 6.0);
+}}
+"
+        );
+    Pass {
+        pipeline: pipeline(gpu, source, &[Some(&layout)]),
+        groups: vec![(0, group)],
+    }
+}
+
+fn draw(gpu: &Gpu, pass: &Pass, target: &wgpu::TextureView) {
+    let mut encoder = gpu.device.create_command_encoder(&Default::default());
+    {
+        let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: None,
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: target,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        rp.set_pipeline(&pass.pipeline);
+        for (i, g) in &pass.groups {
+            rp.set_bind_group(*i, g, &[]);
+        }
+        rp.draw(0..3, 0..1);
+    }
+    gpu.queue.submit([encoder.finish()]);
+}
+
+fn frame_time(gpu: &Gpu, pass: &Pass, target: &wgpu::TextureView, frames: u32) -> Duration {
+    let start = Instant::now();
+    for _ in 0..frames {
+        draw(gpu, pass, target);
+        wait(gpu);
+    }
+    start.elapsed() / frames
+}
+
+fn decode_on_sample(c: &mut Criterion) {
+    let Some(gpu) = open() else { return };
+    let runtime = Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default()).unwrap();
+    let m = material(1024);
+    let gm = runtime.upload(&m).unwrap();
+    let ntc = ntc_pass(&gpu, &runtime, &gm);
+    let textured = texture_pass(&gpu, &runtime, &gm);
+    let target = gpu
+        .device
+        .create_texture(&wgpu::TextureDescriptor {
+            label: None,
+            size: wgpu::Extent3d {
+                width: SCREEN.0,
+                height: SCREEN.1,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: TARGET,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        })
+        .create_view(&Default::default());
+    // Warm up both, then the paired measurement: alternate so that both see the same load.
+    for pass in [&ntc, &textured] {
+        frame_time(&gpu, pass, &target, 1);
+    }
+    let software = gpu.name.contains("llvmpipe");
+    let (rounds, frames) = if software { (3, 1) } else { (7, 20) };
+    let mut ratios = Vec::new();
+    let (mut t_ntc, mut t_tex) = (Duration::ZERO, Duration::ZERO);
+    for _ in 0..rounds {
+        let a = frame_time(&gpu, &ntc, &target, frames);
+        let b = frame_time(&gpu, &textured, &target, frames);
+        ratios.push(a.as_secs_f64() / b.as_secs_f64());
+        t_ntc += a;
+        t_tex += b;
+    }
+    ratios.sort_by(f64::total_cmp);
+    eprintln!(
+        "decode on sample, {}x{} full screen on {}, precision {:?}: {:.3} ms per frame vs {:.3} ms \
+         sampling decoded textures (trilinear): ratio {:.1} (median of {rounds} alternating rounds; \
+         {} multiply-adds per pixel)",
+        SCREEN.0,
+        SCREEN.1,
+        gpu.name,
+        runtime.precision(),
+        t_ntc.as_secs_f64() * 1e3 / f64::from(rounds),
+        t_tex.as_secs_f64() * 1e3 / f64::from(rounds),
+        ratios[ratios.len() / 2],
+        gm.shape().macs_per_texel()
+    );
+    let mut group = c.benchmark_group("gpu_fullscreen_1920x1080");
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(if software { 20 } else { 5 }));
+    group.throughput(Throughput::Elements(u64::from(SCREEN.0 * SCREEN.1)));
+    for (name, pass) in [
+        ("ntc_sample_stochastic", &ntc),
+        ("texture_trilinear", &textured),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    draw(&gpu, pass, &target);
+                }
+                wait(&gpu);
+                start.elapsed()
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, decode_on_sample, decode_on_load);
+criterion_main!(benches);
