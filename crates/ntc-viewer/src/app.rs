@@ -319,11 +319,11 @@ impl eframe::App for ViewerApp {
                 self.renderer
                     .render(&mut encoder, loaded, &self.scene, size, self.accumulate);
             self.state.queue.submit([encoder.finish()]);
+            self.renderer.after_submit();
+            self.renderer.poll_timing();
             let output = self.renderer.output().expect("rendered");
-            let view = output.create_view(&wgpu::TextureViewDescriptor {
-                format: Some(wgpu::TextureFormat::Rgba8UnormSrgb),
-                ..Default::default()
-            });
+            // egui composites in gamma space: give it the sRGB-encoded bytes as they are.
+            let view = output.create_view(&Default::default());
             let mut egui_renderer = self.state.renderer.write();
             let id = match self.texture {
                 Some((id, s)) if s == size => {

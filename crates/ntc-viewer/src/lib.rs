@@ -87,13 +87,23 @@ pub fn screenshot(shot: &Shot) -> Result<(image::RgbaImage, String)> {
     let runtime = Runtime::new(&device, &queue, &RuntimeOptions::default())?;
     let mut renderer = render::Renderer::new(&runtime, &queue);
     let loaded = renderer.load(material, bytes, shot.reference.as_deref())?;
+    let mut gpu_ms = Vec::new();
     for _ in 0..shot.frames.max(1) {
         let mut encoder = device.create_command_encoder(&Default::default());
         renderer.render(&mut encoder, &loaded, &shot.scene, shot.size, true);
         queue.submit([encoder.finish()]);
+        renderer.after_submit();
         device
             .poll(wgpu::PollType::wait_indefinitely())
             .context("device lost")?;
+        renderer.poll_timing();
+        gpu_ms.extend(renderer.gpu_frame_ms());
+    }
+    if let Some(ms) = gpu_ms.last() {
+        eprintln!(
+            "GPU time of the last measured frame pass: {ms:.3} ms ({}x{}, {:?})",
+            shot.size.0, shot.size.1, shot.scene.filter
+        );
     }
     Ok((renderer.read_output()?, adapter.get_info().name))
 }

@@ -40,6 +40,65 @@ pub struct LoadedMaterial {
     textures_layout: wgpu::BindGroupLayout,
 }
 
+/// GPU time of the frame pass, from timestamp queries when the device has them.
+#[derive(Debug)]
+struct GpuTimer {
+    queries: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    /// 0 idle, 1 recorded in a command buffer, 2 mapping.
+    state: u8,
+    mapped: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    period_ns: f32,
+    last_ms: Option<f32>,
+}
+
+impl GpuTimer {
+    fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Option<Self> {
+        if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return None;
+        }
+        let buffer = |usage| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("viewer timestamps"),
+                size: 16,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        Some(GpuTimer {
+            queries: device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("viewer frame time"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            }),
+            resolve: buffer(wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC),
+            readback: buffer(wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+            state: 0,
+            mapped: Default::default(),
+            period_ns: queue.get_timestamp_period(),
+            last_ms: None,
+        })
+    }
+
+    /// Picks up a finished readback without blocking.
+    fn collect(&mut self, device: &wgpu::Device) {
+        if self.state != 2 {
+            return;
+        }
+        let _ = device.poll(wgpu::PollType::Poll);
+        if !self.mapped.swap(false, std::sync::atomic::Ordering::AcqRel) {
+            return;
+        }
+        if let Ok(view) = self.readback.get_mapped_range(..) {
+            let t: [u64; 2] = bytemuck::pod_read_unaligned(&view[..16]);
+            self.last_ms = Some(t[1].saturating_sub(t[0]) as f32 * self.period_ns * 1e-6);
+        }
+        self.readback.unmap();
+        self.state = 0;
+    }
+}
+
 /// Renders one material at one size.
 #[derive(Debug)]
 pub struct Renderer {
@@ -58,6 +117,7 @@ pub struct Renderer {
     last_scene: Option<Scene>,
     /// Number of frames rendered in all (the noise seed).
     frame_counter: u32,
+    timer: Option<GpuTimer>,
 }
 
 fn texture_entries(count: usize) -> Vec<wgpu::BindGroupLayoutEntry> {
@@ -217,6 +277,36 @@ impl Renderer {
             frames: 0,
             last_scene: None,
             frame_counter: 0,
+            timer: GpuTimer::new(device, queue),
+        }
+    }
+
+    /// GPU time of the last measured frame pass in milliseconds (timestamp queries), if the
+    /// device has `TIMESTAMP_QUERY`.
+    pub fn gpu_frame_ms(&self) -> Option<f32> {
+        self.timer.as_ref().and_then(|t| t.last_ms)
+    }
+
+    /// Picks up finished timestamp readbacks (non-blocking; `render` does it too).
+    pub fn poll_timing(&mut self) {
+        if let Some(t) = &mut self.timer {
+            t.collect(self.runtime.device());
+        }
+    }
+
+    /// Call after submitting the encoder given to [`Renderer::render`]: starts reading the
+    /// frame's timestamps back (they are picked up, without blocking, on a later frame).
+    pub fn after_submit(&mut self) {
+        if let Some(t) = &mut self.timer
+            && t.state == 1
+        {
+            let mapped = t.mapped.clone();
+            t.readback.map_async(wgpu::MapMode::Read, .., move |r| {
+                if r.is_ok() {
+                    mapped.store(true, std::sync::atomic::Ordering::Release);
+                }
+            });
+            t.state = 2;
         }
     }
 
@@ -491,6 +581,10 @@ impl Renderer {
             .expect("sized")
             .create_view(&Default::default());
         let weight = 1.0 / f64::from(self.frames + 1);
+        if let Some(t) = &mut self.timer {
+            t.collect(device);
+        }
+        let timed = self.timer.as_ref().filter(|t| t.state == 0);
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("viewer frame"),
@@ -513,7 +607,11 @@ impl Renderer {
                     },
                 })],
                 depth_stencil_attachment: None,
-                timestamp_writes: None,
+                timestamp_writes: timed.map(|t| wgpu::RenderPassTimestampWrites {
+                    query_set: &t.queries,
+                    beginning_of_pass_write_index: Some(0),
+                    end_of_pass_write_index: Some(1),
+                }),
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
@@ -530,6 +628,13 @@ impl Renderer {
             pass.draw(0..6, 0..1);
         }
         self.frames += 1;
+        if let Some(t) = &mut self.timer
+            && t.state == 0
+        {
+            encoder.resolve_query_set(&t.queries, 0..2, &t.resolve, 0);
+            encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, 16);
+            t.state = 1;
+        }
         let resolve_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("viewer resolve"),
             layout: &self.resolve_layout,
