@@ -333,6 +333,15 @@ impl Runtime {
         }
         let plan = TexturePlan::new(&material.channels, &material.sources);
         let (w, h) = material.size();
+        let max_dim = self.device.limits().max_texture_dimension_2d;
+        if w.max(h) > max_dim {
+            return Err(Error::Limit {
+                limit: "max_texture_dimension_2d",
+                what: format!("decoding a {w}x{h} material into textures"),
+                required: w.max(h).into(),
+                available: max_dim.into(),
+            });
+        }
         let mips = material.mip_count;
         let device = &self.device;
         let textures = scoped(device, "creating decoded textures", || {
