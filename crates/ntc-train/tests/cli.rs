@@ -295,6 +295,27 @@ fn bad_input_fails_with_a_message_naming_the_problem() {
         "compress", m, "-o", &out, "--steps", "2", "--batch", "64", "--resize",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // --max-size downsamples the whole set (aspect kept); 0 is refused.
+    let o = ntc(&[
+        "compress",
+        m,
+        "-o",
+        &out,
+        "--steps",
+        "2",
+        "--batch",
+        "64",
+        "--resize",
+        "--max-size",
+        "16",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info = stdout(&ntc(&["info", &out]));
+    assert!(info.contains("16 x 16"), "{info}");
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--max-size", "0"]),
+        "max-size",
+    );
 
     // An unreadable image names the file.
     std::fs::write(mat.join("Test_metalness.png"), b"not a png").unwrap();

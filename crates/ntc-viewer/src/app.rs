@@ -251,6 +251,14 @@ impl ViewerApp {
                     "frame time",
                     format!("{:.1} ms (CPU, whole window)", self.frame_ms),
                 );
+                row(
+                    "GPU time",
+                    self.renderer
+                        .gpu_frame_ms()
+                        .map_or("(no timestamp queries on this adapter)".into(), |ms| {
+                            format!("{ms:.2} ms per frame pass")
+                        }),
+                );
                 row("adapter", self.adapter.clone());
             });
         }
