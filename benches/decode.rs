@@ -1,4 +1,5 @@
-//! Decode benchmarks: the scalar reference decoder's throughput in texels per second.
+//! CPU decode benchmarks: the scalar reference decoder, and the fast batched SIMD path
+//! (`ntc decompress`, `ntc eval`) against the FMA peak, in texels per second.
 //!
 //! `cargo bench -p ntc-benches --bench decode`. The material is synthetic (random latents
 //! and weights) with the shape of profile 0.5 on a 9-channel 256x256 set: decode cost does
@@ -32,5 +33,44 @@ fn reference_decoder(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, reference_decoder);
+/// The trainer's batched SIMD forward pass, used by `ntc decompress` and `ntc eval`, on all
+/// threads, with each kernel this CPU has; GFLOP/s and the fraction of the FMA peak measured
+/// just before are printed beside the result.
+fn fast_decoder(c: &mut Criterion) {
+    use ntc_train::bench::peak_for;
+    use ntc_train::model::{Kernel, Model};
+    let material = ntc_benches::synthetic_material(256, 256, 9, 12, 20);
+    let macs = ntc_benches::multiply_adds_per_texel(&material);
+    let texels = u64::from(material.texture_set.width * material.texture_set.height);
+    let threads = rayon::current_num_threads();
+    let mut group = c.benchmark_group("fast_decoder");
+    group.throughput(Throughput::Elements(texels));
+    group.sample_size(10);
+    for kernel in Kernel::ALL.into_iter().filter(|k| k.is_supported()) {
+        let mut model = Model::from_material(&material);
+        if !model.set_kernel(kernel) {
+            continue;
+        }
+        // One timed decode for the printed ratio, then criterion's samples.
+        let start = std::time::Instant::now();
+        black_box(model.decode_mip(0));
+        let seconds = start.elapsed().as_secs_f64();
+        let gflops = texels as f64 * 2.0 * macs as f64 / seconds / 1e9;
+        match peak_for(kernel, threads) {
+            Some(peak) => eprintln!(
+                "fast decoder {kernel:?}, {threads} threads: {:.2} M texels/s, {gflops:.1} GFLOP/s = {:.1}% of the {peak:.0} GFLOP/s FMA peak measured now (cpu: {})",
+                texels as f64 / seconds / 1e6,
+                100.0 * gflops / peak,
+                ntc_benches::cpu_name()
+            ),
+            None => eprintln!("fast decoder {kernel:?}: {gflops:.1} GFLOP/s"),
+        }
+        group.bench_function(format!("{kernel:?}_mip0_256x256_profile0.5_9ch"), |b| {
+            b.iter(|| black_box(model.decode_mip(black_box(0))))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, reference_decoder, fast_decoder);
 criterion_main!(benches);
