@@ -401,7 +401,7 @@ impl Renderer {
 
     fn pipeline(&mut self, loaded: &LoadedMaterial, filter: Filter) -> &wgpu::RenderPipeline {
         let device = self.runtime.device().clone();
-        let source = shader_source(&self.runtime, loaded, filter);
+        let runtime = &self.runtime;
         let layouts = [
             Some(&self.scene_layout),
             Some(self.runtime.bind_group_layout()),
@@ -410,7 +410,8 @@ impl Renderer {
         self.pipelines.entry(filter).or_insert_with(|| {
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("viewer"),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
+                // Generated only when the filter's pipeline is first needed, not per frame.
+                source: wgpu::ShaderSource::Wgsl(shader_source(runtime, loaded, filter).into()),
             });
             let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: Some("viewer"),

@@ -555,18 +555,7 @@ impl Runtime {
         let (w, h) = material.mip_size(mip.min(material.mip_count.saturating_sub(1)));
         let c = material.shape.channels;
         let bytes = u64::from(w) * u64::from(h) * u64::from(c) * 4;
-        let limits = self.device.limits();
-        let available = limits
-            .max_storage_buffer_binding_size
-            .min(limits.max_buffer_size);
-        if bytes > available {
-            return Err(Error::Limit {
-                limit: "max_storage_buffer_binding_size",
-                what: format!("reading back mip {mip}"),
-                required: bytes,
-                available,
-            });
-        }
+        self.check_storage_size(bytes, || format!("reading back mip {mip}"))?;
         let device = &self.device;
         let (storage, staging) = scoped(device, "creating readback buffers", || {
             let make = |label, usage| {

@@ -149,22 +149,11 @@ impl Runtime {
         let shape = NetworkShape::of(material)?;
         let (latents, starts) = pack_latents(material)?;
         let weights = weight_bytes(&weight_values(material, &shape), self.precision);
-        let limits = self.device.limits();
         for (what, bytes) in [
             ("the latent grids", latents.len() as u64 * 4),
             ("the network weights", weights.len() as u64),
         ] {
-            let available = limits
-                .max_storage_buffer_binding_size
-                .min(limits.max_buffer_size);
-            if bytes > available {
-                return Err(Error::Limit {
-                    limit: "max_storage_buffer_binding_size",
-                    what: format!("{what} of this material"),
-                    required: bytes,
-                    available,
-                });
-            }
+            self.check_storage_size(bytes, || format!("{what} of this material"))?;
         }
         let uniform = MaterialUniform::new(material, &starts);
         let t = &material.texture_set;
@@ -221,6 +210,27 @@ impl Runtime {
             channels: t.channels.clone(),
             sources: t.sources.clone(),
         })
+    }
+
+    /// `Error::Limit` if a storage buffer of `bytes` cannot be bound on this device.
+    pub(crate) fn check_storage_size(
+        &self,
+        bytes: u64,
+        what: impl FnOnce() -> String,
+    ) -> Result<()> {
+        let limits = self.device.limits();
+        let available = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        if bytes > available {
+            return Err(Error::Limit {
+                limit: "max_storage_buffer_binding_size",
+                what: what(),
+                required: bytes,
+                available,
+            });
+        }
+        Ok(())
     }
 
     /// A compute pipeline for `source` (cached by source text), entry point `entry`, with the
