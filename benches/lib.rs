@@ -102,15 +102,4 @@ pub fn multiply_adds_per_texel(m: &Material) -> u64 {
         .sum()
 }
 
-/// The CPU model, from `/proc/cpuinfo` where there is one.
-pub fn cpu_name() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|s| s.trim().to_string())
-        })
-        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
-}
+pub use ntc_train::bench::cpu_name;

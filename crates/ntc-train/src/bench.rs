@@ -11,6 +11,19 @@ use crate::model::{Kernel, Model};
 use crate::profile::Shape;
 use crate::train::{TrainConfig, init_model, train};
 
+/// The CPU model, from `/proc/cpuinfo` where there is one, else the architecture.
+pub fn cpu_name() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
+}
+
 /// A smooth, non-trivial `w x h` set of `c` channels (sums of sines) with its mip chain and
 /// one source map, for tests and benchmarks (training cost depends on the shape only).
 pub fn synthetic_set(w: u32, h: u32, c: usize) -> TextureSetData {

@@ -33,6 +33,7 @@
 
 #![warn(missing_docs)]
 
+pub mod baseline;
 pub mod bench;
 pub mod decompress;
 pub mod eval;
@@ -41,6 +42,7 @@ pub mod kernels;
 pub mod load;
 pub mod model;
 pub mod profile;
+pub mod report;
 pub mod rng;
 pub mod train;
 

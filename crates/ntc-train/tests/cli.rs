@@ -402,3 +402,184 @@ fn tga_and_exr_maps_load() {
     // The value path through EXR (a few training steps: not a quality check).
     assert!(mean_err < 0.1, "height differs by {mean_err} on average");
 }
+
+#[test]
+fn eval_baseline_measures_bc_profiles_by_the_same_definitions() {
+    let t = TempDir::new("bc");
+    let mat = t.path("mat");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 32);
+    let run = |profile: &str| {
+        let o = ntc(&[
+            "eval",
+            "--baseline",
+            profile,
+            mat.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str::<serde_json::Value>(&stdout(&o)).expect("one JSON object")
+    };
+    let medium = run("bc-medium");
+    let high = run("bc-high");
+    let formats = |j: &serde_json::Value| -> Vec<(String, String)> {
+        j["textures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| {
+                let name = t["map"].as_str().unwrap();
+                (name.to_string(), t["format"].as_str().unwrap().to_string())
+            })
+            .collect()
+    };
+    let has = |j: &serde_json::Value, map: &str, format: &str| {
+        formats(j).contains(&(map.to_string(), format.to_string()))
+    };
+    assert!(has(&medium, "Test_color.png", "BC1"), "{medium}");
+    assert!(has(&medium, "Test_normal.png", "BC7"));
+    assert!(has(&medium, "Test_roughness.png", "BC4"));
+    assert!(has(&medium, "Test_height.png", "BC4"));
+    assert!(has(&high, "Test_color.png", "BC7"), "{high}");
+    for j in [&medium, &high] {
+        // Every block of every mip (32, 16, 8, 4, 2, 1: 64 + 16 + 4 + 1 + 1 + 1 blocks).
+        let block_bytes: u64 = formats(j)
+            .iter()
+            .map(|(_, f)| if f == "BC1" || f == "BC4" { 8 } else { 16 })
+            .sum();
+        let bytes = j["bytes"].as_u64().unwrap();
+        assert_eq!(bytes, block_bytes * 87);
+        let sum: u64 = j["textures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["bytes"].as_u64().unwrap())
+            .sum();
+        assert_eq!(sum, bytes);
+        let bppc = j["bppc"].as_f64().unwrap();
+        assert!((bppc - bytes as f64 * 8.0 / (32.0 * 32.0 * 8.0)).abs() < 1e-9);
+        let psnr = j["psnr"].as_f64().unwrap();
+        assert!(psnr > 25.0 && psnr < 80.0, "PSNR {psnr}");
+        assert_eq!(j["psnr_per_channel"].as_object().unwrap().len(), 8);
+        assert_eq!(j["psnr_per_mip"].as_array().unwrap().len(), 4);
+    }
+    let colour = |j: &serde_json::Value| j["psnr_per_channel"]["color.g"].as_f64().unwrap();
+    assert!(colour(&high) > colour(&medium), "BC7 colour beats BC1");
+    // The table form names the textures too.
+    let o = ntc(&["eval", "--baseline", "bc-high", mat.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("Test_normal.png") && stdout(&o).contains("BC7"));
+
+    // Misuse is named.
+    let o = ntc(&[
+        "eval",
+        "--baseline",
+        "bc-medium",
+        "x.ntc",
+        mat.to_str().unwrap(),
+    ]);
+    assert_fails(&o, "give only MATERIAL");
+    let o = ntc(&["eval", "x.ntc"]);
+    assert_fails(&o, "missing MATERIAL");
+    let o = ntc(&["eval", "--baseline", "bc-ultra", mat.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = ntc(&["eval", "--baseline", "bc-high", &t.s("absent")]);
+    assert_fails(&o, "absent");
+}
+
+#[test]
+fn report_runs_codecs_and_agrees_with_eval() {
+    let t = TempDir::new("report");
+    let mat = t.path("Small");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 32);
+    let out = t.path("out");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "report",
+            mat.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--profiles",
+            "0.2",
+            "--baselines",
+            "bc-medium",
+            "--time-budget",
+            "20",
+            "--steps",
+            "40",
+            "--batch",
+            "256",
+        ];
+        a.extend_from_slice(extra);
+        ntc(&a)
+    };
+    let o = args(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("[2/2] Small NTC 0.2"), "{}", stderr(&o));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in [
+        "## Mean over the sets",
+        "| BC medium | 1 |",
+        "| NTC 0.2 | 1 |",
+        "| Small | 32x32, 8 | NTC 0.2 |",
+        "## NTC against BC medium",
+        "**Small**",
+        "| codec | color.r | color.g | color.b | normal.x",
+    ] {
+        assert!(md.contains(needle), "report.md lacks {needle:?}:\n{md}");
+    }
+    let plot = image::open(out.join("rd.png")).unwrap();
+    assert_eq!((plot.width(), plot.height()), (1200, 800));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[1]["codec"]["kind"], "ntc");
+    assert_eq!(rows[1]["steps"], 40);
+
+    // The kept .ntc file measures the same with `ntc eval`, and the BC row the same as
+    // `ntc eval --baseline`.
+    let file = out.join("ntc").join("Small_0.2.ntc");
+    let o = ntc(&[
+        "eval",
+        file.to_str().unwrap(),
+        mat.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!((e["psnr"].as_f64().unwrap() - rows[1]["psnr"].as_f64().unwrap()).abs() < 1e-9);
+    assert_eq!(e["bytes"], rows[1]["bytes"]);
+    let o = ntc(&[
+        "eval",
+        "--baseline",
+        "bc-medium",
+        mat.to_str().unwrap(),
+        "--json",
+    ]);
+    let b: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!((b["psnr"].as_f64().unwrap() - rows[0]["psnr"].as_f64().unwrap()).abs() < 1e-9);
+    assert_eq!(b["bytes"], rows[0]["bytes"]);
+
+    // Nothing is replaced without --force; bad sets fail before any work.
+    assert_fails(&args(&[]), "already exists");
+    let o = ntc(&[
+        "report",
+        mat.to_str().unwrap(),
+        &t.s("Missing"),
+        "-o",
+        &t.s("out2"),
+    ]);
+    assert_fails(&o, "Missing");
+    assert!(!t.path("out2").exists(), "no output for a failed start");
+    let o = ntc(&[
+        "report",
+        mat.to_str().unwrap(),
+        "-o",
+        &t.s("out3"),
+        "--profiles",
+        "0.7",
+    ]);
+    assert_fails(&o, "0.7");
+}

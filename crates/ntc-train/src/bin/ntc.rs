@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, Result, bail, ensure};
 use clap::{Args, Parser, Subcommand};
 use ntc_format::{Addressing, Limits, Material};
+use ntc_train::baseline::{self, BcProfile};
 use ntc_train::decompress::OutputFormat;
 use ntc_train::load::{self, LoadOptions};
 use ntc_train::profile::Shape;
@@ -82,12 +83,28 @@ enum Command {
         #[arg(long)]
         scalar: bool,
     },
-    /// Measure a .ntc file against the original maps: PSNR pooled, per channel, per mip.
+    /// Rate-distortion report: NTC profiles and BC baselines on material sets, written as
+    /// markdown (report.md), JSON (results.json) and a PSNR-over-BPPC plot (rd.png).
+    #[command(
+        after_help = "Example (docs/RESULTS.md):\n  ntc report ../shared/materials/*/ -o results --time-budget 60"
+    )]
+    Report(ReportArgs),
+    /// Measure a .ntc file against the original maps (PSNR pooled, per channel, per mip), or,
+    /// with --baseline, a BC encoding of the maps by the same definitions.
+    #[command(
+        after_help = "Examples:\n  ntc eval mat.ntc materials/Bricks075B\n  ntc eval --baseline bc-medium materials/Bricks075B"
+    )]
     Eval {
-        /// The .ntc file.
+        /// The .ntc file (with --baseline: the material folder or manifest).
+        #[arg(value_name = "FILE.ntc|MATERIAL")]
         file: PathBuf,
-        /// The material folder or manifest it was made from.
-        material: PathBuf,
+        /// The material folder or manifest the .ntc file was made from.
+        #[arg(value_name = "MATERIAL")]
+        material: Option<PathBuf>,
+        /// Encode the material with a BC profile (BC1/BC4/BC5/BC7, all mips) and measure
+        /// that instead of a .ntc file.
+        #[arg(long, value_enum)]
+        baseline: Option<BcProfile>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -95,6 +112,48 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+}
+
+#[derive(Args, Debug)]
+struct ReportArgs {
+    /// Material folders or manifests, one per set.
+    #[arg(required = true, value_name = "MATERIAL")]
+    sets: Vec<PathBuf>,
+    /// Output folder (created if missing): report.md, results.json, rd.png, ntc/*.ntc.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// NTC profiles to train.
+    #[arg(long, value_delimiter = ',', default_value = "0.2,0.5,1.0,2.25")]
+    profiles: Vec<String>,
+    /// BC baselines to encode (empty for none).
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "bc-medium,bc-high"
+    )]
+    baselines: Vec<BcProfile>,
+    /// Training time per NTC run, in seconds.
+    #[arg(long, value_name = "SECS", default_value_t = 100.0)]
+    time_budget: f64,
+    /// Most training steps per NTC run (the time budget usually ends it first).
+    #[arg(long, default_value_t = 100_000)]
+    steps: u32,
+    /// Texels per step.
+    #[arg(long, default_value_t = TrainConfig::default().batch)]
+    batch: usize,
+    /// Seed of every NTC run.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Downsample every set so that its longer side is at most this (quick previews).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=32768))]
+    max_size: Option<u32>,
+    /// Replace report files that already exist in the output folder.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Args, Debug)]
@@ -434,58 +493,269 @@ fn decompress(
     Ok(())
 }
 
-fn evaluate(file: &Path, material_dir: &Path, json: bool, threads: Option<usize>) -> Result<()> {
-    let (material, bytes) = read_material(file)?;
-    let reference = load::load_reference(&material, material_dir)?;
-    let decoded = with_threads(threads, || ntc_train::decode_all(&material))?;
-    let q = eval::quality(&reference, &decoded);
-    let t = &material.texture_set;
-    let bppc =
-        bytes as f64 * 8.0 / (f64::from(t.width) * f64::from(t.height) * t.channels.len() as f64);
-    if json {
-        let per_channel: serde_json::Map<String, serde_json::Value> = t
-            .channels
-            .iter()
-            .zip(&q.psnr_per_channel)
-            .map(|(c, p)| (c.name.clone(), serde_json::json!(p)))
-            .collect();
-        let per_mip: Vec<serde_json::Value> = q
-            .psnr_per_mip
-            .iter()
-            .map(|&(m, p)| {
-                let (w, h) = t.mip_size(m);
-                serde_json::json!({ "mip": m, "width": w, "height": h, "psnr": p })
-            })
-            .collect();
-        let value = serde_json::json!({
-            "file": file.display().to_string(),
-            "psnr": q.psnr,
-            "mse": q.mse,
-            "bppc": bppc,
-            "bytes": bytes,
-            "width": t.width,
-            "height": t.height,
-            "channels": t.channels.len(),
-            "psnr_per_channel": per_channel,
-            "psnr_per_mip": per_mip,
-        });
-        println!("{}", serde_json::to_string_pretty(&value)?);
-    } else {
-        println!(
-            "{}: PSNR {:.2} dB at {:.3} BPPC ({bytes} bytes)",
-            file.display(),
-            q.psnr,
-            bppc
+fn evaluate(
+    file: &Path,
+    material: Option<&Path>,
+    baseline: Option<BcProfile>,
+    json: bool,
+    threads: Option<usize>,
+) -> Result<()> {
+    let measured = match (baseline, material) {
+        (Some(profile), None) => {
+            let data = load::load(
+                &load::discover(file, &LoadOptions::default())?,
+                &LoadOptions::default(),
+            )?;
+            let start = Instant::now();
+            let encoded = with_threads(threads, || baseline::encode(&data, profile))?;
+            let seconds = start.elapsed().as_secs_f64();
+            let textures: Vec<serde_json::Value> = encoded
+                .textures
+                .iter()
+                .map(|t| serde_json::json!({ "map": t.name, "format": t.format.name(), "bytes": t.bytes() }))
+                .collect();
+            Measured {
+                label: format!("{} {}", profile.name(), file.display()),
+                quality: eval::quality(&data, &encoded.decoded),
+                bytes: encoded.bytes(),
+                channels: data.channels.iter().map(|c| c.name.clone()).collect(),
+                width: data.width,
+                height: data.height,
+                mip_sizes: data.mips.iter().map(|m| (m.width, m.height)).collect(),
+                extra: vec![
+                    ("codec", serde_json::json!(profile.name())),
+                    ("textures", serde_json::json!(textures)),
+                    ("encode_seconds", serde_json::json!(seconds)),
+                ],
+            }
+        }
+        (Some(_), Some(_)) => bail!(
+            "--baseline measures a material folder or manifest: give only MATERIAL, not a .ntc file too"
+        ),
+        (None, None) => bail!(
+            "missing MATERIAL: ntc eval FILE.ntc MATERIAL (or ntc eval --baseline bc-medium MATERIAL)"
+        ),
+        (None, Some(material_dir)) => {
+            let (material, bytes) = read_material(file)?;
+            let reference = load::load_reference(&material, material_dir)?;
+            let decoded = with_threads(threads, || ntc_train::decode_all(&material))?;
+            let t = &material.texture_set;
+            Measured {
+                label: file.display().to_string(),
+                quality: eval::quality(&reference, &decoded),
+                bytes,
+                channels: t.channels.iter().map(|c| c.name.clone()).collect(),
+                width: t.width,
+                height: t.height,
+                mip_sizes: (0..t.mip_count).map(|m| t.mip_size(m)).collect(),
+                extra: vec![
+                    ("codec", serde_json::json!("ntc")),
+                    ("file", serde_json::json!(file.display().to_string())),
+                ],
+            }
+        }
+    };
+    measured.print(json)
+}
+
+/// What `ntc eval` prints, for a .ntc file or a baseline.
+struct Measured {
+    label: String,
+    quality: eval::Quality,
+    bytes: u64,
+    channels: Vec<String>,
+    width: u32,
+    height: u32,
+    mip_sizes: Vec<(u32, u32)>,
+    extra: Vec<(&'static str, serde_json::Value)>,
+}
+
+impl Measured {
+    fn print(&self, json: bool) -> Result<()> {
+        let q = &self.quality;
+        let bppc = self.bytes as f64 * 8.0
+            / (f64::from(self.width) * f64::from(self.height) * self.channels.len() as f64);
+        if json {
+            let per_channel: serde_json::Map<String, serde_json::Value> = self
+                .channels
+                .iter()
+                .zip(&q.psnr_per_channel)
+                .map(|(c, p)| (c.clone(), serde_json::json!(p)))
+                .collect();
+            let per_mip: Vec<serde_json::Value> = q
+                .psnr_per_mip
+                .iter()
+                .map(|&(m, p)| {
+                    let (w, h) = self.mip_sizes[m as usize];
+                    serde_json::json!({ "mip": m, "width": w, "height": h, "psnr": p })
+                })
+                .collect();
+            let mut value = serde_json::json!({
+                "psnr": q.psnr,
+                "mse": q.mse,
+                "bppc": bppc,
+                "bytes": self.bytes,
+                "width": self.width,
+                "height": self.height,
+                "channels": self.channels.len(),
+                "psnr_per_channel": per_channel,
+                "psnr_per_mip": per_mip,
+            });
+            for (k, v) in &self.extra {
+                value[*k] = v.clone();
+            }
+            println!("{}", serde_json::to_string_pretty(&value)?);
+        } else {
+            println!(
+                "{}: PSNR {:.2} dB at {:.3} BPPC ({} bytes)",
+                self.label, q.psnr, bppc, self.bytes
+            );
+            if let Some(textures) = self.extra.iter().find(|(k, _)| *k == "textures") {
+                println!("textures:");
+                for t in textures.1.as_array().into_iter().flatten() {
+                    println!(
+                        "  {:<28} {:<4} {:>10} bytes",
+                        t["map"].as_str().unwrap_or("?"),
+                        t["format"].as_str().unwrap_or("?"),
+                        t["bytes"]
+                    );
+                }
+            }
+            println!("per channel:");
+            for (c, p) in self.channels.iter().zip(&q.psnr_per_channel) {
+                println!("  {c:<14} {p:6.2} dB");
+            }
+            println!("per mip:");
+            for &(m, p) in &q.psnr_per_mip {
+                let (w, h) = self.mip_sizes[m as usize];
+                println!("  {m:>2} {:>11} {p:6.2} dB", format!("{w}x{h}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn report(args: ReportArgs) -> Result<()> {
+    use ntc_train::report::{self, ReportConfig};
+    for p in &args.profiles {
+        Shape::profile(p)?;
+    }
+    ensure!(
+        args.time_budget.is_finite() && args.time_budget > 0.0,
+        "--time-budget must be a positive number of seconds"
+    );
+    ensure!(args.steps >= 1, "--steps must be at least 1");
+    ensure!(
+        (1..=1 << 24).contains(&args.batch),
+        "--batch must be between 1 and 16777216 texels"
+    );
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    ensure!(threads >= 1, "--threads must be at least 1");
+    let out = &args.output;
+    let files = ["report.md", "results.json", "rd.png"].map(|f| out.join(f));
+    if !args.force {
+        for f in &files {
+            ensure!(
+                !f.exists(),
+                "{} already exists; pass --force to replace it",
+                f.display()
+            );
+        }
+    }
+    let options = LoadOptions {
+        max_size: args.max_size,
+        ..LoadOptions::default()
+    };
+    // Every set is found before any work starts, so a typo fails in seconds, not hours.
+    let mut sets = Vec::new();
+    for path in &args.sets {
+        let specs = load::discover(path, &options)?;
+        let name = path.file_stem().map_or_else(
+            || path.display().to_string(),
+            |s| s.to_string_lossy().into_owned(),
         );
-        println!("per channel:");
-        for (c, p) in t.channels.iter().zip(&q.psnr_per_channel) {
-            println!("  {:<14} {p:6.2} dB", c.name);
+        ensure!(
+            !sets.iter().any(|(n, _)| *n == name),
+            "two sets are named {name}"
+        );
+        sets.push((name, specs));
+    }
+    std::fs::create_dir_all(out.join("ntc"))
+        .with_context(|| format!("cannot create output folder {}", out.display()))?;
+    let config = ReportConfig {
+        profiles: args.profiles.clone(),
+        baselines: args.baselines.clone(),
+        train: TrainConfig {
+            steps: args.steps,
+            batch: args.batch,
+            seed: args.seed,
+            threads,
+            time_budget: Some(Duration::from_secs_f64(args.time_budget)),
+            ..TrainConfig::default()
+        },
+    };
+    let runs = sets.len() * (config.profiles.len() + config.baselines.len());
+    let command: Vec<String> = std::env::args().collect();
+    let machine = format!("{}, {} threads", ntc_train::bench::cpu_name(), threads);
+    let started = Instant::now();
+    let mut rows: Vec<report::Row> = Vec::new();
+    with_threads(Some(threads), || -> Result<()> {
+        let mut finished = 0;
+        for (name, specs) in &sets {
+            let data = load::load(specs, &options)?;
+            eprintln!(
+                "{name}: {}x{}, {} channels",
+                data.width,
+                data.height,
+                data.channel_count()
+            );
+            let mut set_rows = report::run_set(
+                name,
+                &data,
+                &config,
+                |profile, material| {
+                    let path = out.join("ntc").join(format!("{name}_{profile}.ntc"));
+                    material
+                        .write_to_path(&path)
+                        .with_context(|| format!("cannot write {}", path.display()))
+                },
+                |r| {
+                    finished += 1;
+                    eprintln!(
+                        "[{finished}/{runs}] {name} {}: {:.2} dB at {:.3} BPPC in {:.1} s",
+                        r.codec.label(),
+                        r.psnr,
+                        r.bppc,
+                        r.seconds
+                    );
+                },
+            )?;
+            rows.append(&mut set_rows);
+            // Partial results survive an interrupted run.
+            let json = serde_json::json!({ "machine": machine, "command": command, "rows": rows });
+            ntc_format::write_atomic(&files[1], serde_json::to_string_pretty(&json)?.as_bytes())?;
         }
-        println!("per mip:");
-        for &(m, p) in &q.psnr_per_mip {
-            let (w, h) = t.mip_size(m);
-            println!("  {m:>2} {:>11} {p:6.2} dB", format!("{w}x{h}"));
-        }
+        Ok(())
+    })??;
+    let preamble = format!(
+        "# Rate-distortion report\n\nMade by `ntc report` (ntc-rs {}) in {:.0} min on {machine}:\n\n```sh\n{}\n```\n\nNTC: each profile trained for a {} s budget (seed {}, batch {}); BC: `block_compression` \
+         (BC7 \"basic\"), every mip encoded. PSNR pooled over all channels and all mips down to 4x4, \
+         BPPC counts every stored byte of all mips over mip 0's texels x channels.\n",
+        env!("CARGO_PKG_VERSION"),
+        started.elapsed().as_secs_f64() / 60.0,
+        command.join(" "),
+        args.time_budget,
+        args.seed,
+        args.batch,
+    );
+    ntc_format::write_atomic(&files[0], report::markdown(&rows, &preamble).as_bytes())?;
+    let mut png = std::io::Cursor::new(Vec::new());
+    report::plot(&rows)?.write_to(&mut png, image::ImageFormat::Png)?;
+    ntc_format::write_atomic(&files[2], png.get_ref())?;
+    for f in &files {
+        println!("wrote {}", f.display());
     }
     Ok(())
 }
@@ -556,6 +826,7 @@ fn bench_train(
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Compress(args) => compress(args),
+        Command::Report(args) => report(args),
         Command::BenchTrain {
             profile,
             channels,
@@ -581,9 +852,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::Eval {
             file,
             material,
+            baseline,
             json,
             threads,
-        } => evaluate(&file, &material, json, threads),
+        } => evaluate(&file, material.as_deref(), baseline, json, threads),
     }
 }
 
