@@ -28,6 +28,17 @@ fn sse_and_grads(
     mip: u32,
     texels: &[(u32, u32)],
 ) -> (f64, ntc_train::model::Grads) {
+    sse_and_grads_noisy(model, data, mip, texels, None)
+}
+
+/// As [`sse_and_grads`], with simulated-quantization noise from one stream per texel.
+fn sse_and_grads_noisy(
+    model: &Model,
+    data: &TextureSetData,
+    mip: u32,
+    texels: &[(u32, u32)],
+    noise: Option<&[Rng]>,
+) -> (f64, ntc_train::model::Grads) {
     let c = model.channels();
     let m = &data.mips[mip as usize];
     let target: Vec<f32> = texels
@@ -39,7 +50,9 @@ fn sse_and_grads(
         .collect();
     let mut work = model.tile_work();
     let mut grads = model.grads();
-    let sse = model.train_pass(mip, texels, &target, None, true, 1.0, &mut work, &mut grads);
+    let sse = model.train_pass(
+        mip, texels, &target, noise, true, 1.0, &mut work, &mut grads,
+    );
     (sse, grads)
 }
 
@@ -309,7 +322,14 @@ fn every_kernel_agrees_with_the_scalar_path() {
         for mip in [0u32, 2] {
             let (w, h) = scalar.mip_size(mip);
             let texels: Vec<(u32, u32)> = (0..150).map(|_| (rng.below(w), rng.below(h))).collect();
+            // With the simulated-quantization noise of training, too: the gather runs in
+            // each instantiation.
+            let noise: Vec<Rng> = (0..texels.len())
+                .map(|j| Rng::stream(5, 6, j as u64))
+                .collect();
             let (sse, grads) = sse_and_grads(&scalar, &data, mip, &texels);
+            let (sse_n, grads_n) = sse_and_grads_noisy(&scalar, &data, mip, &texels, Some(&noise));
+            assert!(sse_n != sse, "noise changes the loss");
             let mut out_ref = vec![0.0; texels.len() * 5];
             scalar.forward(mip, &texels, &mut scalar.tile_work(), &mut out_ref);
             for kernel in Kernel::ALL {
@@ -319,6 +339,12 @@ fn every_kernel_agrees_with_the_scalar_path() {
                     continue;
                 }
                 let (sse_k, grads_k) = sse_and_grads(&m, &data, mip, &texels);
+                let (sse_kn, grads_kn) = sse_and_grads_noisy(&m, &data, mip, &texels, Some(&noise));
+                let noisy_err = grads_distance(&grads_kn, &grads_n);
+                assert!(
+                    noisy_err <= 1e-4 && ((sse_kn - sse_n) / sse_n).abs() <= 1e-5,
+                    "{kernel:?} with noise: gradients {noisy_err:e}, loss {sse_kn} vs {sse_n}"
+                );
                 let mut out = vec![0.0; texels.len() * 5];
                 m.forward(mip, &texels, &mut m.tile_work(), &mut out);
                 let out_err = out

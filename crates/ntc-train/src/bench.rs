@@ -123,6 +123,37 @@ pub fn measure_training(
     })
 }
 
+/// Training throughput and the FMA peak beside it, each the best of `repeats` interleaved
+/// measurements: on a shared machine other work only ever slows a run down, so the best
+/// of several is the closest to what the code does, and interleaving exposes both to the
+/// same conditions.
+///
+/// # Errors
+/// As [`measure_training`].
+#[allow(clippy::too_many_arguments)]
+pub fn measure_against_peak(
+    set: &TextureSetData,
+    shape: &Shape,
+    kernel: Kernel,
+    threads: usize,
+    steps: u32,
+    batch: usize,
+    repeats: u32,
+) -> Result<(Throughput, Option<f64>)> {
+    let mut best: Option<Throughput> = None;
+    let mut peak: Option<f64> = None;
+    for _ in 0..repeats.max(1) {
+        if let Some(p) = peak_for(kernel, threads) {
+            peak = Some(peak.map_or(p, |q| q.max(p)));
+        }
+        let m = measure_training(set, shape, kernel, threads, steps, batch)?;
+        if best.is_none_or(|b| m.samples_per_second > b.samples_per_second) {
+            best = Some(m);
+        }
+    }
+    Ok((best.expect("at least one repeat"), peak))
+}
+
 /// The peak to compare a kernel with: the FMA peak of its instruction set (AVX-512 or
 /// AVX2), or of the best one this CPU has for the scalar and portable paths.
 pub fn peak_for(kernel: Kernel, threads: usize) -> Option<f64> {

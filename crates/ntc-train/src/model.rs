@@ -44,7 +44,7 @@ impl Kernel {
         Kernel::Avx512,
     ];
 
-    fn isa(self) -> Option<Isa> {
+    pub(crate) fn isa(self) -> Option<Isa> {
         match self {
             Kernel::Scalar => None,
             Kernel::Portable => Some(Isa::Portable),
@@ -221,6 +221,32 @@ struct TexelTaps {
     g0: [usize; 4],
     g1: [usize; 4],
     g1_weight: [f32; 4],
+    g1_frac: [f32; 2],
+}
+
+/// Asks for the cache lines of `values` (a few floats) ahead of use; no effect on results.
+#[inline(always)]
+fn prefetch(values: &[f32], far: bool) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{_MM_HINT_T0, _MM_HINT_T1, _mm_prefetch};
+        let (first, last) = (
+            values.as_ptr(),
+            values.as_ptr().wrapping_add(values.len() - 1),
+        );
+        // SAFETY: a prefetch is a hint: it never faults and changes no state but caches.
+        unsafe {
+            if far {
+                _mm_prefetch::<_MM_HINT_T1>(first.cast());
+                _mm_prefetch::<_MM_HINT_T1>(last.cast());
+            } else {
+                _mm_prefetch::<_MM_HINT_T0>(first.cast());
+                _mm_prefetch::<_MM_HINT_T0>(last.cast());
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (values, far);
 }
 
 /// Scratch buffers for one tile.
@@ -264,22 +290,25 @@ pub struct Grads {
     pub g1: Vec<LatentGrad>,
 }
 
-/// A 32-bit linear congruential generator for quantization noise: three operations per
-/// draw, seeded per texel from the counter-based stream (Numerical Recipes constants).
-struct NoiseRng(u32);
+/// Quantization noise for value `i` of a texel whose stream key is `key`: uniform in
+/// `[-half, half)`. A counter-based 32-bit hash (Wellons' lowbias32 of `key + i * golden`),
+/// so the values of one texel are independent draws and the loops over them vectorise.
+#[inline(always)]
+fn noise(key: u32, i: u32, half: f32) -> f32 {
+    let mut x = key.wrapping_add(i.wrapping_mul(0x9E37_79B9));
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7FEB_352D);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846C_A68B);
+    x ^= x >> 16;
+    ((x >> 8) as f32 * (1.0 / (1u32 << 23) as f32) - 1.0) * half
+}
 
-impl NoiseRng {
-    #[inline]
-    fn new(seed: u64) -> NoiseRng {
-        NoiseRng((seed ^ (seed >> 32)) as u32)
-    }
-
-    /// Uniform in `[-half, half)`.
-    #[inline]
-    fn symmetric(&mut self, half: f32) -> f32 {
-        self.0 = self.0.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-        ((self.0 >> 8) as f32 * (1.0 / (1u32 << 23) as f32) - 1.0) * half
-    }
+/// The noise key of a texel's random stream.
+#[inline(always)]
+fn noise_key(rng: &Rng) -> u32 {
+    let s = rng.clone().next_u64();
+    (s ^ (s >> 32)) as u32
 }
 
 /// hardGELU, written with selects so loops over it vectorise; the same value as
@@ -300,6 +329,99 @@ fn activation_grad(act: Activation, z: f32) -> f32 {
             if z < -1.5 { 0.0 } else { d }
         }
         _ => 1.0,
+    }
+}
+
+/// Calls the model's tile loop compiled for its instruction set: the code around the
+/// products (gathering latents, noise, activations, the latent scatter) is plain Rust that
+/// the compiler vectorises for the features each instantiation enables.
+macro_rules! dispatch {
+    ($self:ident, forward, ($($arg:expr),*)) => {
+        dispatch!(@ $self, forward_impl, forward_avx512, forward_avx2, ($($arg),*))
+    };
+    ($self:ident, train_pass, ($($arg:expr),*)) => {
+        dispatch!(@ $self, train_pass_impl, train_pass_avx512, train_pass_avx2, ($($arg),*))
+    };
+    (@ $self:ident, $generic:ident, $avx512:ident, $avx2:ident, ($($arg:expr),*)) => {
+        match $self.kernel.isa() {
+            // SAFETY: a model only holds a kernel this CPU supports (`detect`, `set_kernel`).
+            #[cfg(target_arch = "x86_64")]
+            Some(Isa::Avx512) => unsafe { $self.$avx512($($arg),*) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Some(Isa::Avx2) => unsafe { $self.$avx2($($arg),*) },
+            _ => $self.$generic($($arg),*),
+        }
+    };
+}
+
+/// The instantiations of the tile loops with instruction-set features enabled.
+#[cfg(target_arch = "x86_64")]
+impl Model {
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    fn forward_avx512(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        work: &mut TileWork,
+        out: &mut [f32],
+    ) {
+        self.forward_impl(mip, texels, work, out);
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    fn forward_avx2(&self, mip: u32, texels: &[(u32, u32)], work: &mut TileWork, out: &mut [f32]) {
+        self.forward_impl(mip, texels, work, out);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    fn train_pass_avx512(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        target: &[f32],
+        noise: Option<&[Rng]>,
+        train_latents: bool,
+        loss_scale: f32,
+        work: &mut TileWork,
+        grads: &mut Grads,
+    ) -> f64 {
+        self.train_pass_impl(
+            mip,
+            texels,
+            target,
+            noise,
+            train_latents,
+            loss_scale,
+            work,
+            grads,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    fn train_pass_avx2(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        target: &[f32],
+        noise: Option<&[Rng]>,
+        train_latents: bool,
+        loss_scale: f32,
+        work: &mut TileWork,
+        grads: &mut Grads,
+    ) -> f64 {
+        self.train_pass_impl(
+            mip,
+            texels,
+            target,
+            noise,
+            train_latents,
+            loss_scale,
+            work,
+            grads,
+        )
     }
 }
 
@@ -438,8 +560,22 @@ impl Model {
     /// Fills the tile's inputs for `texels` (at most [`TILE`]) of `mip`. With `noise`, each
     /// latent value read gets uniform noise of one quantization step's width (simulated
     /// quantization), drawn from the per-texel generators.
+    #[inline(always)]
     fn gather(&self, mip: u32, texels: &[(u32, u32)], noise: Option<&[Rng]>, work: &mut TileWork) {
-        let noise = noise.map(|n| &n[..texels.len()]);
+        match noise {
+            Some(n) => self.gather_with::<true>(mip, texels, &n[..texels.len()], work),
+            None => self.gather_with::<false>(mip, texels, &[], work),
+        }
+    }
+
+    #[inline(always)]
+    fn gather_with<const NOISE: bool>(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        rngs: &[Rng],
+        work: &mut TileWork,
+    ) {
         let (w, h) = self.mip_size(mip);
         let level = &self.levels[self.level_of(mip)];
         let (g0, g1) = (&level.g0, &level.g1);
@@ -447,12 +583,10 @@ impl Model {
         let k = self.input_len();
         let kp = padded(k);
         let lod = lod_input(mip, self.mip_count);
-        let (q0, q1) = (g0.step(), g1.step());
-        for (t, &(x, y)) in texels.iter().enumerate() {
-            let mut rng = noise.map(|n| NoiseRng::new(n[t].clone().next_u64()));
-            let row = &mut work.acts[0][t * kp..t * kp + k];
-            let taps = &mut work.taps[t];
-
+        let (h0, h1) = (0.5 * g0.step(), 0.5 * g1.step());
+        // First where every texel reads, with its cache lines requested, so the (mostly
+        // missing) reads of the whole tile overlap; then the reads.
+        for (taps, &(x, y)) in work.taps.iter_mut().zip(texels) {
             let sx = grid_axis(x, w, g0.width, self.addressing);
             let sy = grid_axis(y, h, g0.height, self.addressing);
             let cells = [
@@ -462,26 +596,9 @@ impl Model {
                 (sx.i1, sy.i1),
             ];
             for (n, &(cx, cy)) in cells.iter().enumerate() {
-                let base = (cy as usize * g0.width as usize + cx as usize) * c0;
-                taps.g0[n] = base;
-                let out = &mut row[n * c0..(n + 1) * c0];
-                let src = &g0.values[base..base + c0];
-                // Element loops rather than copy_from_slice: these rows are a few floats,
-                // where a memcpy call costs more than the copy.
-                match rng.as_mut() {
-                    Some(r) => {
-                        for (o, &v) in out.iter_mut().zip(src) {
-                            *o = v + r.symmetric(0.5 * q0);
-                        }
-                    }
-                    None => {
-                        for (o, &v) in out.iter_mut().zip(src) {
-                            *o = v;
-                        }
-                    }
-                }
+                taps.g0[n] = (cy as usize * g0.width as usize + cx as usize) * c0;
+                prefetch(&g0.values[taps.g0[n]..taps.g0[n] + c0], false);
             }
-
             let sx = grid_axis(x, w, g1.width, self.addressing);
             let sy = grid_axis(y, h, g1.height, self.addressing);
             let cells = [
@@ -492,21 +609,47 @@ impl Model {
             ];
             for (n, &(cx, cy)) in cells.iter().enumerate() {
                 taps.g1[n] = (cy as usize * g1.width as usize + cx as usize) * c1;
+                prefetch(&g1.values[taps.g1[n]..taps.g1[n] + c1], false);
             }
             let (fx, fy) = (sx.frac, sy.frac);
+            taps.g1_frac = [fx, fy];
             taps.g1_weight = [
                 (1.0 - fx) * (1.0 - fy),
                 fx * (1.0 - fy),
                 (1.0 - fx) * fy,
                 fx * fy,
             ];
+        }
+        for (t, &(x, y)) in texels.iter().enumerate() {
+            let key = if NOISE { noise_key(&rngs[t]) } else { 0 };
+            let row = &mut work.acts[0][t * kp..t * kp + k];
+            let taps = &work.taps[t];
+            for (n, &base) in taps.g0.iter().enumerate() {
+                let out = &mut row[n * c0..(n + 1) * c0];
+                let src = &g0.values[base..base + c0];
+                // Element loops rather than copy_from_slice: these rows are a few floats,
+                // where a memcpy call costs more than the copy.
+                if NOISE {
+                    let first = (n * c0) as u32;
+                    for (i, (o, &v)) in out.iter_mut().zip(src).enumerate() {
+                        *o = v + noise(key, first + i as u32, h0);
+                    }
+                } else {
+                    for (o, &v) in out.iter_mut().zip(src) {
+                        *o = v;
+                    }
+                }
+            }
+            let [fx, fy] = taps.g1_frac;
+            let cell = |n: usize| &g1.values[taps.g1[n]..taps.g1[n] + c1];
+            let (v0, v1, v2, v3) = (cell(0), cell(1), cell(2), cell(3));
             let out = &mut row[4 * c0..4 * c0 + c1];
+            let first = (4 * c0) as u32;
             for (c, o) in out.iter_mut().enumerate() {
-                let mut v = [0.0f32; 4];
-                for (n, v) in v.iter_mut().enumerate() {
-                    *v = g1.values[taps.g1[n] + c];
-                    if let Some(r) = rng.as_mut() {
-                        *v += r.symmetric(0.5 * q1);
+                let mut v = [v0[c], v1[c], v2[c], v3[c]];
+                if NOISE {
+                    for (n, v) in v.iter_mut().enumerate() {
+                        *v += noise(key, first + (n * c1 + c) as u32, h1);
                     }
                 }
                 let top = v[0] * (1.0 - fx) + v[1] * fx;
@@ -520,6 +663,7 @@ impl Model {
     }
 
     /// Runs the layers on the first `n` rows of the tile.
+    #[inline(always)]
     fn forward_tile(&self, n: usize, work: &mut TileWork) {
         for (l, layer) in self.layers.iter().enumerate() {
             let (before, after) = work.acts.split_at_mut(l + 1);
@@ -577,6 +721,7 @@ impl Model {
     /// Backpropagates the output gradient already in `work.grads[last]` through the first
     /// `n` rows, accumulating into `grads`; with `level`, scatters the input gradient into
     /// that level's latent gradients.
+    #[inline(always)]
     fn backward_tile(
         &self,
         n: usize,
@@ -702,16 +847,7 @@ impl Model {
     /// Network outputs (before the channel mapping) for `texels` of `mip`, into `out`
     /// (`texels.len() x channels`). `work` must come from [`Model::tile_work`].
     pub fn forward(&self, mip: u32, texels: &[(u32, u32)], work: &mut TileWork, out: &mut [f32]) {
-        let c = self.channels();
-        for (chunk, out) in texels.chunks(TILE).zip(out.chunks_mut(TILE * c)) {
-            self.gather(mip, chunk, None, work);
-            self.forward_tile(chunk.len(), work);
-            let y = &work.acts[self.layers.len()];
-            let op = padded(c);
-            for (t, o) in out[..chunk.len() * c].chunks_exact_mut(c).enumerate() {
-                o.copy_from_slice(&y[t * op..t * op + c]);
-            }
-        }
+        dispatch!(self, forward, (mip, texels, work, out))
     }
 
     /// One training pass over `texels` of `mip` with targets `target`
@@ -731,6 +867,49 @@ impl Model {
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64 {
+        dispatch!(
+            self,
+            train_pass,
+            (
+                mip,
+                texels,
+                target,
+                noise,
+                train_latents,
+                loss_scale,
+                work,
+                grads
+            )
+        )
+    }
+
+    #[inline(always)]
+    fn forward_impl(&self, mip: u32, texels: &[(u32, u32)], work: &mut TileWork, out: &mut [f32]) {
+        let c = self.channels();
+        for (chunk, out) in texels.chunks(TILE).zip(out.chunks_mut(TILE * c)) {
+            self.gather(mip, chunk, None, work);
+            self.forward_tile(chunk.len(), work);
+            let y = &work.acts[self.layers.len()];
+            let op = padded(c);
+            for (t, o) in out[..chunk.len() * c].chunks_exact_mut(c).enumerate() {
+                o.copy_from_slice(&y[t * op..t * op + c]);
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn train_pass_impl(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        target: &[f32],
+        noise: Option<&[Rng]>,
+        train_latents: bool,
+        loss_scale: f32,
+        work: &mut TileWork,
+        grads: &mut Grads,
+    ) -> f64 {
         let c = self.channels();
         let last = self.layers.len();
         let level = train_latents.then(|| self.level_of(mip));
@@ -739,6 +918,23 @@ impl Model {
             let n = chunk.len();
             let noise = noise.map(|r| &r[i * TILE..i * TILE + n]);
             self.gather(mip, chunk, noise, work);
+            if let Some(j) = level {
+                // The latent gradients this tile will scatter into, fetched while the
+                // layers run.
+                let lv = &self.levels[j];
+                let (c0, c1) = (lv.g0.channels as usize, lv.g1.channels as usize);
+                let (g0, g1) = (&mut grads.g0[j], &mut grads.g1[j]);
+                g0.ensure(&lv.g0);
+                g1.ensure(&lv.g1);
+                for taps in &work.taps[..n] {
+                    for &b in &taps.g0 {
+                        prefetch(&g0.values[b..b + c0], true);
+                    }
+                    for &b in &taps.g1 {
+                        prefetch(&g1.values[b..b + c1], true);
+                    }
+                }
+            }
             self.forward_tile(n, work);
             let y = &work.acts[last];
             let tgt = &target[i * TILE * c..(i * TILE + n) * c];
@@ -886,5 +1082,53 @@ impl Model {
                 },
             );
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantization_noise_is_uniform_and_independent() {
+        // 64 keys x 128 values, as a training tile draws them.
+        let half = 0.25f32;
+        let draws: Vec<Vec<f64>> = (0..64u32)
+            .map(|k| {
+                let key = noise_key(&Rng::stream(3, 4, u64::from(k)));
+                (0..128).map(|i| f64::from(noise(key, i, half))).collect()
+            })
+            .collect();
+        let all: Vec<f64> = draws.iter().flatten().copied().collect();
+        let n = all.len() as f64;
+        assert!(all.iter().all(|&v| (-0.25..0.25).contains(&v)));
+        let mean = all.iter().sum::<f64>() / n;
+        let var = all.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        // Uniform on [-h, h): mean 0 (standard error h / sqrt(3n)), variance h^2 / 3.
+        let se = 0.25 / (3.0 * n).sqrt();
+        assert!(mean.abs() < 5.0 * se, "mean {mean}");
+        assert!((var / (0.0625 / 3.0) - 1.0).abs() < 0.05, "variance {var}");
+        // Neighbouring values of a texel, and the same value of neighbouring texels, are
+        // uncorrelated.
+        let corr = |pairs: Vec<(f64, f64)>| {
+            let m = pairs.len() as f64;
+            pairs.iter().map(|(a, b)| a * b).sum::<f64>() / m / var
+        };
+        let within: Vec<(f64, f64)> = draws
+            .iter()
+            .flat_map(|d| d.windows(2).map(|w| (w[0], w[1])).collect::<Vec<_>>())
+            .collect();
+        let across: Vec<(f64, f64)> = draws
+            .windows(2)
+            .flat_map(|d| {
+                d[0].iter()
+                    .copied()
+                    .zip(d[1].iter().copied())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        for (what, c) in [("within", corr(within)), ("across", corr(across))] {
+            assert!(c.abs() < 0.05, "{what} texels: correlation {c}");
+        }
     }
 }

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Result, ensure};
 use rayon::prelude::*;
 
+use crate::kernels::Isa;
 use crate::load::TextureSetData;
 use crate::model::{Grads, LatentGrad, LatentGrid, Model, ModelLevel, TileWork};
 use crate::profile::{Shape, level_layout};
@@ -112,7 +113,7 @@ impl Adam {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], lr: f32, c1: f32, c2: f32) {
     for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
         *m = BETA1 * *m + (1.0 - BETA1) * g;
@@ -215,7 +216,10 @@ pub fn train(
         data.channel_count()
     );
     ensure!(config.steps >= 1, "at least one training step is needed");
-    ensure!(config.batch >= 1, "the batch must hold at least one texel");
+    ensure!(
+        (1..=1 << 24).contains(&config.batch),
+        "the batch must hold 1 to 16777216 texels"
+    );
     let threads = config.threads.max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -302,14 +306,17 @@ fn train_in_pool(
                             worker.noise.clear();
                             for j in i..i + n {
                                 let mut r = Rng::stream(config.seed, u64::from(step), j as u64);
-                                let (x, y) = (r.below(w), r.below(h));
-                                worker.texels.push((x, y));
+                                worker.texels.push((r.below(w), r.below(h)));
+                                if train_latents {
+                                    worker.noise.push(r);
+                                }
+                            }
+                            // A second loop, so that the (cache-missing) target reads of
+                            // many texels are in flight at once.
+                            for &(x, y) in &worker.texels {
                                 let at = (y as usize * w as usize + x as usize) * c;
                                 for &v in &target.data[at..at + c] {
                                     worker.targets.push(v);
-                                }
-                                if train_latents {
-                                    worker.noise.push(r);
                                 }
                             }
                             sse += model_ref.train_pass(
@@ -363,6 +370,7 @@ fn train_in_pool(
         if train_latents {
             let j = model.level_of(mip);
             let lr = config.lr_latents * anneal;
+            let isa = model.kernel().isa();
             let level = &mut model.levels[j];
             pool.install(|| {
                 update_grid(
@@ -371,6 +379,7 @@ fn train_in_pool(
                     |g| &mut g.g0[j],
                     &mut adam_g0[j],
                     lr,
+                    isa,
                 );
                 update_grid(
                     &mut level.g1,
@@ -378,6 +387,7 @@ fn train_in_pool(
                     |g| &mut g.g1[j],
                     &mut adam_g1[j],
                     lr,
+                    isa,
                 );
             });
         }
@@ -444,6 +454,7 @@ fn update_grid(
     select: impl Fn(&mut Grads) -> &mut LatentGrad,
     adam: &mut Adam,
     lr: f32,
+    isa: Option<Isa>,
 ) {
     const CHUNK: usize = 1 << 13;
     let (c1, c2) = adam.advance();
@@ -469,20 +480,166 @@ fn update_grid(
             (p, m, v, g)
         })
         .collect();
-    jobs.into_par_iter().for_each(|(p, m, v, mut g)| {
-        // Straight loops over slices, so each vectorises: sum into the first worker's
-        // gradient, then Adam, then clear.
+    jobs.into_par_iter()
+        .for_each(|(p, m, v, mut g)| grid_chunk(isa, p, m, v, &mut g, lr, c1, c2, lo, hi));
+}
+
+/// One chunk of [`update_grid`], compiled for `isa`.
+#[allow(clippy::too_many_arguments)]
+fn grid_chunk(
+    isa: Option<Isa>,
+    p: &mut [f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    g: &mut [&mut [f32]],
+    lr: f32,
+    c1: f32,
+    c2: f32,
+    lo: f32,
+    hi: f32,
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+        #[allow(clippy::too_many_arguments)]
+        fn avx512(
+            p: &mut [f32],
+            m: &mut [f32],
+            v: &mut [f32],
+            g: &mut [&mut [f32]],
+            lr: f32,
+            c1: f32,
+            c2: f32,
+            lo: f32,
+            hi: f32,
+        ) {
+            grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi);
+        }
+        #[target_feature(enable = "avx2,fma")]
+        #[allow(clippy::too_many_arguments)]
+        fn avx2(
+            p: &mut [f32],
+            m: &mut [f32],
+            v: &mut [f32],
+            g: &mut [&mut [f32]],
+            lr: f32,
+            c1: f32,
+            c2: f32,
+            lo: f32,
+            hi: f32,
+        ) {
+            grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi);
+        }
+        match isa {
+            // SAFETY: the model's kernel, hence its ISA, is one this CPU supports.
+            Some(Isa::Avx512) => return unsafe { avx512(p, m, v, g, lr, c1, c2, lo, hi) },
+            // SAFETY: as above.
+            Some(Isa::Avx2) => return unsafe { avx2(p, m, v, g, lr, c1, c2, lo, hi) },
+            _ => {}
+        }
+    }
+    grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi);
+}
+
+/// One pass over the chunk, in blocks that stay in registers: sum the workers' gradients
+/// in worker order (clearing them), Adam, clamp. The same arithmetic as the separate loops
+/// it replaced, in one read of each array instead of four.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn grid_chunk_impl(
+    p: &mut [f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    g: &mut [&mut [f32]],
+    lr: f32,
+    c1: f32,
+    c2: f32,
+    lo: f32,
+    hi: f32,
+) {
+    const B: usize = 64;
+    let mut sum = [0.0f32; B];
+    let mut start = 0;
+    while start < p.len() {
+        let n = B.min(p.len() - start);
+        let s = &mut sum[..n];
         let (first, rest) = g.split_first_mut().expect("at least one worker");
+        let first = &mut first[start..start + n];
+        s.copy_from_slice(first);
+        first.fill(0.0);
         for other in rest.iter_mut() {
-            for (a, b) in first.iter_mut().zip(other.iter_mut()) {
+            for (a, b) in s.iter_mut().zip(other[start..start + n].iter_mut()) {
                 *a += *b;
                 *b = 0.0;
             }
         }
-        adam_update(p, first, m, v, lr, c1, c2);
+        let p = &mut p[start..start + n];
+        adam_update(
+            p,
+            s,
+            &mut m[start..start + n],
+            &mut v[start..start + n],
+            lr,
+            c1,
+            c2,
+        );
         for x in p.iter_mut() {
+            // `clamp` without its NaN branch, so the loop vectorises (same result for
+            // numbers).
+            let y = if *x < lo { lo } else { *x };
+            *x = if y > hi { hi } else { y };
+        }
+        start += n;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fused grid update against the three separate loops it replaced (sum in worker
+    /// order, Adam, clamp), bit for bit, in every instantiation this CPU runs; and the
+    /// workers' gradients are cleared.
+    #[test]
+    fn fused_grid_update_matches_the_plain_loops() {
+        let len = 1000; // not a multiple of the block
+        let mut rng = Rng::new(9);
+        let mut vec =
+            |lo: f32, hi: f32| -> Vec<f32> { (0..len).map(|_| rng.uniform(lo, hi)).collect() };
+        let p0 = vec(-1.0, 1.0);
+        let m0 = vec(-0.1, 0.1);
+        let v0 = vec(0.0, 0.01);
+        let grads: Vec<Vec<f32>> = (0..3).map(|_| vec(-0.5, 0.5)).collect();
+        let (lr, c1, c2, lo, hi) = (0.03, 1.2, 3.4, -0.6, 0.7);
+        let mut p_ref = p0.clone();
+        let (mut m_ref, mut v_ref) = (m0.clone(), v0.clone());
+        let mut sum = grads[0].clone();
+        for g in &grads[1..] {
+            for (a, b) in sum.iter_mut().zip(g) {
+                *a += *b;
+            }
+        }
+        adam_update(&mut p_ref, &sum, &mut m_ref, &mut v_ref, lr, c1, c2);
+        for x in &mut p_ref {
             *x = x.clamp(lo, hi);
         }
-        first.fill(0.0);
-    });
+        assert!(p_ref.contains(&lo) && p_ref.contains(&hi));
+        for isa in [
+            None,
+            Some(Isa::Portable),
+            Some(Isa::Avx2),
+            Some(Isa::Avx512),
+        ] {
+            if isa.is_some_and(|i| !i.is_supported()) {
+                continue;
+            }
+            let (mut p, mut m, mut v) = (p0.clone(), m0.clone(), v0.clone());
+            let mut g = grads.clone();
+            let mut refs: Vec<&mut [f32]> = g.iter_mut().map(|g| &mut g[..]).collect();
+            grid_chunk(isa, &mut p, &mut m, &mut v, &mut refs, lr, c1, c2, lo, hi);
+            assert_eq!(p, p_ref, "{isa:?}");
+            assert_eq!((&m, &v), (&m_ref, &v_ref), "{isa:?}");
+            assert!(g.iter().flatten().all(|&x| x == 0.0));
+        }
+    }
 }

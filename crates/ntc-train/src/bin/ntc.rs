@@ -82,6 +82,12 @@ enum Command {
         /// Also measure the scalar reference-order kernel (slow).
         #[arg(long)]
         scalar: bool,
+        /// Interleaved repeats of each measurement (the best of each is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: u32,
+        /// Measure only this kernel (`scalar`, `portable`, `avx2`, `avx512`).
+        #[arg(long, value_parser = ["scalar", "portable", "avx2", "avx512"])]
+        kernel: Option<String>,
     },
     /// Rate-distortion report: NTC profiles and BC baselines on material sets, written as
     /// markdown (report.md), JSON (results.json) and a PSNR-over-BPPC plot (rd.png).
@@ -760,6 +766,7 @@ fn report(args: ReportArgs) -> Result<()> {
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn bench_train(
     profile: &str,
     channels: usize,
@@ -768,6 +775,8 @@ fn bench_train(
     batch: usize,
     threads: Option<usize>,
     scalar: bool,
+    only: Option<&str>,
+    repeats: u32,
 ) -> Result<()> {
     use ntc_train::bench;
     use ntc_train::model::Kernel;
@@ -794,14 +803,28 @@ fn bench_train(
     );
     let kernels: Vec<Kernel> = Kernel::ALL
         .into_iter()
-        .filter(|k| k.is_supported() && (scalar || *k != Kernel::Scalar))
+        .filter(|k| match only {
+            Some(name) => format!("{k:?}").eq_ignore_ascii_case(name),
+            None => scalar || *k != Kernel::Scalar,
+        })
         .collect();
+    for k in &kernels {
+        ensure!(
+            k.is_supported(),
+            "this CPU does not support the {k:?} kernel"
+        );
+    }
+    let kernels: Vec<Kernel> = if only.is_some() {
+        kernels
+    } else {
+        kernels.into_iter().filter(|k| k.is_supported()).collect()
+    };
     for kernel in kernels {
         for t in 1..=max_threads {
-            // The peak right before the measurement, on the same threads: the machine is
-            // shared, so only the ratio of the two is meaningful.
-            let peak = bench::peak_for(kernel, t);
-            let m = bench::measure_training(&set, &shape, kernel, t, steps, batch)?;
+            // Best of interleaved peak and training measurements on the same threads: the
+            // machine is shared, so only the ratio of the two is meaningful.
+            let (m, peak) =
+                bench::measure_against_peak(&set, &shape, kernel, t, steps, batch, repeats)?;
             let (peak_s, frac) = match peak {
                 Some(p) => (
                     format!("{p:.0} GFLOP/s"),
@@ -835,7 +858,19 @@ fn run(cli: Cli) -> Result<()> {
             batch,
             threads,
             scalar,
-        } => bench_train(&profile, channels, size, steps, batch, threads, scalar),
+            repeats,
+            kernel,
+        } => bench_train(
+            &profile,
+            channels,
+            size,
+            steps,
+            batch,
+            threads,
+            scalar,
+            kernel.as_deref(),
+            repeats,
+        ),
         Command::Info { file } => {
             let (material, bytes) = read_material(&file)?;
             print!("{}", info::describe(&material, bytes)?);
