@@ -224,6 +224,19 @@ struct TexelTaps {
     g1_frac: [f32; 2],
 }
 
+/// `out[c]` = the bilinear blend of the four corners' `c`-th values (corner order and
+/// arithmetic of `ntc_format::ReferenceDecoder`).
+#[inline(always)]
+fn bilerp(out: &mut [f32], corners: [&[f32]; 4], fx: f32, fy: f32) {
+    let [v0, v1, v2, v3] = corners;
+    let rows = out.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3);
+    for ((((o, &a), &b), &c), &d) in rows {
+        let top = a * (1.0 - fx) + b * fx;
+        let bottom = c * (1.0 - fx) + d * fx;
+        *o = top * (1.0 - fy) + bottom * fy;
+    }
+}
+
 /// Asks for the cache lines of `values` (a few floats) ahead of use; no effect on results.
 #[inline(always)]
 fn prefetch(values: &[f32], far: bool) {
@@ -259,6 +272,8 @@ pub struct TileWork {
     /// Gradients w.r.t. `acts`.
     grads: Vec<Vec<f32>>,
     taps: Vec<TexelTaps>,
+    /// One texel's four G1 corners side by side, for the noisy gather.
+    g1_corners: Vec<f32>,
 }
 
 /// Gradient of one latent grid.
@@ -544,6 +559,7 @@ impl Model {
             zs,
             grads,
             taps: vec![TexelTaps::default(); TILE],
+            g1_corners: vec![0.0; 4 * self.levels.iter().map(|l| l.g1.channels as usize).max().unwrap_or(0)],
         }
     }
 
@@ -625,36 +641,41 @@ impl Model {
             let row = &mut work.acts[0][t * kp..t * kp + k];
             let taps = &work.taps[t];
             for (n, &base) in taps.g0.iter().enumerate() {
-                let out = &mut row[n * c0..(n + 1) * c0];
-                let src = &g0.values[base..base + c0];
                 // Element loops rather than copy_from_slice: these rows are a few floats,
                 // where a memcpy call costs more than the copy.
-                if NOISE {
-                    let first = (n * c0) as u32;
-                    for (i, (o, &v)) in out.iter_mut().zip(src).enumerate() {
-                        *o = v + noise(key, first + i as u32, h0);
-                    }
-                } else {
-                    for (o, &v) in out.iter_mut().zip(src) {
-                        *o = v;
-                    }
+                for (o, &v) in row[n * c0..(n + 1) * c0].iter_mut().zip(&g0.values[base..]) {
+                    *o = v;
+                }
+            }
+            if NOISE {
+                // One loop over the four cells' values, which lie side by side in the row.
+                for (i, o) in row[..4 * c0].iter_mut().enumerate() {
+                    *o += noise(key, i as u32, h0);
                 }
             }
             let [fx, fy] = taps.g1_frac;
-            let cell = |n: usize| &g1.values[taps.g1[n]..taps.g1[n] + c1];
-            let (v0, v1, v2, v3) = (cell(0), cell(1), cell(2), cell(3));
             let out = &mut row[4 * c0..4 * c0 + c1];
-            let first = (4 * c0) as u32;
-            for (c, o) in out.iter_mut().enumerate() {
-                let mut v = [v0[c], v1[c], v2[c], v3[c]];
-                if NOISE {
-                    for (n, v) in v.iter_mut().enumerate() {
-                        *v += noise(key, first + (n * c1 + c) as u32, h1);
+            if NOISE {
+                // The four corners side by side, each value with its own noise, then the
+                // bilinear blend of the noisy corners.
+                let corners = &mut work.g1_corners[..4 * c1];
+                for (n, &base) in taps.g1.iter().enumerate() {
+                    let dst = &mut corners[n * c1..(n + 1) * c1];
+                    for (o, &v) in dst.iter_mut().zip(&g1.values[base..]) {
+                        *o = v;
                     }
                 }
-                let top = v[0] * (1.0 - fx) + v[1] * fx;
-                let bottom = v[2] * (1.0 - fx) + v[3] * fx;
-                *o = top * (1.0 - fy) + bottom * fy;
+                let first = (4 * c0) as u32;
+                for (i, o) in corners.iter_mut().enumerate() {
+                    *o += noise(key, first + i as u32, h1);
+                }
+                let (v0, rest) = corners.split_at(c1);
+                let (v1, rest) = rest.split_at(c1);
+                let (v2, v3) = rest.split_at(c1);
+                bilerp(out, [v0, v1, v2, v3], fx, fy);
+            } else {
+                let cell = |n: usize| &g1.values[taps.g1[n]..taps.g1[n] + c1];
+                bilerp(out, [cell(0), cell(1), cell(2), cell(3)], fx, fy);
             }
             let pe = positional_encoding(x, y);
             row[4 * c0 + c1..4 * c0 + c1 + 12].copy_from_slice(&pe);
