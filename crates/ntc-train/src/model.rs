@@ -559,7 +559,15 @@ impl Model {
             zs,
             grads,
             taps: vec![TexelTaps::default(); TILE],
-            g1_corners: vec![0.0; 4 * self.levels.iter().map(|l| l.g1.channels as usize).max().unwrap_or(0)],
+            g1_corners: vec![
+                0.0;
+                4 * self
+                    .levels
+                    .iter()
+                    .map(|l| l.g1.channels as usize)
+                    .max()
+                    .unwrap_or(0)
+            ],
         }
     }
 
@@ -791,8 +799,15 @@ impl Model {
                             init: Init::Accumulate,
                         },
                     );
-                    // dA = dZ W
+                    // dA = dZ W; of the network's input, only the latent columns (the
+                    // first 4 C0 + C1) are needed.
                     if need_din {
+                        let cols = if l == 0 {
+                            let lv = &self.levels[level.unwrap_or(0)];
+                            padded(4 * lv.g0.channels as usize + lv.g1.channels as usize).min(ip)
+                        } else {
+                            ip
+                        };
                         product(
                             isa,
                             &mut Product {
@@ -804,7 +819,7 @@ impl Model {
                                 out: din,
                                 out_row: ip,
                                 rows: n,
-                                cols: ip,
+                                cols,
                                 depth: no,
                                 init: Init::Zero,
                             },
