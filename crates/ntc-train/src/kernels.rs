@@ -14,6 +14,42 @@ pub const fn padded(n: usize) -> usize {
     n.div_ceil(16) * 16
 }
 
+/// Defines `$avx512` and `$avx2`: the `#[inline(always)]` function or method `$generic`
+/// compiled with those instruction sets enabled, so that the compiler vectorises its plain
+/// loops for them without changing their arithmetic. Callers check support first.
+macro_rules! instantiate {
+    (fn $generic:ident => $avx512:ident, $avx2:ident ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+        #[cfg(target_arch = "x86_64")]
+        #[allow(clippy::too_many_arguments)]
+        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+        fn $avx512($($arg: $ty),*) $(-> $ret)? {
+            $generic($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[allow(clippy::too_many_arguments)]
+        #[target_feature(enable = "avx2,fma")]
+        fn $avx2($($arg: $ty),*) $(-> $ret)? {
+            $generic($($arg),*)
+        }
+    };
+    (method $generic:ident => $avx512:ident, $avx2:ident (&self, $($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+        #[cfg(target_arch = "x86_64")]
+        #[allow(clippy::too_many_arguments)]
+        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+        fn $avx512(&self, $($arg: $ty),*) $(-> $ret)? {
+            self.$generic($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[allow(clippy::too_many_arguments)]
+        #[target_feature(enable = "avx2,fma")]
+        fn $avx2(&self, $($arg: $ty),*) $(-> $ret)? {
+            self.$generic($($arg),*)
+        }
+    };
+}
+
 /// How the output block starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Init<'a> {

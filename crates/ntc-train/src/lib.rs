@@ -38,6 +38,7 @@ pub mod bench;
 pub mod decompress;
 pub mod eval;
 pub mod info;
+#[macro_use]
 pub mod kernels;
 pub mod load;
 pub mod model;

@@ -370,28 +370,16 @@ macro_rules! dispatch {
     };
 }
 
-/// The instantiations of the tile loops with instruction-set features enabled.
-#[cfg(target_arch = "x86_64")]
+// The tile loops with instruction-set features enabled.
 impl Model {
-    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    fn forward_avx512(
+    instantiate!(method forward_impl => forward_avx512, forward_avx2 (
         &self,
         mip: u32,
         texels: &[(u32, u32)],
         work: &mut TileWork,
         out: &mut [f32],
-    ) {
-        self.forward_impl(mip, texels, work, out);
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    fn forward_avx2(&self, mip: u32, texels: &[(u32, u32)], work: &mut TileWork, out: &mut [f32]) {
-        self.forward_impl(mip, texels, work, out);
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    fn train_pass_avx512(
+    ));
+    instantiate!(method train_pass_impl => train_pass_avx512, train_pass_avx2 (
         &self,
         mip: u32,
         texels: &[(u32, u32)],
@@ -401,43 +389,7 @@ impl Model {
         loss_scale: f32,
         work: &mut TileWork,
         grads: &mut Grads,
-    ) -> f64 {
-        self.train_pass_impl(
-            mip,
-            texels,
-            target,
-            noise,
-            train_latents,
-            loss_scale,
-            work,
-            grads,
-        )
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx2,fma")]
-    fn train_pass_avx2(
-        &self,
-        mip: u32,
-        texels: &[(u32, u32)],
-        target: &[f32],
-        noise: Option<&[Rng]>,
-        train_latents: bool,
-        loss_scale: f32,
-        work: &mut TileWork,
-        grads: &mut Grads,
-    ) -> f64 {
-        self.train_pass_impl(
-            mip,
-            texels,
-            target,
-            noise,
-            train_latents,
-            loss_scale,
-            work,
-            grads,
-        )
-    }
+    ) -> f64);
 }
 
 impl Model {

@@ -498,48 +498,28 @@ fn grid_chunk(
     lo: f32,
     hi: f32,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-        #[allow(clippy::too_many_arguments)]
-        fn avx512(
-            p: &mut [f32],
-            m: &mut [f32],
-            v: &mut [f32],
-            g: &mut [&mut [f32]],
-            lr: f32,
-            c1: f32,
-            c2: f32,
-            lo: f32,
-            hi: f32,
-        ) {
-            grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi);
-        }
-        #[target_feature(enable = "avx2,fma")]
-        #[allow(clippy::too_many_arguments)]
-        fn avx2(
-            p: &mut [f32],
-            m: &mut [f32],
-            v: &mut [f32],
-            g: &mut [&mut [f32]],
-            lr: f32,
-            c1: f32,
-            c2: f32,
-            lo: f32,
-            hi: f32,
-        ) {
-            grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi);
-        }
-        match isa {
-            // SAFETY: the model's kernel, hence its ISA, is one this CPU supports.
-            Some(Isa::Avx512) => return unsafe { avx512(p, m, v, g, lr, c1, c2, lo, hi) },
-            // SAFETY: as above.
-            Some(Isa::Avx2) => return unsafe { avx2(p, m, v, g, lr, c1, c2, lo, hi) },
-            _ => {}
-        }
+    match isa {
+        // SAFETY: the model's kernel, hence its ISA, is one this CPU supports.
+        #[cfg(target_arch = "x86_64")]
+        Some(Isa::Avx512) => unsafe { grid_chunk_avx512(p, m, v, g, lr, c1, c2, lo, hi) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Some(Isa::Avx2) => unsafe { grid_chunk_avx2(p, m, v, g, lr, c1, c2, lo, hi) },
+        _ => grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi),
     }
-    grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi);
 }
+
+instantiate!(fn grid_chunk_impl => grid_chunk_avx512, grid_chunk_avx2 (
+    p: &mut [f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    g: &mut [&mut [f32]],
+    lr: f32,
+    c1: f32,
+    c2: f32,
+    lo: f32,
+    hi: f32,
+));
 
 /// One pass over the chunk, in blocks that stay in registers: sum the workers' gradients
 /// in worker order (clearing them), Adam, clamp. The same arithmetic as the separate loops
