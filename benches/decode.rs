@@ -51,10 +51,15 @@ fn fast_decoder(c: &mut Criterion) {
         if !model.set_kernel(kernel) {
             continue;
         }
-        // One timed decode for the printed ratio, then criterion's samples.
-        let start = std::time::Instant::now();
-        black_box(model.decode_mip(0));
-        let seconds = start.elapsed().as_secs_f64();
+        // The best of five timed decodes for the printed ratio (the first pays for page
+        // faults and waking the pool), then criterion's samples.
+        let seconds = (0..5)
+            .map(|_| {
+                let start = std::time::Instant::now();
+                black_box(model.decode_mip(0));
+                start.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min);
         let gflops = texels as f64 * 2.0 * macs as f64 / seconds / 1e9;
         match peak_for(kernel, threads) {
             Some(peak) => eprintln!(

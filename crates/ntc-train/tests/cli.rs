@@ -157,6 +157,12 @@ fn compress_info_decompress_eval_end_to_end() {
         "--all-mips",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // The fast batched decoder, and what it did: 32^2 + 16^2 + ... + 1 texels, 6 mips.
+    assert!(
+        stdout(&o).contains("decoded 1365 texels (6 mips)") && stdout(&o).contains("M texels/s"),
+        "{}",
+        stdout(&o)
+    );
     let color = image::open(dec.join("Test_color.png")).unwrap();
     assert_eq!(color.color(), image::ColorType::Rgb8);
     let height = image::open(dec.join("Test_height.png")).unwrap();
@@ -582,4 +588,42 @@ fn report_runs_codecs_and_agrees_with_eval() {
         "0.7",
     ]);
     assert_fails(&o, "0.7");
+}
+
+#[test]
+fn a_closed_stdout_does_not_stop_the_work() {
+    // `ntc decompress ... | head -1`: the reader goes away before the lines are written.
+    let t = TempDir::new("pipe");
+    let mat = t.path("mat");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 16);
+    let file = t.s("m.ntc");
+    let o = ntc(&[
+        "compress",
+        mat.to_str().unwrap(),
+        "-o",
+        &file,
+        "--profile",
+        "0.2",
+        "--steps",
+        "5",
+        "--batch",
+        "64",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ntc"))
+        .args(["decompress", &file, "-o", &t.s("dec"), "--all-mips"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    assert!(t.path("dec").join("Test_height_mip4.png").is_file());
 }

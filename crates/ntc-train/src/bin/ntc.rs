@@ -15,6 +15,27 @@ use ntc_train::profile::Shape;
 use ntc_train::train::{self, Progress, TrainConfig};
 use ntc_train::{eval, info};
 
+// Output that a closed pipe (`ntc ... | head`) cannot turn into a panic: the work goes on
+// and the files are still written; only the text is lost.
+macro_rules! println {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+macro_rules! print {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($arg)*);
+    }};
+}
+macro_rules! eprintln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 #[derive(Parser, Debug)]
 #[command(
     name = "ntc",
@@ -472,11 +493,25 @@ fn decompress(
         .with_context(|| format!("cannot create output folder {}", output.display()))?;
     let model = ntc_train::model::Model::from_material(&material);
     let mips = if all_mips { model.mip_count } else { 1 };
-    let decoded: Vec<Option<Vec<f32>>> = with_threads(threads, || {
-        (0..model.mip_count)
+    let start = Instant::now();
+    let (decoded, pool_threads): (Vec<Option<Vec<f32>>>, usize) = with_threads(threads, || {
+        let decoded = (0..model.mip_count)
             .map(|m| (m < mips).then(|| model.decode_mip(m)))
-            .collect()
+            .collect();
+        (decoded, rayon::current_num_threads())
     })?;
+    let secs = start.elapsed().as_secs_f64();
+    let texels: u64 = (0..mips)
+        .map(|m| {
+            let (w, h) = model.mip_size(m);
+            u64::from(w) * u64::from(h)
+        })
+        .sum();
+    println!(
+        "decoded {texels} texels ({mips} mips) in {secs:.2} s: {:.2} M texels/s, {:?} kernel, {pool_threads} threads",
+        texels as f64 / secs.max(1e-9) / 1e6,
+        model.kernel()
+    );
     let images = ntc_train::decompress::images(&material, &decoded, output, format)?;
     let input = absolute(file);
     for image in &images {
