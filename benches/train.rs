@@ -54,6 +54,9 @@ fn train_step(c: &mut Criterion) {
                     elapsed.mul_f64(iters as f64 * BATCH as f64 / report.texel_samples as f64)
                 })
             });
+            if samples == 0 {
+                continue; // filtered out on the command line
+            }
             let gflops = samples as f64 * flops / busy.as_secs_f64() / 1e9;
             match peak_for(kernel, threads) {
                 Some(peak) => eprintln!(
