@@ -50,6 +50,34 @@ macro_rules! instantiate {
     };
 }
 
+/// Calls `$generic`, or its `instantiate!`d `$avx512` / `$avx2` form when `$isa` (an
+/// `Option<Isa>`) names one; `$recv.` for methods. The ISA must be one this CPU supports:
+/// it comes from a model's kernel, which `Kernel::detect` and `Model::set_kernel` check.
+macro_rules! dispatch {
+    ($isa:expr, $recv:ident . $generic:ident / $avx512:ident / $avx2:ident ($($arg:expr),* $(,)?)) => {
+        match $isa {
+            // SAFETY: the CPU supports the ISA (see above).
+            #[cfg(target_arch = "x86_64")]
+            Some($crate::kernels::Isa::Avx512) => unsafe { $recv.$avx512($($arg),*) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Some($crate::kernels::Isa::Avx2) => unsafe { $recv.$avx2($($arg),*) },
+            _ => $recv.$generic($($arg),*),
+        }
+    };
+    ($isa:expr, $generic:ident / $avx512:ident / $avx2:ident ($($arg:expr),* $(,)?)) => {
+        match $isa {
+            // SAFETY: the CPU supports the ISA (see above).
+            #[cfg(target_arch = "x86_64")]
+            Some($crate::kernels::Isa::Avx512) => unsafe { $avx512($($arg),*) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Some($crate::kernels::Isa::Avx2) => unsafe { $avx2($($arg),*) },
+            _ => $generic($($arg),*),
+        }
+    };
+}
+
 /// How the output block starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Init<'a> {

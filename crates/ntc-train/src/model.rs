@@ -220,7 +220,6 @@ pub struct Model {
 struct TexelTaps {
     g0: [usize; 4],
     g1: [usize; 4],
-    g1_weight: [f32; 4],
     g1_frac: [f32; 2],
 }
 
@@ -345,29 +344,6 @@ fn activation_grad(act: Activation, z: f32) -> f32 {
         }
         _ => 1.0,
     }
-}
-
-/// Calls the model's tile loop compiled for its instruction set: the code around the
-/// products (gathering latents, noise, activations, the latent scatter) is plain Rust that
-/// the compiler vectorises for the features each instantiation enables.
-macro_rules! dispatch {
-    ($self:ident, forward, ($($arg:expr),*)) => {
-        dispatch!(@ $self, forward_impl, forward_avx512, forward_avx2, ($($arg),*))
-    };
-    ($self:ident, train_pass, ($($arg:expr),*)) => {
-        dispatch!(@ $self, train_pass_impl, train_pass_avx512, train_pass_avx2, ($($arg),*))
-    };
-    (@ $self:ident, $generic:ident, $avx512:ident, $avx2:ident, ($($arg:expr),*)) => {
-        match $self.kernel.isa() {
-            // SAFETY: a model only holds a kernel this CPU supports (`detect`, `set_kernel`).
-            #[cfg(target_arch = "x86_64")]
-            Some(Isa::Avx512) => unsafe { $self.$avx512($($arg),*) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            Some(Isa::Avx2) => unsafe { $self.$avx2($($arg),*) },
-            _ => $self.$generic($($arg),*),
-        }
-    };
 }
 
 // The tile loops with instruction-set features enabled.
@@ -587,14 +563,7 @@ impl Model {
                 taps.g1[n] = (cy as usize * g1.width as usize + cx as usize) * c1;
                 prefetch(&g1.values[taps.g1[n]..taps.g1[n] + c1], false);
             }
-            let (fx, fy) = (sx.frac, sy.frac);
-            taps.g1_frac = [fx, fy];
-            taps.g1_weight = [
-                (1.0 - fx) * (1.0 - fy),
-                fx * (1.0 - fy),
-                (1.0 - fx) * fy,
-                fx * fy,
-            ];
+            taps.g1_frac = [sx.frac, sy.frac];
         }
         for (t, &(x, y)) in texels.iter().enumerate() {
             let key = if NOISE { noise_key(&rngs[t]) } else { 0 };
@@ -718,7 +687,17 @@ impl Model {
             let (gb, ga) = work.grads.split_at_mut(l + 1);
             let dz = &mut ga[0];
             let din = &mut gb[l];
-            let need_din = l > 0 || level.is_some();
+            // Columns of dA needed: all of a hidden layer's; of the network's input only the
+            // latent ones (the first 4 C0 + C1), and none when the latents are not trained.
+            let din_cols = match (l, level) {
+                (0, None) => None,
+                (0, Some(j)) => {
+                    let lv = &self.levels[j];
+                    Some(padded(4 * lv.g0.channels as usize + lv.g1.channels as usize).min(ip))
+                }
+                _ => Some(ip),
+            };
+            let need_din = din_cols.is_some();
             let input = &work.acts[l];
             // dZ = dA * act'(Z), in place.
             if layer.activation == Activation::HardGelu {
@@ -751,15 +730,8 @@ impl Model {
                             init: Init::Accumulate,
                         },
                     );
-                    // dA = dZ W; of the network's input, only the latent columns (the
-                    // first 4 C0 + C1) are needed.
-                    if need_din {
-                        let cols = if l == 0 {
-                            let lv = &self.levels[level.unwrap_or(0)];
-                            padded(4 * lv.g0.channels as usize + lv.g1.channels as usize).min(ip)
-                        } else {
-                            ip
-                        };
+                    // dA = dZ W
+                    if let Some(cols) = din_cols {
                         product(
                             isa,
                             &mut Product {
@@ -821,8 +793,14 @@ impl Model {
                         *g += v;
                     }
                 }
-                for (corner, &base) in taps.g1.iter().enumerate() {
-                    let wgt = taps.g1_weight[corner];
+                let [fx, fy] = taps.g1_frac;
+                let weights = [
+                    (1.0 - fx) * (1.0 - fy),
+                    fx * (1.0 - fy),
+                    (1.0 - fx) * fy,
+                    fx * fy,
+                ];
+                for (&base, &wgt) in taps.g1.iter().zip(&weights) {
                     let dst = &mut g1.values[base..base + c1];
                     for (g, &v) in dst.iter_mut().zip(&d[4 * c0..4 * c0 + c1]) {
                         *g += wgt * v;
@@ -835,7 +813,10 @@ impl Model {
     /// Network outputs (before the channel mapping) for `texels` of `mip`, into `out`
     /// (`texels.len() x channels`). `work` must come from [`Model::tile_work`].
     pub fn forward(&self, mip: u32, texels: &[(u32, u32)], work: &mut TileWork, out: &mut [f32]) {
-        dispatch!(self, forward, (mip, texels, work, out))
+        dispatch!(
+            self.kernel.isa(),
+            self.forward_impl / forward_avx512 / forward_avx2(mip, texels, work, out)
+        )
     }
 
     /// One training pass over `texels` of `mip` with targets `target`
@@ -856,18 +837,19 @@ impl Model {
         grads: &mut Grads,
     ) -> f64 {
         dispatch!(
-            self,
-            train_pass,
-            (
-                mip,
-                texels,
-                target,
-                noise,
-                train_latents,
-                loss_scale,
-                work,
-                grads
-            )
+            self.kernel.isa(),
+            self.train_pass_impl
+                / train_pass_avx512
+                / train_pass_avx2(
+                    mip,
+                    texels,
+                    target,
+                    noise,
+                    train_latents,
+                    loss_scale,
+                    work,
+                    grads
+                )
         )
     }
 

@@ -498,15 +498,10 @@ fn grid_chunk(
     lo: f32,
     hi: f32,
 ) {
-    match isa {
-        // SAFETY: the model's kernel, hence its ISA, is one this CPU supports.
-        #[cfg(target_arch = "x86_64")]
-        Some(Isa::Avx512) => unsafe { grid_chunk_avx512(p, m, v, g, lr, c1, c2, lo, hi) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Some(Isa::Avx2) => unsafe { grid_chunk_avx2(p, m, v, g, lr, c1, c2, lo, hi) },
-        _ => grid_chunk_impl(p, m, v, g, lr, c1, c2, lo, hi),
-    }
+    dispatch!(
+        isa,
+        grid_chunk_impl / grid_chunk_avx512 / grid_chunk_avx2(p, m, v, g, lr, c1, c2, lo, hi)
+    )
 }
 
 instantiate!(fn grid_chunk_impl => grid_chunk_avx512, grid_chunk_avx2 (
