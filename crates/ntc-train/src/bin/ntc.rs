@@ -283,6 +283,38 @@ fn absolute(path: &Path) -> PathBuf {
     }
 }
 
+/// The training settings `compress` and `report` share, checked.
+fn train_config(
+    steps: u32,
+    batch: usize,
+    seed: u64,
+    threads: Option<usize>,
+    time_budget: Option<f64>,
+) -> Result<TrainConfig> {
+    ensure!(steps >= 1, "--steps must be at least 1");
+    ensure!(
+        (1..=1 << 24).contains(&batch),
+        "--batch must be between 1 and 16777216 texels"
+    );
+    if let Some(t) = time_budget {
+        ensure!(
+            t.is_finite() && t > 0.0,
+            "--time-budget must be a positive number of seconds"
+        );
+    }
+    let threads =
+        threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    ensure!(threads >= 1, "--threads must be at least 1");
+    Ok(TrainConfig {
+        steps,
+        batch,
+        seed,
+        threads,
+        time_budget: time_budget.map(Duration::from_secs_f64),
+        ..TrainConfig::default()
+    })
+}
+
 fn compress(args: CompressArgs) -> Result<()> {
     let mut shape = Shape::profile(&args.profile)?;
     if let Some(d) = &args.g0_divisor {
@@ -310,7 +342,6 @@ fn compress(args: CompressArgs) -> Result<()> {
         );
         shape.hidden = h.clone();
     }
-    ensure!(args.steps >= 1, "--steps must be at least 1");
     for (name, lr) in [
         ("--lr-latents", args.lr_latents),
         ("--lr-network", args.lr_network),
@@ -320,16 +351,18 @@ fn compress(args: CompressArgs) -> Result<()> {
             "{name} must be in (0, 10), not {lr}"
         );
     }
-    ensure!(
-        (1..=1 << 24).contains(&args.batch),
-        "--batch must be between 1 and 16777216 texels"
-    );
-    if let Some(t) = args.time_budget {
-        ensure!(
-            t.is_finite() && t > 0.0,
-            "--time-budget must be a positive number of seconds"
-        );
-    }
+    let config = TrainConfig {
+        lr_latents: args.lr_latents,
+        lr_network: args.lr_network,
+        ..train_config(
+            args.steps,
+            args.batch,
+            args.seed,
+            args.threads,
+            args.time_budget,
+        )?
+    };
+    let threads = config.threads;
     let options = LoadOptions {
         normal_y_down: args.normal_y_down,
         resize: args.resize,
@@ -364,20 +397,6 @@ fn compress(args: CompressArgs) -> Result<()> {
         load_start.elapsed().as_secs_f64()
     );
 
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    ensure!(threads >= 1, "--threads must be at least 1");
-    let config = TrainConfig {
-        steps: args.steps,
-        batch: args.batch,
-        seed: args.seed,
-        threads,
-        time_budget: args.time_budget.map(Duration::from_secs_f64),
-        lr_latents: args.lr_latents,
-        lr_network: args.lr_network,
-        ..TrainConfig::default()
-    };
     let mut model = train::init_model(&data, &shape, args.seed);
     model.addressing = match args.addressing {
         AddressingArg::Wrap => Addressing::Wrap,
@@ -681,19 +700,14 @@ fn report(args: ReportArgs) -> Result<()> {
     for p in &args.profiles {
         Shape::profile(p)?;
     }
-    ensure!(
-        args.time_budget.is_finite() && args.time_budget > 0.0,
-        "--time-budget must be a positive number of seconds"
-    );
-    ensure!(args.steps >= 1, "--steps must be at least 1");
-    ensure!(
-        (1..=1 << 24).contains(&args.batch),
-        "--batch must be between 1 and 16777216 texels"
-    );
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    ensure!(threads >= 1, "--threads must be at least 1");
+    let train = train_config(
+        args.steps,
+        args.batch,
+        args.seed,
+        args.threads,
+        Some(args.time_budget),
+    )?;
+    let threads = train.threads;
     let out = &args.output;
     let files = ["report.md", "results.json", "rd.png"].map(|f| out.join(f));
     if !args.force {
@@ -728,14 +742,7 @@ fn report(args: ReportArgs) -> Result<()> {
     let config = ReportConfig {
         profiles: args.profiles.clone(),
         baselines: args.baselines.clone(),
-        train: TrainConfig {
-            steps: args.steps,
-            batch: args.batch,
-            seed: args.seed,
-            threads,
-            time_budget: Some(Duration::from_secs_f64(args.time_budget)),
-            ..TrainConfig::default()
-        },
+        train,
     };
     let runs = sets.len() * (config.profiles.len() + config.baselines.len());
     let command: Vec<String> = std::env::args().collect();
