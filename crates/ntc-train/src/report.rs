@@ -158,26 +158,25 @@ pub fn run_set(
     Ok(rows)
 }
 
-/// The codecs of `rows` in first-seen order.
-fn codecs(rows: &[Row]) -> Vec<Codec> {
-    let mut out: Vec<Codec> = Vec::new();
-    for r in rows {
-        if !out.contains(&r.codec) {
-            out.push(r.codec.clone());
+/// `items` without repeats, in first-seen order.
+fn first_seen<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T> {
+    let mut out = Vec::new();
+    for item in items {
+        if !out.contains(&item) {
+            out.push(item);
         }
     }
     out
 }
 
+/// The codecs of `rows` in first-seen order.
+fn codecs(rows: &[Row]) -> Vec<Codec> {
+    first_seen(rows.iter().map(|r| r.codec.clone()))
+}
+
 /// The sets of `rows` in first-seen order.
 fn sets(rows: &[Row]) -> Vec<&str> {
-    let mut out: Vec<&str> = Vec::new();
-    for r in rows {
-        if !out.contains(&r.set.as_str()) {
-            out.push(&r.set);
-        }
-    }
-    out
+    first_seen(rows.iter().map(|r| r.set.as_str()))
 }
 
 /// Mean BPPC and PSNR of one codec over the sets it ran on, and their count.
