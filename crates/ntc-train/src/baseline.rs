@@ -193,6 +193,7 @@ pub fn encode(set: &TextureSetData, profile: BcProfile) -> BcEncoded {
     for (name, channels) in texture_layout(set) {
         let semantic = set.channels[channels[0]].semantic;
         let format = profile.format_for(semantic, channels.len());
+        let variant = format.variant(channels.len());
         let mut mips = Vec::with_capacity(set.mips.len());
         for (mip, out) in set.mips.iter().zip(&mut decoded) {
             let (w, h) = (mip.width as usize, mip.height as usize);
@@ -212,15 +213,9 @@ pub fn encode(set: &TextureSetData, profile: BcProfile) -> BcEncoded {
                         }
                     }
                 });
-            let blocks = encode_rgba8(format.variant(channels.len()), &rgba, pw, ph);
+            let blocks = encode_rgba8(variant, &rgba, pw, ph);
             let mut back = vec![0u8; pw * ph * 4];
-            decompress_blocks_as_rgba8(
-                format.variant(channels.len()),
-                pw as u32,
-                ph as u32,
-                &blocks,
-                &mut back,
-            );
+            decompress_blocks_as_rgba8(variant, pw as u32, ph as u32, &blocks, &mut back);
             out.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
                 for (x, texel) in row.chunks_exact_mut(c).enumerate() {
                     let px = &back[(y * pw + x) * 4..][..4];
