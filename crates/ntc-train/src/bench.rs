@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use crate::kernels::{Isa, peak_gflops};
+use crate::kernels::{Kernel, Simd};
 use crate::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
-use crate::model::{Kernel, Model};
+use crate::model::Model;
 use crate::profile::Shape;
 use crate::train::{TrainConfig, init_model, train};
 
@@ -157,12 +157,94 @@ pub fn measure_against_peak(
 /// The peak to compare a kernel with: the FMA peak of its instruction set (AVX-512 or
 /// AVX2), or of the best one this CPU has for the scalar and portable paths.
 pub fn peak_for(kernel: Kernel, threads: usize) -> Option<f64> {
-    let isa = match kernel {
-        Kernel::Avx512 => Isa::Avx512,
-        Kernel::Avx2 => Isa::Avx2,
-        _ if Isa::Avx512.is_supported() => Isa::Avx512,
-        _ if Isa::Avx2.is_supported() => Isa::Avx2,
+    let simd = match kernel {
+        Kernel::Avx512 | Kernel::Avx2 => kernel,
+        _ => Kernel::fastest(),
+    };
+    peak_gflops(simd, threads, 0.5)
+}
+
+/// FLOPs of `iterations` rounds of the peak loop: 24 independent chains of `lanes`-wide
+/// fused multiply-adds, 2 FLOPs each.
+fn peak_flops(iterations: u64, lanes: u64) -> f64 {
+    (iterations * 24 * lanes * 2) as f64
+}
+
+#[inline(always)]
+unsafe fn peak_loop<S: Simd>(iterations: u64) -> f32 {
+    // SAFETY: the caller runs with `S`'s instruction set.
+    unsafe {
+        let mut acc = [S::zero(); 24];
+        let (a, b) = (S::splat(0.999_999), S::splat(1e-7));
+        for _ in 0..iterations {
+            for x in acc.iter_mut() {
+                *x = S::fma(*x, a, b);
+            }
+        }
+        // Read every chain, so none can be optimised away.
+        let mut sum = 0.0f32;
+        let mut out = [0.0f32; 16];
+        for x in acc {
+            S::store(out.as_mut_ptr(), x);
+            sum += out[0];
+        }
+        sum
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+fn peak_avx512(iterations: u64) -> f32 {
+    // SAFETY: this function only runs where AVX-512F was detected.
+    unsafe { peak_loop::<crate::kernels::x86::Avx512>(iterations) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn peak_avx2(iterations: u64) -> f32 {
+    // SAFETY: this function only runs where AVX2 and FMA were detected.
+    unsafe { peak_loop::<crate::kernels::x86::Avx2>(iterations) }
+}
+
+/// The FP32 fused-multiply-add peak of `kernel`'s instruction set on `threads` threads,
+/// measured for about `seconds`: GFLOP/s of 24 independent FMA chains per thread, the
+/// machine's ceiling for the blocked kernels. `None` for the scalar and portable paths,
+/// which have no FMA instruction to measure.
+///
+/// # Panics
+/// If this CPU does not support `kernel`.
+pub fn peak_gflops(kernel: Kernel, threads: usize, seconds: f64) -> Option<f64> {
+    assert!(
+        kernel.is_supported(),
+        "{kernel:?} is not supported on this CPU"
+    );
+    let run: fn(u64) -> f32 = match kernel {
+        // SAFETY: support was just checked.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 => |n| unsafe { peak_avx512(n) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => |n| unsafe { peak_avx2(n) },
         _ => return None,
     };
-    peak_gflops(isa, threads, 0.5)
+    let lanes = if kernel == Kernel::Avx512 { 16 } else { 8 };
+    // Calibrate on one thread, then run all threads together for the duration.
+    let mut iterations = 1u64 << 16;
+    loop {
+        let t = Instant::now();
+        std::hint::black_box(run(std::hint::black_box(iterations)));
+        let e = t.elapsed().as_secs_f64();
+        if e > 0.05 {
+            iterations = ((iterations as f64) * seconds / e).max(1.0) as u64;
+            break;
+        }
+        iterations *= 4;
+    }
+    let start = Instant::now();
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| std::hint::black_box(run(std::hint::black_box(iterations))));
+        }
+    });
+    Some(peak_flops(iterations, lanes) * threads as f64 / start.elapsed().as_secs_f64() / 1e9)
 }

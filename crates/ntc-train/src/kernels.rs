@@ -50,29 +50,29 @@ macro_rules! instantiate {
     };
 }
 
-/// Calls `$generic`, or its `instantiate!`d `$avx512` / `$avx2` form when `$isa` (an
-/// `Option<Isa>`) names one; `$recv.` for methods. The ISA must be one this CPU supports:
+/// Calls `$generic`, or its `instantiate!`d `$avx512` / `$avx2` form when `$kernel` (a
+/// [`Kernel`]) names one; `$recv.` for methods. The kernel must be one this CPU supports:
 /// it comes from a model's kernel, which `Kernel::detect` and `Model::set_kernel` check.
 macro_rules! dispatch {
-    ($isa:expr, $recv:ident . $generic:ident / $avx512:ident / $avx2:ident ($($arg:expr),* $(,)?)) => {
-        match $isa {
-            // SAFETY: the CPU supports the ISA (see above).
+    ($kernel:expr, $recv:ident . $generic:ident / $avx512:ident / $avx2:ident ($($arg:expr),* $(,)?)) => {
+        match $kernel {
+            // SAFETY: the CPU supports the kernel (see above).
             #[cfg(target_arch = "x86_64")]
-            Some($crate::kernels::Isa::Avx512) => unsafe { $recv.$avx512($($arg),*) },
+            $crate::kernels::Kernel::Avx512 => unsafe { $recv.$avx512($($arg),*) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Some($crate::kernels::Isa::Avx2) => unsafe { $recv.$avx2($($arg),*) },
+            $crate::kernels::Kernel::Avx2 => unsafe { $recv.$avx2($($arg),*) },
             _ => $recv.$generic($($arg),*),
         }
     };
-    ($isa:expr, $generic:ident / $avx512:ident / $avx2:ident ($($arg:expr),* $(,)?)) => {
-        match $isa {
-            // SAFETY: the CPU supports the ISA (see above).
+    ($kernel:expr, $generic:ident / $avx512:ident / $avx2:ident ($($arg:expr),* $(,)?)) => {
+        match $kernel {
+            // SAFETY: the CPU supports the kernel (see above).
             #[cfg(target_arch = "x86_64")]
-            Some($crate::kernels::Isa::Avx512) => unsafe { $avx512($($arg),*) },
+            $crate::kernels::Kernel::Avx512 => unsafe { $avx512($($arg),*) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Some($crate::kernels::Isa::Avx2) => unsafe { $avx2($($arg),*) },
+            $crate::kernels::Kernel::Avx2 => unsafe { $avx2($($arg),*) },
             _ => $generic($($arg),*),
         }
     };
@@ -144,7 +144,7 @@ impl Product<'_> {
 }
 
 /// A SIMD vector type the kernels are written over.
-trait Simd {
+pub(crate) trait Simd {
     const LANES: usize;
     type V: Copy;
     /// # Safety
@@ -165,7 +165,7 @@ trait Simd {
 }
 
 /// Plain Rust: eight-float arrays, which the compiler vectorises for the target it has.
-struct Portable;
+pub(crate) struct Portable;
 
 impl Simd for Portable {
     const LANES: usize = 8;
@@ -199,7 +199,7 @@ impl Simd for Portable {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod x86 {
+pub(crate) mod x86 {
     use super::Simd;
     use std::arch::x86_64::*;
 
@@ -383,26 +383,88 @@ fn product_portable(p: &mut Product<'_>) {
     }
 }
 
-/// Which instantiation runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Isa {
-    /// Portable Rust.
+/// The kernels the model's tile loops and products run, chosen at run time: one choice
+/// for everything a model computes.
+///
+/// `Scalar` computes exactly what `ntc_format::ReferenceDecoder` computes (same operations
+/// in the same order, no fused multiply-add): it is the executable check of the others.
+/// The rest run register-blocked products, which sum in another order and with fused
+/// multiply-adds, and the loops around them compiled for their instruction set; tests bound
+/// their distance to `Scalar`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// Reference-order loops.
+    Scalar,
+    /// Blocked kernels in portable Rust.
     Portable,
-    /// AVX2 + FMA.
+    /// Blocked kernels, AVX2 + FMA.
     Avx2,
-    /// AVX-512 + FMA.
+    /// Blocked kernels, AVX-512 + FMA.
     Avx512,
 }
 
-impl Isa {
+/// A kernel name that is not one of [`Kernel::ALL`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct UnknownKernel(pub String);
+
+impl std::fmt::Display for UnknownKernel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = Kernel::ALL.iter().map(|k| k.name()).collect();
+        write!(
+            f,
+            "unknown kernel {:?}: expected one of {}",
+            self.0,
+            names.join(", ")
+        )
+    }
+}
+
+impl std::error::Error for UnknownKernel {}
+
+impl std::str::FromStr for Kernel {
+    type Err = UnknownKernel;
+
+    fn from_str(s: &str) -> Result<Kernel, UnknownKernel> {
+        Kernel::ALL
+            .into_iter()
+            .find(|k| k.name().eq_ignore_ascii_case(s))
+            .ok_or_else(|| UnknownKernel(s.to_string()))
+    }
+}
+
+impl std::fmt::Display for Kernel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Kernel {
+    /// Every kernel, slowest first.
+    pub const ALL: [Kernel; 4] = [
+        Kernel::Scalar,
+        Kernel::Portable,
+        Kernel::Avx2,
+        Kernel::Avx512,
+    ];
+
+    /// The name `NTC_KERNEL` and `--kernel` take: `scalar`, `portable`, `avx2`, `avx512`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Scalar => "scalar",
+            Kernel::Portable => "portable",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+        }
+    }
+
     /// Whether this CPU runs it.
     pub fn is_supported(self) -> bool {
         match self {
-            Isa::Portable => true,
+            Kernel::Scalar | Kernel::Portable => true,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            Kernel::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => {
+            Kernel::Avx512 => {
                 is_x86_feature_detected!("avx512f")
                     && is_x86_feature_detected!("avx512vl")
                     && is_x86_feature_detected!("fma")
@@ -411,102 +473,82 @@ impl Isa {
             _ => false,
         }
     }
+
+    /// The fastest kernel this CPU runs.
+    pub fn fastest() -> Kernel {
+        [Kernel::Avx512, Kernel::Avx2]
+            .into_iter()
+            .find(|k| k.is_supported())
+            .unwrap_or(Kernel::Portable)
+    }
+
+    /// The kernel `NTC_KERNEL` names, if it is set: an error for a name that is not a
+    /// kernel or a kernel this CPU lacks.
+    ///
+    /// # Errors
+    /// As above, naming the valid kernels.
+    pub fn from_env() -> Result<Option<Kernel>, String> {
+        let Ok(name) = std::env::var("NTC_KERNEL") else {
+            return Ok(None);
+        };
+        let kernel: Kernel = name
+            .parse()
+            .map_err(|e: UnknownKernel| format!("NTC_KERNEL: {e}"))?;
+        if !kernel.is_supported() {
+            return Err(format!("NTC_KERNEL: this CPU does not support {kernel}"));
+        }
+        Ok(Some(kernel))
+    }
+
+    /// The fastest kernel this CPU runs, unless `NTC_KERNEL` names a supported other one
+    /// (an invalid `NTC_KERNEL` is ignored here; [`Kernel::from_env`] reports it).
+    pub fn detect() -> Kernel {
+        Kernel::from_env()
+            .ok()
+            .flatten()
+            .unwrap_or_else(Kernel::fastest)
+    }
 }
 
-/// Computes `p` with `isa`.
+/// The reference order: for each output, the initial value, then the reduction ascending,
+/// one unfused multiply and add at a time (what `ntc_format::ReferenceDecoder` does).
+fn product_scalar(p: &mut Product<'_>) {
+    for r in 0..p.rows {
+        for j in 0..p.cols {
+            let o = r * p.out_row + j;
+            let mut acc = match p.init {
+                Init::Zero => 0.0,
+                Init::Accumulate => p.out[o],
+                Init::Bias(b) => b[j],
+            };
+            for k in 0..p.depth {
+                acc += p.a[r * p.a_row + k * p.a_k] * p.w[k * p.w_row + j];
+            }
+            p.out[o] = acc;
+        }
+    }
+}
+
+/// Computes `p` with `kernel`.
 ///
 /// # Panics
-/// If the operands are too short for the shape, or `isa` is not supported by this CPU.
-pub fn product(isa: Isa, p: &mut Product<'_>) {
+/// If the operands are too short for the shape, or `kernel` is not supported by this CPU.
+pub fn product(kernel: Kernel, p: &mut Product<'_>) {
     p.check();
-    assert!(isa.is_supported(), "{isa:?} is not supported on this CPU");
-    match isa {
+    assert!(
+        kernel.is_supported(),
+        "{kernel:?} is not supported on this CPU"
+    );
+    match kernel {
+        Kernel::Scalar => product_scalar(p),
         // SAFETY: support was just checked.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { product_avx512(p) },
+        Kernel::Avx512 => unsafe { product_avx512(p) },
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { product_avx2(p) },
+        Kernel::Avx2 => unsafe { product_avx2(p) },
         _ => product_portable(p),
     }
-}
-
-/// FLOPs of `iterations` rounds of the peak loop: 24 independent chains of `lanes`-wide
-/// fused multiply-adds, 2 FLOPs each.
-fn peak_flops(iterations: u64, lanes: u64) -> f64 {
-    (iterations * 24 * lanes * 2) as f64
-}
-
-#[inline(always)]
-unsafe fn peak_loop<S: Simd>(iterations: u64) -> f32 {
-    // SAFETY: the caller runs with `S`'s instruction set.
-    unsafe {
-        let mut acc = [S::zero(); 24];
-        let (a, b) = (S::splat(0.999_999), S::splat(1e-7));
-        for _ in 0..iterations {
-            for x in acc.iter_mut() {
-                *x = S::fma(*x, a, b);
-            }
-        }
-        // Read every chain, so none can be optimised away.
-        let mut sum = 0.0f32;
-        let mut out = [0.0f32; 16];
-        for x in acc {
-            S::store(out.as_mut_ptr(), x);
-            sum += out[0];
-        }
-        sum
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-fn peak_avx512(iterations: u64) -> f32 {
-    // SAFETY: this function only runs where AVX-512F was detected.
-    unsafe { peak_loop::<x86::Avx512>(iterations) }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn peak_avx2(iterations: u64) -> f32 {
-    // SAFETY: this function only runs where AVX2 and FMA were detected.
-    unsafe { peak_loop::<x86::Avx2>(iterations) }
-}
-
-/// The FP32 fused-multiply-add peak of `isa` on `threads` threads, measured for about
-/// `seconds`: GFLOP/s of 24 independent FMA chains per thread, the machine's ceiling for
-/// the kernels above. `None` for the portable path, which has no FMA to measure.
-pub fn peak_gflops(isa: Isa, threads: usize, seconds: f64) -> Option<f64> {
-    assert!(isa.is_supported(), "{isa:?} is not supported on this CPU");
-    let run: fn(u64) -> f32 = match isa {
-        // SAFETY: support was just checked.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => |n| unsafe { peak_avx512(n) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => |n| unsafe { peak_avx2(n) },
-        _ => return None,
-    };
-    let lanes = if isa == Isa::Avx512 { 16 } else { 8 };
-    // Calibrate on one thread, then run all threads together for the duration.
-    let mut iterations = 1u64 << 16;
-    loop {
-        let t = std::time::Instant::now();
-        std::hint::black_box(run(std::hint::black_box(iterations)));
-        let e = t.elapsed().as_secs_f64();
-        if e > 0.05 {
-            iterations = ((iterations as f64) * seconds / e).max(1.0) as u64;
-            break;
-        }
-        iterations *= 4;
-    }
-    let start = std::time::Instant::now();
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| std::hint::black_box(run(std::hint::black_box(iterations))));
-        }
-    });
-    Some(peak_flops(iterations, lanes) * threads as f64 / start.elapsed().as_secs_f64() / 1e9)
 }
 
 #[cfg(test)]
@@ -533,9 +575,9 @@ mod tests {
     }
 
     #[test]
-    fn every_isa_matches_a_plain_product() {
+    fn every_kernel_matches_a_plain_product() {
         let mut rng = crate::rng::Rng::new(3);
-        for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+        for isa in Kernel::ALL {
             if !isa.is_supported() {
                 eprintln!("{isa:?} not supported here: skipped");
                 continue;

@@ -47,41 +47,10 @@ pub mod report;
 pub mod rng;
 pub mod train;
 
-use ntc_format::{Channel, Material, OutputMapping, TextureSet};
+pub use kernels::Kernel;
+pub use model::material_from_model;
 
-/// Packs a trained model and the texture set it was trained on as a `.ntc` material
-/// (latents rounded to their codes, weights to f16).
-pub fn material_from_model(
-    model: &model::Model,
-    data: &load::TextureSetData,
-    metadata: Vec<(String, String)>,
-) -> Material {
-    let (latents, network) = model.to_parts();
-    Material {
-        texture_set: TextureSet {
-            width: model.width,
-            height: model.height,
-            mip_count: model.mip_count,
-            addressing: model.addressing,
-            channels: data
-                .channels
-                .iter()
-                .map(|c| Channel {
-                    name: c.name.clone(),
-                    semantic: c.semantic,
-                    color_space: c.color_space,
-                    source: Some(c.source as u8),
-                    component: c.component,
-                    mapping: OutputMapping::default(),
-                })
-                .collect(),
-            sources: data.sources.clone(),
-        },
-        latents,
-        network,
-        metadata,
-    }
-}
+use ntc_format::Material;
 
 /// Decodes every mip of `material` with the fast batched path on all threads of the
 /// current rayon pool.

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Result, ensure};
 use rayon::prelude::*;
 
-use crate::kernels::Isa;
+use crate::kernels::Kernel;
 use crate::load::TextureSetData;
 use crate::model::{Grads, LatentGrad, LatentGrid, Model, ModelLevel, TileWork};
 use crate::profile::{Shape, level_layout};
@@ -370,7 +370,7 @@ fn train_in_pool(
         if train_latents {
             let j = model.level_of(mip);
             let lr = config.lr_latents * anneal;
-            let isa = model.kernel().isa();
+            let kernel = model.kernel();
             let level = &mut model.levels[j];
             pool.install(|| {
                 update_grid(
@@ -379,7 +379,7 @@ fn train_in_pool(
                     |g| &mut g.g0[j],
                     &mut adam_g0[j],
                     lr,
-                    isa,
+                    kernel,
                 );
                 update_grid(
                     &mut level.g1,
@@ -387,7 +387,7 @@ fn train_in_pool(
                     |g| &mut g.g1[j],
                     &mut adam_g1[j],
                     lr,
-                    isa,
+                    kernel,
                 );
             });
         }
@@ -454,7 +454,7 @@ fn update_grid(
     select: impl Fn(&mut Grads) -> &mut LatentGrad,
     adam: &mut Adam,
     lr: f32,
-    isa: Option<Isa>,
+    kernel: Kernel,
 ) {
     const CHUNK: usize = 1 << 13;
     let (c1, c2) = adam.advance();
@@ -481,13 +481,13 @@ fn update_grid(
         })
         .collect();
     jobs.into_par_iter()
-        .for_each(|(p, m, v, mut g)| grid_chunk(isa, p, m, v, &mut g, lr, c1, c2, lo, hi));
+        .for_each(|(p, m, v, mut g)| grid_chunk(kernel, p, m, v, &mut g, lr, c1, c2, lo, hi));
 }
 
-/// One chunk of [`update_grid`], compiled for `isa`.
+/// One chunk of [`update_grid`], compiled for `kernel`.
 #[allow(clippy::too_many_arguments)]
 fn grid_chunk(
-    isa: Option<Isa>,
+    kernel: Kernel,
     p: &mut [f32],
     m: &mut [f32],
     v: &mut [f32],
@@ -499,7 +499,7 @@ fn grid_chunk(
     hi: f32,
 ) {
     dispatch!(
-        isa,
+        kernel,
         grid_chunk_impl / grid_chunk_avx512 / grid_chunk_avx2(p, m, v, g, lr, c1, c2, lo, hi)
     )
 }
@@ -599,13 +599,8 @@ mod tests {
             *x = x.clamp(lo, hi);
         }
         assert!(p_ref.contains(&lo) && p_ref.contains(&hi));
-        for isa in [
-            None,
-            Some(Isa::Portable),
-            Some(Isa::Avx2),
-            Some(Isa::Avx512),
-        ] {
-            if isa.is_some_and(|i| !i.is_supported()) {
+        for isa in Kernel::ALL {
+            if !isa.is_supported() {
                 continue;
             }
             let (mut p, mut m, mut v) = (p0.clone(), m0.clone(), v0.clone());

@@ -1,0 +1,149 @@
+//! The model to and from a `.ntc` material: latents rounded to their codes, weights to
+//! the stored precision; and back, for the fast batched decode of `eval` and `decompress`.
+
+use ntc_format::{
+    Architecture, Channel, FeatureLevel, Grid as FileGrid, LatentLayout, Latents, Layer, Material,
+    Network, OutputMapping, TextureSet, WeightPrecision, dequantize, quantize,
+};
+
+use super::{Dense, Kernel, LatentGrid, Model, ModelLevel};
+use crate::load::TextureSetData;
+
+impl Model {
+    /// Rounds all latents to their quantization levels.
+    pub fn quantize_latents(&mut self) {
+        for l in &mut self.levels {
+            l.g0.quantize_in_place();
+            l.g1.quantize_in_place();
+        }
+    }
+
+    /// The model as a `.ntc` material's latents and network (weights stored in f16).
+    pub fn to_parts(&self) -> (Latents, Network) {
+        let grid = |g: &LatentGrid| FileGrid {
+            width: g.width,
+            height: g.height,
+            channels: g.channels,
+            bits: g.bits,
+            codes: g.values.iter().map(|&v| quantize(v, g.bits)).collect(),
+        };
+        let latents = Latents {
+            layout: LatentLayout::TwoGridPyramid,
+            levels: self
+                .levels
+                .iter()
+                .map(|l| FeatureLevel {
+                    first_mip: l.first_mip,
+                    last_mip: l.last_mip,
+                    g0: grid(&l.g0),
+                    g1: grid(&l.g1),
+                })
+                .collect(),
+        };
+        let network = Network {
+            architecture: Architecture::Mlp,
+            precision: WeightPrecision::F16,
+            layers: self
+                .layers
+                .iter()
+                .map(|l| Layer {
+                    inputs: l.inputs as u32,
+                    outputs: l.outputs as u32,
+                    activation: l.activation,
+                    weights: l
+                        .weights_unpadded()
+                        .iter()
+                        .map(|&v| WeightPrecision::F16.round(v))
+                        .collect(),
+                    biases: l.b[..l.outputs]
+                        .iter()
+                        .map(|&v| WeightPrecision::F16.round(v))
+                        .collect(),
+                })
+                .collect(),
+        };
+        (latents, network)
+    }
+
+    /// The model that decodes `material` (dequantized latents, weights as stored), for the
+    /// fast batched decode of `eval` and `decompress`.
+    pub fn from_material(material: &Material) -> Model {
+        let t = &material.texture_set;
+        let grid = |g: &FileGrid| LatentGrid {
+            width: g.width,
+            height: g.height,
+            channels: g.channels,
+            bits: g.bits,
+            values: g.codes.iter().map(|&c| dequantize(c, g.bits)).collect(),
+        };
+        let mut model = Model {
+            width: t.width,
+            height: t.height,
+            mip_count: t.mip_count,
+            addressing: t.addressing,
+            levels: material
+                .latents
+                .levels
+                .iter()
+                .map(|l| ModelLevel {
+                    first_mip: l.first_mip,
+                    last_mip: l.last_mip,
+                    g0: grid(&l.g0),
+                    g1: grid(&l.g1),
+                })
+                .collect(),
+            layers: material
+                .network
+                .layers
+                .iter()
+                .map(|l| {
+                    Dense::from_rows(
+                        l.inputs as usize,
+                        l.outputs as usize,
+                        l.activation,
+                        &l.weights,
+                        &l.biases,
+                    )
+                })
+                .collect(),
+            mapping: t.channels.iter().map(|c| c.mapping).collect(),
+            kernel: Kernel::detect(),
+        };
+        model.sync_transposed();
+        model
+    }
+}
+
+/// Packs a trained model and the texture set it was trained on as a `.ntc` material
+/// (latents rounded to their codes, weights to f16).
+pub fn material_from_model(
+    model: &Model,
+    data: &TextureSetData,
+    metadata: Vec<(String, String)>,
+) -> Material {
+    let (latents, network) = model.to_parts();
+    Material {
+        texture_set: TextureSet {
+            width: model.width,
+            height: model.height,
+            mip_count: model.mip_count,
+            addressing: model.addressing,
+            channels: data
+                .channels
+                .iter()
+                .map(|c| Channel {
+                    name: c.name.clone(),
+                    semantic: c.semantic,
+                    color_space: c.color_space,
+                    source: Some(c.source as u8),
+                    component: c.component,
+                    mapping: OutputMapping::default(),
+                })
+                .collect(),
+            sources: data.sources.clone(),
+        },
+        latents,
+        network,
+        metadata,
+    }
+}

@@ -1,0 +1,292 @@
+//! The trainable model: continuous latent grids and an f32 MLP, with a batched forward pass
+//! and its manual backward pass over tiles of texels.
+//!
+//! The forward pass computes exactly what `ntc_format::ReferenceDecoder` computes (same
+//! input layout, same summation order), using the format crate's own convention functions
+//! (`grid_axis`, `positional_encoding`, `lod_input`); a test checks they agree.
+//!
+//! - [`params`]: the parameters (latent grids, layers) and the model's shape;
+//! - `gather`: a tile's network inputs, with simulated-quantization noise when training;
+//! - `forward`: the layers over a tile, and the batched decode of a whole mip;
+//! - `backward`: the loss gradient through the layers into the weights and the latents;
+//! - `convert`: to and from a `.ntc` material.
+//!
+//! The products run in [`crate::kernels`] with the model's [`Kernel`]; the loops around
+//! them are compiled once per instruction set (`instantiate!`) and picked by the same
+//! kernel (`dispatch!`).
+
+mod backward;
+mod convert;
+mod forward;
+mod gather;
+pub mod params;
+
+pub use crate::kernels::Kernel;
+pub use convert::material_from_model;
+pub use params::{Dense, LatentGrid, Model, ModelLevel};
+
+use ntc_format::{Activation, Addressing, OutputMapping, input_len};
+
+use crate::kernels::padded;
+use crate::rng::Rng;
+
+/// Texels processed together through all layers, so activations stay in L1/L2.
+pub const TILE: usize = 64;
+
+/// The sampling of one texel: where its inputs came from, for the backward scatter.
+#[derive(Clone, Copy, Debug, Default)]
+struct TexelTaps {
+    g0: [usize; 4],
+    g1: [usize; 4],
+    g1_frac: [f32; 2],
+}
+
+/// Scratch buffers for one tile.
+#[derive(Clone, Debug)]
+pub struct TileWork {
+    /// `acts[0]` is the input (`TILE x K`); `acts[l + 1]` the output of layer `l`.
+    acts: Vec<Vec<f32>>,
+    /// Pre-activations of each layer.
+    zs: Vec<Vec<f32>>,
+    /// Gradients w.r.t. `acts`.
+    grads: Vec<Vec<f32>>,
+    taps: Vec<TexelTaps>,
+    /// One texel's four G1 corners side by side, for the noisy gather.
+    g1_corners: Vec<f32>,
+}
+
+/// Gradient of one latent grid.
+#[derive(Clone, Debug, Default)]
+pub struct LatentGrad {
+    /// Gradient per value (allocated on first use).
+    pub values: Vec<f32>,
+}
+
+impl LatentGrad {
+    /// Allocates the gradient for `grid` if it is not yet.
+    pub fn ensure(&mut self, grid: &LatentGrid) {
+        if self.values.len() != grid.values.len() {
+            self.values = vec![0.0; grid.values.len()];
+        }
+    }
+}
+
+/// Gradient accumulators for the MLP and one level's grids.
+#[derive(Clone, Debug)]
+pub struct Grads {
+    /// Per layer, `outputs x inputs`.
+    pub w: Vec<Vec<f32>>,
+    /// Per layer.
+    pub b: Vec<Vec<f32>>,
+    /// Per level, G0 gradient.
+    pub g0: Vec<LatentGrad>,
+    /// Per level, G1 gradient.
+    pub g1: Vec<LatentGrad>,
+}
+
+// The tile loops with instruction-set features enabled.
+impl Model {
+    instantiate!(method forward_impl => forward_avx512, forward_avx2 (
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        work: &mut TileWork,
+        out: &mut [f32],
+    ));
+    instantiate!(method train_pass_impl => train_pass_avx512, train_pass_avx2 (
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        target: &[f32],
+        noise: Option<&[Rng]>,
+        train_latents: bool,
+        loss_scale: f32,
+        work: &mut TileWork,
+        grads: &mut Grads,
+    ) -> f64);
+}
+
+impl Model {
+    /// A fresh model with the given levels and hidden layer widths, initialised from `rng`.
+    pub fn new(
+        width: u32,
+        height: u32,
+        mip_count: u32,
+        levels: Vec<ModelLevel>,
+        hidden: &[usize],
+        channels: usize,
+        rng: &mut Rng,
+    ) -> Model {
+        let k = input_len(levels[0].g0.channels, levels[0].g1.channels) as usize;
+        let mut sizes = vec![k];
+        sizes.extend_from_slice(hidden);
+        sizes.push(channels);
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(l, io)| {
+                let (inputs, outputs) = (io[0], io[1]);
+                // PyTorch's default Linear initialisation: U(-1/sqrt(in), 1/sqrt(in)).
+                let bound = 1.0 / (inputs as f32).sqrt();
+                let w: Vec<f32> = (0..inputs * outputs)
+                    .map(|_| rng.uniform(-bound, bound))
+                    .collect();
+                let b: Vec<f32> = (0..outputs).map(|_| rng.uniform(-bound, bound)).collect();
+                let activation = if l + 2 < sizes.len() {
+                    Activation::HardGelu
+                } else {
+                    Activation::Identity
+                };
+                Dense::from_rows(inputs, outputs, activation, &w, &b)
+            })
+            .collect();
+        let mut model = Model {
+            width,
+            height,
+            mip_count,
+            addressing: Addressing::Wrap,
+            levels,
+            layers,
+            mapping: vec![OutputMapping::default(); channels],
+            kernel: Kernel::detect(),
+        };
+        model.sync_transposed();
+        model
+    }
+
+    /// The kernel the tile loops run.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Runs the tile loops with `kernel`; `false` (and no change) if this CPU lacks it.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> bool {
+        let ok = kernel.is_supported();
+        if ok {
+            self.kernel = kernel;
+        }
+        ok
+    }
+
+    /// Number of output channels.
+    pub fn channels(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.outputs)
+    }
+
+    /// Network input length.
+    pub fn input_len(&self) -> usize {
+        self.layers[0].inputs
+    }
+
+    /// Index of the level predicting `mip`.
+    pub fn level_of(&self, mip: u32) -> usize {
+        self.levels
+            .iter()
+            .position(|l| (l.first_mip..=l.last_mip).contains(&mip))
+            .expect("every mip has a level")
+    }
+
+    /// Size of `mip`.
+    pub fn mip_size(&self, mip: u32) -> (u32, u32) {
+        ntc_format::mip_size(self.width, self.height, mip)
+    }
+
+    /// Rebuilds every layer's transposed weights after an update.
+    pub fn sync_transposed(&mut self) {
+        for l in &mut self.layers {
+            let (ip, op) = (l.in_stride(), l.out_stride());
+            for o in 0..l.outputs {
+                for i in 0..l.inputs {
+                    l.wt[i * op + o] = l.w[o * ip + i];
+                }
+            }
+        }
+    }
+
+    /// Multiply-adds of one forward evaluation.
+    pub fn multiply_adds(&self) -> u64 {
+        self.layers
+            .iter()
+            .map(|l| (l.inputs * l.outputs) as u64)
+            .sum()
+    }
+
+    /// Scratch buffers for this model's tiles (rows padded like the weights).
+    pub fn tile_work(&self) -> TileWork {
+        let mut acts = vec![vec![0.0; TILE * padded(self.input_len())]];
+        let mut zs = Vec::new();
+        for l in &self.layers {
+            acts.push(vec![0.0; TILE * l.out_stride()]);
+            zs.push(vec![0.0; TILE * l.out_stride()]);
+        }
+        let grads = acts.clone();
+        TileWork {
+            acts,
+            zs,
+            grads,
+            taps: vec![TexelTaps::default(); TILE],
+            g1_corners: vec![
+                0.0;
+                4 * self
+                    .levels
+                    .iter()
+                    .map(|l| l.g1.channels as usize)
+                    .max()
+                    .unwrap_or(0)
+            ],
+        }
+    }
+
+    /// Zeroed gradient accumulators (latent ones are allocated lazily per level).
+    pub fn grads(&self) -> Grads {
+        Grads {
+            w: self.layers.iter().map(|l| vec![0.0; l.w.len()]).collect(),
+            b: self.layers.iter().map(|l| vec![0.0; l.b.len()]).collect(),
+            g0: vec![LatentGrad::default(); self.levels.len()],
+            g1: vec![LatentGrad::default(); self.levels.len()],
+        }
+    }
+
+    /// Network outputs (before the channel mapping) for `texels` of `mip`, into `out`
+    /// (`texels.len() x channels`). `work` must come from [`Model::tile_work`].
+    pub fn forward(&self, mip: u32, texels: &[(u32, u32)], work: &mut TileWork, out: &mut [f32]) {
+        dispatch!(
+            self.kernel,
+            self.forward_impl / forward_avx512 / forward_avx2(mip, texels, work, out)
+        )
+    }
+
+    /// One training pass over `texels` of `mip` with targets `target`
+    /// (`texels.len() x channels`): accumulates the gradient of
+    /// `sum (y - target)^2 * loss_scale` into `grads` and returns the sum of squared errors.
+    /// `noise` holds one generator per texel when latents are trained with simulated
+    /// quantization; `train_latents` scatters into the level's latent gradients.
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_pass(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        target: &[f32],
+        noise: Option<&[Rng]>,
+        train_latents: bool,
+        loss_scale: f32,
+        work: &mut TileWork,
+        grads: &mut Grads,
+    ) -> f64 {
+        dispatch!(
+            self.kernel,
+            self.train_pass_impl
+                / train_pass_avx512
+                / train_pass_avx2(
+                    mip,
+                    texels,
+                    target,
+                    noise,
+                    train_latents,
+                    loss_scale,
+                    work,
+                    grads
+                )
+        )
+    }
+}

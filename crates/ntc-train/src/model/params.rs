@@ -1,0 +1,138 @@
+//! The model's parameters: latent grids with continuous values, the f32 layers (rows
+//! padded for the kernels), and the [`Model`] that holds them with its shape.
+
+use ntc_format::{Activation, Addressing, OutputMapping, dequantize, quantize};
+
+use crate::kernels::{Kernel, padded};
+
+/// A latent grid with continuous values during training.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LatentGrid {
+    /// Cells across.
+    pub width: u32,
+    /// Cells down.
+    pub height: u32,
+    /// Values per cell.
+    pub channels: u32,
+    /// Quantization bits.
+    pub bits: u8,
+    /// `width * height * channels` values, cell-major as in the file.
+    pub values: Vec<f32>,
+}
+
+impl LatentGrid {
+    /// Quantization step `1 / 2^bits`.
+    pub fn step(&self) -> f32 {
+        1.0 / (1u32 << self.bits) as f32
+    }
+
+    /// The training clamp range `[-(N-1)/2 Q, N/2 Q]`.
+    pub fn range(&self) -> (f32, f32) {
+        let n = (1u32 << self.bits) as f32;
+        (-(n - 1.0) / 2.0 / n, 0.5)
+    }
+
+    /// Rounds every value to its quantization level (the values the file will store).
+    pub fn quantize_in_place(&mut self) {
+        let bits = self.bits;
+        for v in &mut self.values {
+            *v = dequantize(quantize(*v, bits), bits);
+        }
+    }
+}
+
+/// A feature level of the model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelLevel {
+    /// First mip predicted.
+    pub first_mip: u32,
+    /// Last mip predicted.
+    pub last_mip: u32,
+    /// High-resolution grid.
+    pub g0: LatentGrid,
+    /// Low-resolution grid.
+    pub g1: LatentGrid,
+}
+
+/// A fully connected layer in f32, stored with rows padded to a multiple of 16 floats
+/// (padding is zero and stays zero: it has no gradient).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dense {
+    /// Inputs.
+    pub inputs: usize,
+    /// Outputs.
+    pub outputs: usize,
+    /// Activation.
+    pub activation: Activation,
+    /// Weights, `outputs x padded(inputs)`: weight `(o, i)` at `o * padded(inputs) + i`.
+    pub w: Vec<f32>,
+    /// Biases, `padded(outputs)`.
+    pub b: Vec<f32>,
+    /// Weights transposed for the forward pass, `inputs x padded(outputs)`; rebuilt by
+    /// [`Model::sync_transposed`].
+    pub wt: Vec<f32>,
+}
+
+impl Dense {
+    /// Padded input stride.
+    pub fn in_stride(&self) -> usize {
+        padded(self.inputs)
+    }
+
+    /// Padded output stride.
+    pub fn out_stride(&self) -> usize {
+        padded(self.outputs)
+    }
+
+    pub(crate) fn from_rows(
+        inputs: usize,
+        outputs: usize,
+        activation: Activation,
+        w: &[f32],
+        b: &[f32],
+    ) -> Dense {
+        let (ip, op) = (padded(inputs), padded(outputs));
+        let mut wp = vec![0.0; outputs * ip];
+        for o in 0..outputs {
+            wp[o * ip..o * ip + inputs].copy_from_slice(&w[o * inputs..(o + 1) * inputs]);
+        }
+        let mut bp = vec![0.0; op];
+        bp[..outputs].copy_from_slice(b);
+        Dense {
+            inputs,
+            outputs,
+            activation,
+            w: wp,
+            b: bp,
+            wt: vec![0.0; inputs * op],
+        }
+    }
+
+    /// Weights without padding, `outputs x inputs`.
+    pub fn weights_unpadded(&self) -> Vec<f32> {
+        let ip = self.in_stride();
+        (0..self.outputs)
+            .flat_map(|o| self.w[o * ip..o * ip + self.inputs].iter().copied())
+            .collect()
+    }
+}
+
+/// The whole model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    /// Width of mip 0.
+    pub width: u32,
+    /// Height of mip 0.
+    pub height: u32,
+    /// Mips.
+    pub mip_count: u32,
+    /// Addressing.
+    pub addressing: Addressing,
+    /// Feature levels.
+    pub levels: Vec<ModelLevel>,
+    /// The MLP.
+    pub layers: Vec<Dense>,
+    /// Per-channel output mapping (identity while training).
+    pub mapping: Vec<OutputMapping>,
+    pub(super) kernel: Kernel,
+}
