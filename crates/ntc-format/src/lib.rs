@@ -83,8 +83,20 @@ impl Material {
     /// # Errors
     /// As [`Material::to_bytes`].
     pub fn bppc(&self) -> Result<f64> {
-        let bits = self.to_bytes()?.len() as f64 * 8.0;
         let t = &self.texture_set;
-        Ok(bits / (f64::from(t.width) * f64::from(t.height) * t.channels.len() as f64))
+        Ok(bppc(
+            self.to_bytes()?.len() as u64,
+            t.width,
+            t.height,
+            t.channels.len(),
+        ))
     }
+}
+
+/// Bits per pixel per channel of `bytes` stored for a `width x height` set of `channels`
+/// channels: `8 * bytes / (width * height * channels)` of mip 0, whatever the bytes hold
+/// (every mip, latents, network and headers for NTC; every block of every mip for BC). The
+/// one definition every figure in the project uses.
+pub fn bppc(bytes: u64, width: u32, height: u32, channels: usize) -> f64 {
+    bytes as f64 * 8.0 / (f64::from(width) * f64::from(height) * channels as f64)
 }

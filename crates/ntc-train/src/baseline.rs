@@ -1,6 +1,6 @@
 //! The block-compression baseline: a texture set encoded the way games ship it today, one
 //! BCn texture per source map and per mip, so that NTC figures have a peer measured by the
-//! same definitions (`../shared/DESIGN.md`, "How we measure").
+//! same definitions (`docs/MEASURING.md`).
 //!
 //! The two profiles are the paper's (section 6.1):
 //!
@@ -25,17 +25,33 @@ use block_compression::{BC7Settings, CompressionVariant};
 use ntc_format::Semantic;
 use rayon::prelude::*;
 
+use crate::eval::{self, Codec, Measurement, TextureBytes};
 use crate::load::TextureSetData;
 
 /// One of the paper's two BC baselines.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum BcProfile {
     /// BC1 for colour and packed maps, BC7 for normals, BC4 for single channels.
-    #[value(name = "bc-medium")]
     Medium,
     /// BC7 for three- and four-channel maps, BC4 for single channels.
-    #[value(name = "bc-high")]
     High,
+}
+
+impl std::str::FromStr for BcProfile {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> anyhow::Result<BcProfile> {
+        BcProfile::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| anyhow::anyhow!("unknown baseline {s:?}: choose bc-medium or bc-high"))
+    }
+}
+
+impl std::fmt::Display for BcProfile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 impl BcProfile {
@@ -151,8 +167,7 @@ impl BcEncoded {
 
     /// Bits per texel per channel of mip 0, the project's BPPC.
     pub fn bppc(&self, set: &TextureSetData) -> f64 {
-        self.bytes() as f64 * 8.0
-            / (f64::from(set.width) * f64::from(set.height) * set.channel_count() as f64)
+        ntc_format::bppc(self.bytes(), set.width, set.height, set.channel_count())
     }
 }
 
@@ -183,6 +198,30 @@ fn texture_layout(set: &TextureSetData) -> Vec<(String, Vec<usize>)> {
         }
     }
     out
+}
+
+/// Encodes `set` with `profile` and measures it (PSNR, bytes, BPPC, each texture's format
+/// and bytes, the encode time), on the threads of the current rayon pool.
+pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile) -> Measurement {
+    let start = std::time::Instant::now();
+    let encoded = encode(set, profile);
+    let seconds = start.elapsed().as_secs_f64();
+    let codec = Codec::Bc {
+        profile: profile.name().to_string(),
+    };
+    let quality = eval::quality(set, &encoded.decoded);
+    let mut m = Measurement::new(name, codec, set, encoded.bytes(), &quality);
+    m.seconds = Some(seconds);
+    m.textures = encoded
+        .textures
+        .iter()
+        .map(|t| TextureBytes {
+            map: t.name.clone(),
+            format: t.format.name().to_string(),
+            bytes: t.bytes(),
+        })
+        .collect();
+    m
 }
 
 /// Encodes every mip of `set` with `profile`, on the threads of the current rayon pool.

@@ -8,12 +8,100 @@ use image::{DynamicImage, ImageBuffer, ImageFormat};
 use ntc_format::{Material, SampleFormat};
 
 /// Output image format of `ntc decompress`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputFormat {
     /// PNG: 8-bit where the source was 8-bit, 16-bit otherwise.
     Png,
     /// OpenEXR, 32-bit float RGB(A); grey maps are written as RGB with equal components.
     Exr,
+}
+
+impl std::str::FromStr for OutputFormat {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<OutputFormat> {
+        match s {
+            "png" => Ok(OutputFormat::Png),
+            "exr" => Ok(OutputFormat::Exr),
+            _ => bail!("unknown image format {s:?}: choose png or exr"),
+        }
+    }
+}
+
+impl std::fmt::Display for OutputFormat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            OutputFormat::Png => "png",
+            OutputFormat::Exr => "exr",
+        })
+    }
+}
+
+/// How a decode went: what `ntc decompress` reports.
+#[derive(Clone, Copy, Debug)]
+pub struct DecodeStats {
+    /// Texels decoded (every channel of each).
+    pub texels: u64,
+    /// Mips decoded.
+    pub mips: u32,
+    /// Wall time.
+    pub seconds: f64,
+    /// The kernel that ran.
+    pub kernel: crate::Kernel,
+    /// Threads of the pool it ran on.
+    pub threads: usize,
+}
+
+/// Decodes mip 0, or every mip with `all_mips`, with the fast batched path on the current
+/// rayon pool: one entry per mip, `None` for those not decoded.
+pub fn decode(material: &Material, all_mips: bool) -> (Vec<Option<Vec<f32>>>, DecodeStats) {
+    let model = crate::model::Model::from_material(material);
+    let mips = if all_mips { model.mip_count } else { 1 };
+    let start = std::time::Instant::now();
+    let decoded = (0..model.mip_count)
+        .map(|m| (m < mips).then(|| model.decode_mip(m)))
+        .collect();
+    let seconds = start.elapsed().as_secs_f64();
+    let texels = (0..mips)
+        .map(|m| {
+            let (w, h) = model.mip_size(m);
+            u64::from(w) * u64::from(h)
+        })
+        .sum();
+    let stats = DecodeStats {
+        texels,
+        mips,
+        seconds,
+        kernel: model.kernel(),
+        threads: rayon::current_num_threads(),
+    };
+    (decoded, stats)
+}
+
+/// Writes `images` atomically, after checking all of them first: none may be `input` (the
+/// file they were decoded from), and none may exist unless `force`.
+///
+/// # Errors
+/// As above, or a failed write.
+pub fn write_images(images: &[OutputImage], input: &Path, force: bool) -> Result<()> {
+    let input_abs = crate::compress::absolute(input);
+    for image in images {
+        ensure!(
+            crate::compress::absolute(&image.path) != input_abs,
+            "refusing to overwrite the input {}",
+            input.display()
+        );
+        if image.path.exists() && !force {
+            bail!(
+                "{} already exists; pass --force to replace it",
+                image.path.display()
+            );
+        }
+    }
+    for image in images {
+        ntc_format::write_atomic(&image.path, &image.bytes)?;
+    }
+    Ok(())
 }
 
 /// One image to write: its path and encoded bytes.

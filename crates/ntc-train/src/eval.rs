@@ -1,8 +1,17 @@
-//! Quality figures by the project's definitions (`../shared/DESIGN.md`, "How we measure"):
-//! PSNR = 10 log10(1 / MSE), MSE pooled over all channels and all mips down to 4x4 (both
-//! sides at least 4 texels), values in [0, 1] as stored; per channel and per mip too.
+//! Quality figures by the project's definitions (`docs/MEASURING.md`): PSNR =
+//! 10 log10(1 / MSE), MSE pooled over all channels and all mips down to 4x4 (both sides at
+//! least 4 texels), values in [0, 1] as stored; per channel and per mip too. And the one
+//! record of a measurement ([`Measurement`]) that `ntc eval --json`, `ntc report`'s
+//! `results.json` and its markdown are all made from.
 
-use crate::load::{Mip, TextureSetData};
+use std::fmt;
+use std::path::Path;
+
+use anyhow::Result;
+use ntc_format::Material;
+use serde::{Serialize, Serializer};
+
+use crate::load::{self, Mip, TextureSetData};
 
 /// PSNR figures of a decoded material against its reference.
 #[derive(Clone, Debug, PartialEq)]
@@ -69,4 +78,208 @@ pub fn quality(reference: &TextureSetData, decoded: &[Vec<f32>]) -> Quality {
         psnr_per_channel: channel_se.iter().map(|&se| psnr(se / n)).collect(),
         psnr_per_mip: per_mip,
     }
+}
+
+/// What made a measured encoding.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Codec {
+    /// NTC, at a reference profile (`"0.2"`, `"0.5"`, `"1.0"`, `"2.25"`), or the profile a
+    /// file's metadata names (empty when it names none).
+    Ntc {
+        /// The profile name.
+        profile: String,
+    },
+    /// A BC baseline.
+    Bc {
+        /// `bc-medium` or `bc-high`.
+        profile: String,
+    },
+}
+
+impl Codec {
+    /// `NTC 0.5`, `BC medium`...
+    pub fn label(&self) -> String {
+        match self {
+            Codec::Ntc { profile } if profile.is_empty() => "NTC".to_string(),
+            Codec::Ntc { profile } => format!("NTC {profile}"),
+            Codec::Bc { profile } => profile.replace("bc-", "BC "),
+        }
+    }
+}
+
+/// PSNR of one mip in a [`Measurement`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct MipPsnr {
+    /// The mip.
+    pub mip: u32,
+    /// Its width.
+    pub width: u32,
+    /// Its height.
+    pub height: u32,
+    /// Pooled over its channels, in dB.
+    pub psnr: f64,
+}
+
+/// The stored size of one BC texture of a baseline.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TextureBytes {
+    /// The source map it holds.
+    pub map: String,
+    /// `BC1`, `BC4`, `BC5`, `BC7`...
+    pub format: String,
+    /// Bytes of every block of every mip.
+    pub bytes: u64,
+}
+
+/// One measured encoding of one material: what `ntc eval --json` prints and what every
+/// row of `ntc report`'s `results.json` holds, computed by the same code for NTC and BC.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Measurement {
+    /// The material's name (its folder or manifest name) or the measured file.
+    pub set: String,
+    /// What made it.
+    pub codec: Codec,
+    /// Mip 0 width.
+    pub width: u32,
+    /// Mip 0 height.
+    pub height: u32,
+    /// Channel names, in order.
+    pub channels: Vec<String>,
+    /// Stored bytes (the whole .ntc file; BC: every block of every mip).
+    pub bytes: u64,
+    /// [`ntc_format::bppc`] of `bytes`.
+    pub bppc: f64,
+    /// Pooled PSNR in dB.
+    pub psnr: f64,
+    /// Pooled MSE.
+    pub mse: f64,
+    /// PSNR of each channel, in channel order (a JSON object keyed by channel name).
+    #[serde(serialize_with = "per_channel")]
+    pub psnr_per_channel: Vec<(String, f64)>,
+    /// PSNR of each mip that counts.
+    pub psnr_per_mip: Vec<MipPsnr>,
+    /// Wall time of compression (NTC: training and packing; BC: encoding all mips).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<f64>,
+    /// NTC: training steps done.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steps: Option<u32>,
+    /// BC: one entry per texture.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub textures: Vec<TextureBytes>,
+}
+
+fn per_channel<S: Serializer>(v: &[(String, f64)], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_map(v.iter().map(|(k, p)| (k, p)))
+}
+
+impl Measurement {
+    /// The figures of `quality` for an encoding of `bytes` bytes of `reference`.
+    pub fn new(
+        set: impl Into<String>,
+        codec: Codec,
+        reference: &TextureSetData,
+        bytes: u64,
+        quality: &Quality,
+    ) -> Measurement {
+        let channels: Vec<String> = reference.channels.iter().map(|c| c.name.clone()).collect();
+        Measurement {
+            set: set.into(),
+            codec,
+            width: reference.width,
+            height: reference.height,
+            bytes,
+            bppc: ntc_format::bppc(bytes, reference.width, reference.height, channels.len()),
+            psnr: quality.psnr,
+            mse: quality.mse,
+            psnr_per_channel: channels
+                .iter()
+                .cloned()
+                .zip(quality.psnr_per_channel.iter().copied())
+                .collect(),
+            psnr_per_mip: quality
+                .psnr_per_mip
+                .iter()
+                .map(|&(mip, psnr)| {
+                    let m = &reference.mips[mip as usize];
+                    MipPsnr {
+                        mip,
+                        width: m.width,
+                        height: m.height,
+                        psnr,
+                    }
+                })
+                .collect(),
+            channels,
+            seconds: None,
+            steps: None,
+            textures: Vec::new(),
+        }
+    }
+
+    /// The record as pretty-printed JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a measurement serialises")
+    }
+}
+
+/// The text `ntc eval` prints: the headline, BC textures, per channel, per mip.
+impl fmt::Display for Measurement {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{}: PSNR {:.2} dB at {:.3} BPPC ({} bytes)",
+            self.set, self.psnr, self.bppc, self.bytes
+        )?;
+        if !self.textures.is_empty() {
+            writeln!(f, "textures:")?;
+            for t in &self.textures {
+                writeln!(f, "  {:<28} {:<4} {:>10} bytes", t.map, t.format, t.bytes)?;
+            }
+        }
+        writeln!(f, "per channel:")?;
+        for (c, p) in &self.psnr_per_channel {
+            writeln!(f, "  {c:<14} {p:6.2} dB")?;
+        }
+        writeln!(f, "per mip:")?;
+        for m in &self.psnr_per_mip {
+            writeln!(
+                f,
+                "  {:>2} {:>11} {:6.2} dB",
+                m.mip,
+                format!("{}x{}", m.width, m.height),
+                m.psnr
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Measures `material`, stored in `bytes` bytes, against the maps it was made from in
+/// `input` (a material folder or manifest), decoding on the current rayon pool. The codec
+/// is NTC at the profile its metadata names.
+///
+/// # Errors
+/// If the maps cannot be loaded or do not match the material.
+pub fn measure_material(
+    name: impl Into<String>,
+    material: &Material,
+    bytes: u64,
+    input: &Path,
+) -> Result<Measurement> {
+    let reference = load::load_reference(material, input)?;
+    let decoded = crate::decode_all(material);
+    let profile = material
+        .metadata
+        .iter()
+        .find(|(k, _)| k == "profile")
+        .map_or_else(String::new, |(_, v)| v.clone());
+    Ok(Measurement::new(
+        name,
+        Codec::Ntc { profile },
+        &reference,
+        bytes,
+        &quality(&reference, &decoded),
+    ))
 }

@@ -15,7 +15,7 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
     let t = &material.texture_set;
     let mut s = String::new();
     let c = t.channels.len();
-    let bppc = file_bytes as f64 * 8.0 / (f64::from(t.width) * f64::from(t.height) * c as f64);
+    let bppc = ntc_format::bppc(file_bytes, t.width, t.height, c);
     // Writing to a String cannot fail.
     let _ = writeln!(
         s,

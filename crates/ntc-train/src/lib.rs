@@ -33,8 +33,10 @@
 
 #![warn(missing_docs)]
 
+#[cfg(feature = "baseline")]
 pub mod baseline;
 pub mod bench;
+pub mod compress;
 pub mod decompress;
 pub mod eval;
 pub mod info;
@@ -43,10 +45,12 @@ pub mod kernels;
 pub mod load;
 pub mod model;
 pub mod profile;
+#[cfg(feature = "report")]
 pub mod report;
 pub mod rng;
 pub mod train;
 
+pub use compress::{Compressed, Event, Options, compress, compress_set, compress_to_path};
 pub use kernels::Kernel;
 pub use model::material_from_model;
 

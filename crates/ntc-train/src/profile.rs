@@ -1,6 +1,6 @@
 //! Compression profiles (the paper's Table 2) and the feature-level layout (its Table 1).
 
-use anyhow::{Result, bail};
+use anyhow::{Result, bail, ensure};
 
 /// The shape of a compressed material: grid resolutions, channels and bit depths.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -19,13 +19,152 @@ pub struct Shape {
     pub hidden: Vec<usize>,
 }
 
-/// The reference profiles, by name: `0.2`, `0.5`, `1.0`, `2.25` (approximate BPPC).
-pub const PROFILES: [(&str, u32, u32, u8, u32, u8); 4] = [
-    ("0.2", 2, 8, 2, 12, 4),
-    ("0.5", 2, 12, 4, 20, 4),
-    ("1.0", 1, 12, 2, 10, 4),
-    ("2.25", 1, 16, 4, 12, 4),
-];
+/// The reference profiles (the paper's Table 2), named by their approximate BPPC.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Profile {
+    /// `0.2`: G0 at W/4, 8 x 2 bits; G1 12 x 4 bits.
+    P0_2,
+    /// `0.5`: G0 at W/4, 12 x 4 bits; G1 20 x 4 bits.
+    P0_5,
+    /// `1.0`: G0 at W/2, 12 x 2 bits; G1 10 x 4 bits.
+    P1_0,
+    /// `2.25`: G0 at W/2, 16 x 4 bits; G1 12 x 4 bits.
+    P2_25,
+}
+
+impl Profile {
+    /// Every profile, smallest first.
+    pub const ALL: [Profile; 4] = [Profile::P0_2, Profile::P0_5, Profile::P1_0, Profile::P2_25];
+
+    /// `0.2`, `0.5`, `1.0` or `2.25`: the name files and reports use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::P0_2 => "0.2",
+            Profile::P0_5 => "0.5",
+            Profile::P1_0 => "1.0",
+            Profile::P2_25 => "2.25",
+        }
+    }
+
+    /// The profile's shape (hidden layers 64, 64).
+    pub fn shape(self) -> Shape {
+        let (g0_shift, c0, b0, c1, b1) = match self {
+            Profile::P0_2 => (2, 8, 2, 12, 4),
+            Profile::P0_5 => (2, 12, 4, 20, 4),
+            Profile::P1_0 => (1, 12, 2, 10, 4),
+            Profile::P2_25 => (1, 16, 4, 12, 4),
+        };
+        Shape {
+            g0_shift,
+            c0,
+            b0,
+            c1,
+            b1,
+            hidden: vec![64, 64],
+        }
+    }
+}
+
+impl std::fmt::Display for Profile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Profile {
+    type Err = anyhow::Error;
+
+    /// A profile by name or by value (`1` is `1.0`).
+    fn from_str(name: &str) -> Result<Profile> {
+        let wanted: f64 = name.parse().unwrap_or(f64::NAN);
+        if let Some(p) = Profile::ALL
+            .into_iter()
+            .find(|p| p.name() == name || p.name().parse::<f64>().ok() == Some(wanted))
+        {
+            return Ok(p);
+        }
+        let names: Vec<&str> = Profile::ALL.iter().map(|p| p.name()).collect();
+        bail!(
+            "unknown profile {name:?}: choose one of {}",
+            names.join(", ")
+        )
+    }
+}
+
+/// Bits per quantized latent value: 1, 2, 4 or 8.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Bits(u8);
+
+impl Bits {
+    /// The bit depth, if it is one the format stores (1, 2, 4 or 8).
+    pub fn new(bits: u8) -> Option<Bits> {
+        matches!(bits, 1 | 2 | 4 | 8).then_some(Bits(bits))
+    }
+
+    /// The bit depth.
+    pub fn get(self) -> u8 {
+        self.0
+    }
+}
+
+impl std::str::FromStr for Bits {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<Bits> {
+        s.parse::<u8>()
+            .ok()
+            .and_then(Bits::new)
+            .ok_or_else(|| anyhow::anyhow!("{s:?} is not a latent bit depth: choose 1, 2, 4 or 8"))
+    }
+}
+
+/// The resolution of level 0's G0 grid relative to the texture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum G0Divisor {
+    /// G0 at W/2, G1 at W/4 (the high-rate profiles).
+    Two,
+    /// G0 at W/4, G1 at W/8 (the low-rate profiles).
+    Four,
+}
+
+impl G0Divisor {
+    /// `log2` of the divisor: [`Shape::g0_shift`].
+    pub fn shift(self) -> u32 {
+        match self {
+            G0Divisor::Two => 1,
+            G0Divisor::Four => 2,
+        }
+    }
+}
+
+impl std::str::FromStr for G0Divisor {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<G0Divisor> {
+        match s {
+            "2" => Ok(G0Divisor::Two),
+            "4" => Ok(G0Divisor::Four),
+            _ => bail!("{s:?} is not a G0 divisor: choose 2 or 4"),
+        }
+    }
+}
+
+/// Changes to a profile's shape, each optional (the manual-shape options of `ntc compress`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ShapeOverrides {
+    /// G0 of level 0 at the texture size over this.
+    pub g0_divisor: Option<G0Divisor>,
+    /// Channels per G0 cell.
+    pub c0: Option<u32>,
+    /// Bits per G0 value.
+    pub b0: Option<Bits>,
+    /// Channels per G1 cell.
+    pub c1: Option<u32>,
+    /// Bits per G1 value.
+    pub b1: Option<Bits>,
+    /// Hidden layer widths.
+    pub hidden: Option<Vec<usize>>,
+}
 
 impl Shape {
     /// The shape of a named profile.
@@ -33,24 +172,47 @@ impl Shape {
     /// # Errors
     /// An unknown name, listing the known ones.
     pub fn profile(name: &str) -> Result<Shape> {
-        let wanted: f64 = name.parse().unwrap_or(f64::NAN);
-        for (p, g0_shift, c0, b0, c1, b1) in PROFILES {
-            if p == name || p.parse::<f64>().ok() == Some(wanted) {
-                return Ok(Shape {
-                    g0_shift,
-                    c0,
-                    b0,
-                    c1,
-                    b1,
-                    hidden: vec![64, 64],
-                });
+        Ok(name.parse::<Profile>()?.shape())
+    }
+
+    /// This shape with `overrides` applied, checked against what the format stores.
+    ///
+    /// # Errors
+    /// Grid channels outside 1..=64, or hidden layers the format cannot store.
+    pub fn with(mut self, overrides: &ShapeOverrides) -> Result<Shape> {
+        if let Some(d) = overrides.g0_divisor {
+            self.g0_shift = d.shift();
+        }
+        if let Some(b) = overrides.b0 {
+            self.b0 = b.get();
+        }
+        if let Some(b) = overrides.b1 {
+            self.b1 = b.get();
+        }
+        for (name, value, slot) in [
+            ("c0", overrides.c0, &mut self.c0),
+            ("c1", overrides.c1, &mut self.c1),
+        ] {
+            if let Some(c) = value {
+                ensure!(
+                    (1..=ntc_format::MAX_GRID_CHANNELS).contains(&c),
+                    "{name} must be 1..={}, not {c}",
+                    ntc_format::MAX_GRID_CHANNELS
+                );
+                *slot = c;
             }
         }
-        let names: Vec<&str> = PROFILES.iter().map(|p| p.0).collect();
-        bail!(
-            "unknown profile {name:?}: choose one of {}",
-            names.join(", ")
-        )
+        if let Some(h) = &overrides.hidden {
+            ensure!(
+                !h.is_empty()
+                    && h.len() < ntc_format::MAX_LAYERS
+                    && h.iter().all(|&w| (1..=1024).contains(&w)),
+                "--hidden takes 1 to {} widths of 1..=1024",
+                ntc_format::MAX_LAYERS - 1
+            );
+            self.hidden = h.clone();
+        }
+        Ok(self)
     }
 }
 

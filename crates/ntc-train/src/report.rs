@@ -3,75 +3,26 @@
 //! and a PSNR-over-BPPC plot.
 
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context as _, Result};
-use serde::Serialize;
+use anyhow::{Context as _, Result, ensure};
 
 use crate::baseline::{self, BcProfile};
-use crate::eval;
-use crate::load::TextureSetData;
-use crate::profile::Shape;
-use crate::train::{self, TrainConfig};
+use crate::compress::{self, Options};
+pub use crate::eval::{Codec, Measurement};
+use crate::load::{self, LoadOptions, MapSpec, TextureSetData};
+use crate::profile::Profile;
+use crate::train::TrainConfig;
 
-/// One codec the report runs.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum Codec {
-    /// An NTC reference profile (`"0.2"`, `"0.5"`, `"1.0"`, `"2.25"`).
-    Ntc {
-        /// The profile name.
-        profile: String,
-    },
-    /// A BC baseline.
-    Bc {
-        /// `bc-medium` or `bc-high`.
-        profile: String,
-    },
-}
-
-impl Codec {
-    /// `NTC 0.5`, `BC medium`...
-    pub fn label(&self) -> String {
-        match self {
-            Codec::Ntc { profile } => format!("NTC {profile}"),
-            Codec::Bc { profile } => profile.replace("bc-", "BC "),
-        }
-    }
-}
-
-/// The measurement of one codec on one set.
-#[derive(Clone, Debug, Serialize)]
-pub struct Row {
-    /// The set's name (its folder or manifest name).
-    pub set: String,
-    /// Mip 0 width.
-    pub width: u32,
-    /// Mip 0 height.
-    pub height: u32,
-    /// Channel names, in order.
-    pub channels: Vec<String>,
-    /// What made it.
-    pub codec: Codec,
-    /// Pooled PSNR in dB.
-    pub psnr: f64,
-    /// PSNR of each channel.
-    pub psnr_per_channel: Vec<f64>,
-    /// Bits per texel per channel of mip 0, all mips and all stored bytes counted.
-    pub bppc: f64,
-    /// Stored bytes (the whole .ntc file; BC: every block of every mip).
-    pub bytes: u64,
-    /// Wall time of compression (NTC: training and packing; BC: encoding all mips).
-    pub seconds: f64,
-    /// NTC: training steps done.
-    pub steps: Option<u32>,
-}
+/// A report's row: one codec measured on one set.
+pub type Row = Measurement;
 
 /// What to run on each set.
 #[derive(Clone, Debug)]
 pub struct ReportConfig {
-    /// NTC profiles, by name.
-    pub profiles: Vec<String>,
+    /// NTC profiles.
+    pub profiles: Vec<Profile>,
     /// BC baselines.
     pub baselines: Vec<BcProfile>,
     /// Training settings for every NTC run (its `time_budget` is the per-run budget).
@@ -79,83 +30,162 @@ pub struct ReportConfig {
 }
 
 /// Runs every codec of `config` on `set`, calling `done` after each. NTC materials are
-/// handed to `keep` (e.g. to be written next to the report) with their profile name.
+/// handed to `keep` (e.g. to be written next to the report) with their profile.
 ///
 /// # Errors
-/// An unknown profile, or a training failure.
+/// A training failure, or what `keep` returns.
 pub fn run_set(
     name: &str,
     set: &TextureSetData,
     config: &ReportConfig,
-    mut keep: impl FnMut(&str, &ntc_format::Material) -> Result<()>,
+    mut keep: impl FnMut(Profile, &ntc_format::Material) -> Result<()>,
     mut done: impl FnMut(&Row),
 ) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
-    let row = |codec, quality: eval::Quality, bytes: u64, seconds, steps| Row {
-        set: name.to_string(),
-        width: set.width,
-        height: set.height,
-        channels: set.channels.iter().map(|c| c.name.clone()).collect(),
-        codec,
-        psnr: quality.psnr,
-        psnr_per_channel: quality.psnr_per_channel,
-        bppc: bytes as f64 * 8.0
-            / (f64::from(set.width) * f64::from(set.height) * set.channel_count() as f64),
-        bytes,
-        seconds,
-        steps,
-    };
     for &profile in &config.baselines {
-        let start = Instant::now();
-        let encoded = baseline::encode(set, profile);
-        let seconds = start.elapsed().as_secs_f64();
-        let codec = Codec::Bc {
-            profile: profile.name().to_string(),
-        };
-        let r = row(
-            codec,
-            eval::quality(set, &encoded.decoded),
-            encoded.bytes(),
-            seconds,
-            None,
-        );
+        let r = baseline::measure(name, set, profile);
         done(&r);
         rows.push(r);
     }
-    for profile in &config.profiles {
-        let shape = Shape::profile(profile)?;
-        let start = Instant::now();
-        let mut model = train::init_model(set, &shape, config.train.seed);
-        let report = train::train(&mut model, set, &config.train, |_| {})
-            .with_context(|| format!("training {name} at profile {profile}"))?;
-        let metadata = vec![
-            (
-                "encoder".to_string(),
-                format!("ntc-rs {} (ntc report)", env!("CARGO_PKG_VERSION")),
-            ),
-            ("profile".to_string(), profile.clone()),
-            ("steps".to_string(), report.steps.to_string()),
-            ("seed".to_string(), config.train.seed.to_string()),
-        ];
-        let material = crate::material_from_model(&model, set, metadata);
-        let bytes = material.to_bytes()?.len() as u64;
-        let seconds = start.elapsed().as_secs_f64();
-        keep(profile, &material)?;
-        let decoded = crate::decode_all(&material);
-        let codec = Codec::Ntc {
-            profile: profile.clone(),
+    for &profile in &config.profiles {
+        let options = Options {
+            profile,
+            train: config.train.clone(),
+            ..Options::default()
         };
-        let r = row(
-            codec,
-            eval::quality(set, &decoded),
-            bytes,
-            seconds,
-            Some(report.steps),
-        );
+        let compressed = compress::compress_set(set, &options, |_| {})
+            .with_context(|| format!("training {name} at profile {profile}"))?;
+        keep(profile, &compressed.material)?;
+        let r = compressed.measurement(name, set);
         done(&r);
         rows.push(r);
     }
     Ok(rows)
+}
+
+/// A whole report: where the sets are and where it goes.
+#[derive(Clone, Debug)]
+pub struct ReportRun {
+    /// Material folders or manifests, one per set.
+    pub sets: Vec<PathBuf>,
+    /// Output folder: `report.md`, `results.json`, `rd.png`, `ntc/<set>_<profile>.ntc`.
+    pub output: PathBuf,
+    /// What runs on each set.
+    pub config: ReportConfig,
+    /// Downsample every set so that its longer side is at most this.
+    pub max_size: Option<u32>,
+    /// Replace report files that exist.
+    pub force: bool,
+    /// How the report was asked for, recorded in it (e.g. the command line).
+    pub command: Vec<String>,
+}
+
+/// The files a report writes, in the order [`run`] returns them.
+pub const REPORT_FILES: [&str; 3] = ["report.md", "results.json", "rd.png"];
+
+/// Runs a whole report: every set is found before any work starts (a typo fails in
+/// seconds, not hours), `results.json` is rewritten after each set (partial results
+/// survive an interrupted run), then `report.md` and `rd.png`; all writes are atomic.
+/// `progress` gets one line per finished run. Runs on the current rayon pool's threads.
+///
+/// # Errors
+/// Report files that exist without `force`, a set that cannot be found or loaded, two
+/// sets of one name, a training failure, a failed write.
+pub fn run(run: &ReportRun, mut progress: impl FnMut(&str)) -> Result<Vec<PathBuf>> {
+    let out = &run.output;
+    let files = REPORT_FILES.map(|f| out.join(f));
+    if !run.force {
+        for f in &files {
+            ensure!(
+                !f.exists(),
+                "{} already exists; pass --force to replace it",
+                f.display()
+            );
+        }
+    }
+    let options = LoadOptions {
+        max_size: run.max_size,
+        ..LoadOptions::default()
+    };
+    let mut sets: Vec<(String, Vec<MapSpec>)> = Vec::new();
+    for path in &run.sets {
+        let specs = load::discover(path, &options)?;
+        let name = set_name(path);
+        ensure!(
+            !sets.iter().any(|(n, _)| *n == name),
+            "two sets are named {name}"
+        );
+        sets.push((name, specs));
+    }
+    std::fs::create_dir_all(out.join("ntc"))
+        .with_context(|| format!("cannot create output folder {}", out.display()))?;
+    let config = &run.config;
+    let runs = sets.len() * (config.profiles.len() + config.baselines.len());
+    let machine = format!(
+        "{}, {} threads",
+        crate::bench::cpu_name(),
+        config.train.threads
+    );
+    let started = Instant::now();
+    let mut rows: Vec<Row> = Vec::new();
+    let mut finished = 0;
+    for (name, specs) in &sets {
+        let data = load::load(specs, &options)?;
+        progress(&format!(
+            "{name}: {}x{}, {} channels",
+            data.width,
+            data.height,
+            data.channel_count()
+        ));
+        let mut set_rows = run_set(
+            name,
+            &data,
+            config,
+            |profile, material| {
+                let path = out.join("ntc").join(format!("{name}_{profile}.ntc"));
+                material
+                    .write_to_path(&path)
+                    .with_context(|| format!("cannot write {}", path.display()))
+            },
+            |r| {
+                finished += 1;
+                progress(&format!(
+                    "[{finished}/{runs}] {name} {}: {:.2} dB at {:.3} BPPC in {:.1} s",
+                    r.codec.label(),
+                    r.psnr,
+                    r.bppc,
+                    r.seconds.unwrap_or(0.0)
+                ));
+            },
+        )?;
+        rows.append(&mut set_rows);
+        let json = serde_json::json!({ "machine": machine, "command": run.command, "rows": rows });
+        ntc_format::write_atomic(&files[1], serde_json::to_string_pretty(&json)?.as_bytes())?;
+    }
+    let budget = config.train.time_budget.map_or(0.0, |b| b.as_secs_f64());
+    let preamble = format!(
+        "# Rate-distortion report\n\nMade by `ntc report` (ntc-rs {}) in {:.0} min on {machine}:\n\n```sh\n{}\n```\n\nNTC: each profile trained for a {budget} s budget (seed {}, batch {}); BC: `block_compression` \
+         (BC7 \"basic\"), every mip encoded. PSNR pooled over all channels and all mips down to 4x4, \
+         BPPC counts every stored byte of all mips over mip 0's texels x channels.\n",
+        env!("CARGO_PKG_VERSION"),
+        started.elapsed().as_secs_f64() / 60.0,
+        run.command.join(" "),
+        config.train.seed,
+        config.train.batch,
+    );
+    ntc_format::write_atomic(&files[0], markdown(&rows, &preamble).as_bytes())?;
+    let mut png = std::io::Cursor::new(Vec::new());
+    plot(&rows)?.write_to(&mut png, image::ImageFormat::Png)?;
+    ntc_format::write_atomic(&files[2], png.get_ref())?;
+    Ok(files.to_vec())
+}
+
+/// A set's name: its folder's or manifest's file stem.
+fn set_name(path: &Path) -> String {
+    path.file_stem().map_or_else(
+        || path.display().to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    )
 }
 
 /// `items` without repeats, in first-seen order.
@@ -243,7 +273,7 @@ pub fn markdown(rows: &[Row], preamble: &str) -> String {
             r.psnr,
             r.bppc,
             r.bytes,
-            r.seconds,
+            r.seconds.unwrap_or(0.0),
             r.steps.map_or("-".to_string(), |n| n.to_string())
         );
     }
@@ -295,7 +325,7 @@ pub fn markdown(rows: &[Row], preamble: &str) -> String {
             let values: Vec<String> = r
                 .psnr_per_channel
                 .iter()
-                .map(|p| format!("{p:.2}"))
+                .map(|(_, p)| format!("{p:.2}"))
                 .collect();
             let _ = writeln!(s, "| {} | {} |", r.codec.label(), values.join(" | "));
         }
@@ -481,11 +511,14 @@ mod tests {
             channels: vec!["a".into(), "b".into()],
             codec,
             psnr,
-            psnr_per_channel: vec![psnr - 1.0, psnr + 1.0],
+            mse: 0.0,
+            psnr_per_channel: vec![("a".into(), psnr - 1.0), ("b".into(), psnr + 1.0)],
+            psnr_per_mip: Vec::new(),
             bppc,
             bytes: (bppc * 64.0 * 32.0 * 2.0 / 8.0) as u64,
-            seconds: 1.5,
+            seconds: Some(1.5),
             steps: None,
+            textures: Vec::new(),
         }
     }
 

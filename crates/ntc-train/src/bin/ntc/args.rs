@@ -1,0 +1,297 @@
+//! The command line's types: every argument, typed, with its help text.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::{Args, Parser, Subcommand};
+use ntc_format::Addressing;
+use ntc_train::Kernel;
+use ntc_train::baseline::BcProfile;
+use ntc_train::decompress::OutputFormat;
+use ntc_train::profile::{Bits, G0Divisor, Profile, ShapeOverrides};
+use ntc_train::train::TrainConfig;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "ntc",
+    version,
+    about = "Neural texture compression for material texture sets",
+    long_about = "Compresses a whole material (color, normal, roughness, ao, height, ...) and its \
+                  mip chain into one .ntc file of quantized latent grids and a small MLP, \
+                  trained on the CPU."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Compress a material folder (`<Set>_<map>.<ext>` files) or a TOML manifest.
+    Compress(CompressArgs),
+    /// Describe a .ntc file: dimensions, channels, feature levels, network, size and BPPC.
+    Info {
+        /// The .ntc file.
+        file: PathBuf,
+    },
+    /// Write the maps of a .ntc file back as image files.
+    Decompress(DecompressArgs),
+    /// Measure training speed: texel-samples/s, GFLOP/s and the fraction of this machine's
+    /// FMA peak, measured on the spot, for each kernel and thread count.
+    BenchTrain(BenchTrainArgs),
+    /// Rate-distortion report: NTC profiles and BC baselines on material sets, written as
+    /// markdown (report.md), JSON (results.json) and a PSNR-over-BPPC plot (rd.png).
+    #[command(
+        after_help = "Example (docs/RESULTS.md):\n  ntc report materials/*/ -o results --time-budget 60"
+    )]
+    Report(ReportArgs),
+    /// Measure a .ntc file against the original maps (PSNR pooled, per channel, per mip), or,
+    /// with --baseline, a BC encoding of the maps by the same definitions.
+    #[command(
+        after_help = "Examples:\n  ntc eval mat.ntc materials/Bricks075B\n  ntc eval --baseline bc-medium materials/Bricks075B"
+    )]
+    Eval(EvalArgs),
+}
+
+/// `--time-budget SECS`: a positive number of seconds.
+fn time_budget(s: &str) -> Result<Duration, String> {
+    let secs: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    ntc_train::compress::time_budget(secs).map_err(|e| e.to_string())
+}
+
+/// `--threads`: at least 1.
+fn threads(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("--threads must be at least 1".to_string()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct CompressArgs {
+    /// Material folder or `.toml` manifest.
+    pub input: PathBuf,
+    /// Output `.ntc` file (written atomically).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Quality profile, roughly the bits per pixel per channel: 0.2, 0.5, 1.0 or 2.25.
+    #[arg(long, default_value = "1.0")]
+    pub profile: Profile,
+    /// Training steps.
+    #[arg(long, default_value_t = TrainConfig::default().steps)]
+    pub steps: u32,
+    /// Texels per step.
+    #[arg(long, default_value_t = TrainConfig::default().batch)]
+    pub batch: usize,
+    /// Stop training after about this many seconds (lowers --steps to fit).
+    #[arg(long, value_name = "SECS", value_parser = time_budget)]
+    pub time_budget: Option<Duration>,
+    /// Seed of all random draws (results are reproducible for a seed, thread count and
+    /// kernel).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = threads)]
+    pub threads: Option<usize>,
+    /// Adam learning rate of the latent grids (cosine-annealed to 0).
+    #[arg(long, default_value_t = TrainConfig::default().lr_latents)]
+    pub lr_latents: f32,
+    /// Adam learning rate of the network (cosine-annealed to 0).
+    #[arg(long, default_value_t = TrainConfig::default().lr_network)]
+    pub lr_network: f32,
+    /// Normal maps use the DirectX convention (green = -Y); they are flipped to OpenGL and
+    /// flipped back by `decompress`.
+    #[arg(long)]
+    pub normal_y_down: bool,
+    /// Resample maps of different sizes to the largest instead of failing.
+    #[arg(long)]
+    pub resize: bool,
+    /// Downsample the set so that its longer side is at most this many texels.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=32768))]
+    pub max_size: Option<u32>,
+    /// Texture addressing the material is trained for.
+    #[arg(long, value_enum, default_value_t = AddressingArg::Wrap)]
+    pub addressing: AddressingArg,
+    /// Manual shape: G0 of the first level at the texture size divided by this (2 or 4).
+    #[arg(long, help_heading = "Manual shape")]
+    pub g0_divisor: Option<G0Divisor>,
+    /// Manual shape: channels per G0 cell.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64), help_heading = "Manual shape")]
+    pub c0: Option<u32>,
+    /// Manual shape: bits per G0 value (1, 2, 4 or 8).
+    #[arg(long, help_heading = "Manual shape")]
+    pub b0: Option<Bits>,
+    /// Manual shape: channels per G1 cell.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64), help_heading = "Manual shape")]
+    pub c1: Option<u32>,
+    /// Manual shape: bits per G1 value (1, 2, 4 or 8).
+    #[arg(long, help_heading = "Manual shape")]
+    pub b1: Option<Bits>,
+    /// Manual shape: hidden layer widths, comma-separated.
+    #[arg(long, value_delimiter = ',', help_heading = "Manual shape")]
+    pub hidden: Option<Vec<usize>>,
+}
+
+impl CompressArgs {
+    /// The library's options for these arguments (checked by the library).
+    pub fn options(&self) -> ntc_train::Options {
+        ntc_train::Options {
+            profile: self.profile,
+            overrides: ShapeOverrides {
+                g0_divisor: self.g0_divisor,
+                c0: self.c0,
+                b0: self.b0,
+                c1: self.c1,
+                b1: self.b1,
+                hidden: self.hidden.clone(),
+            },
+            load: ntc_train::load::LoadOptions {
+                normal_y_down: self.normal_y_down,
+                resize: self.resize,
+                max_size: self.max_size,
+            },
+            train: TrainConfig {
+                steps: self.steps,
+                batch: self.batch,
+                seed: self.seed,
+                threads: self.threads.unwrap_or_else(all_cores),
+                lr_latents: self.lr_latents,
+                lr_network: self.lr_network,
+                time_budget: self.time_budget,
+                ..TrainConfig::default()
+            },
+            addressing: self.addressing.into(),
+        }
+    }
+}
+
+/// The default thread count: every core.
+pub fn all_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum AddressingArg {
+    Wrap,
+    Clamp,
+}
+
+impl From<AddressingArg> for Addressing {
+    fn from(a: AddressingArg) -> Addressing {
+        match a {
+            AddressingArg::Wrap => Addressing::Wrap,
+            AddressingArg::Clamp => Addressing::Clamp,
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct DecompressArgs {
+    /// The .ntc file.
+    pub file: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also write mips 1.. as `<map>_mipN.<ext>`.
+    #[arg(long)]
+    pub all_mips: bool,
+    /// Image format: png (8-bit where the source was 8-bit, 16-bit otherwise) or exr (32-bit
+    /// float; sRGB channels stay sRGB-encoded, as stored).
+    #[arg(long, default_value_t = OutputFormat::Png)]
+    pub format: OutputFormat,
+    /// Replace files that already exist in the output folder.
+    #[arg(long)]
+    pub force: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = threads)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchTrainArgs {
+    /// Profile to train.
+    #[arg(long, default_value = "0.5")]
+    pub profile: Profile,
+    /// Channels of the synthetic set.
+    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u8).range(1..=16))]
+    pub channels: u8,
+    /// Side of the synthetic set in texels.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u32).range(8..=8192))]
+    pub size: u32,
+    /// Steps to time per measurement.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: u32,
+    /// Texels per step.
+    #[arg(long, default_value_t = TrainConfig::default().batch)]
+    pub batch: usize,
+    /// Largest thread count (each count from 1 up is measured).
+    #[arg(long, value_parser = threads)]
+    pub threads: Option<usize>,
+    /// Also measure the scalar reference-order kernel (slow).
+    #[arg(long)]
+    pub scalar: bool,
+    /// Interleaved repeats of each measurement (the best of each is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: u32,
+    /// Measure only this kernel (`scalar`, `portable`, `avx2`, `avx512`).
+    #[arg(long)]
+    pub kernel: Option<Kernel>,
+}
+
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// Material folders or manifests, one per set.
+    #[arg(required = true, value_name = "MATERIAL")]
+    pub sets: Vec<PathBuf>,
+    /// Output folder (created if missing): report.md, results.json, rd.png, ntc/*.ntc.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// NTC profiles to train.
+    #[arg(long, value_delimiter = ',', default_value = "0.2,0.5,1.0,2.25")]
+    pub profiles: Vec<Profile>,
+    /// BC baselines to encode (empty for none).
+    #[arg(long, value_delimiter = ',', default_value = "bc-medium,bc-high")]
+    pub baselines: Vec<BcProfile>,
+    /// Training time per NTC run, in seconds.
+    #[arg(long, value_name = "SECS", default_value = "100", value_parser = time_budget)]
+    pub time_budget: Duration,
+    /// Most training steps per NTC run (the time budget usually ends it first).
+    #[arg(long, default_value_t = 100_000)]
+    pub steps: u32,
+    /// Texels per step.
+    #[arg(long, default_value_t = TrainConfig::default().batch)]
+    pub batch: usize,
+    /// Seed of every NTC run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = threads)]
+    pub threads: Option<usize>,
+    /// Downsample every set so that its longer side is at most this (quick previews).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=32768))]
+    pub max_size: Option<u32>,
+    /// Replace report files that already exist in the output folder.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// The .ntc file (with --baseline: the material folder or manifest).
+    #[arg(value_name = "FILE.ntc|MATERIAL")]
+    pub file: PathBuf,
+    /// The material folder or manifest the .ntc file was made from.
+    #[arg(value_name = "MATERIAL")]
+    pub material: Option<PathBuf>,
+    /// Encode the material with a BC profile (bc-medium or bc-high: BC1/BC4/BC5/BC7, all
+    /// mips) and measure that instead of a .ntc file.
+    #[arg(long)]
+    pub baseline: Option<BcProfile>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = threads)]
+    pub threads: Option<usize>,
+}

@@ -1,0 +1,110 @@
+//! `ntc compress`: the library's pipeline with a progress display.
+
+use std::io::IsTerminal as _;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use ntc_train::Event;
+use ntc_train::train::Progress;
+
+use crate::args::CompressArgs;
+
+pub fn run(args: &CompressArgs) -> Result<()> {
+    let options = args.options();
+    let mut reporter = Reporter::new(options.train.steps);
+    let (c, data) = ntc_train::compress_to_path(
+        &args.input,
+        &args.output,
+        &options,
+        |e| match e {
+            Event::Loaded {
+                maps,
+                data,
+                seconds,
+            } => {
+                let names: Vec<&str> = data.channels.iter().map(|c| c.name.as_str()).collect();
+                eprintln!(
+                    "loaded {maps} maps, {}x{}, {} channels ({}), {} mips in {seconds:.1} s; {} kernel",
+                    data.width,
+                    data.height,
+                    data.channel_count(),
+                    names.join(" "),
+                    data.mips.len(),
+                    ntc_train::Kernel::detect()
+                );
+            }
+            Event::Training(p) => reporter.update(p),
+        },
+    )?;
+    reporter.finish();
+    let secs = c.training.elapsed.as_secs_f64();
+    println!(
+        "{}: PSNR {:.2} dB, {:.3} BPPC, {} bytes; {} steps x {} texels in {:.1} s ({:.2} M texel-samples/s, {} threads)",
+        args.output.display(),
+        c.quality.psnr,
+        ntc_format::bppc(c.bytes, data.width, data.height, data.channel_count()),
+        c.bytes,
+        c.training.steps,
+        options.train.batch,
+        secs,
+        c.training.texel_samples as f64 / secs / 1e6,
+        options.train.threads
+    );
+    Ok(())
+}
+
+/// Training progress: a bar on a terminal, a plain line every few seconds otherwise.
+struct Reporter {
+    bar: Option<indicatif::ProgressBar>,
+    last_line: Instant,
+}
+
+impl Reporter {
+    fn new(steps: u32) -> Reporter {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = indicatif::ProgressBar::new(u64::from(steps));
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]",
+                )
+                .expect("valid template"),
+            );
+            bar
+        });
+        Reporter {
+            bar,
+            last_line: Instant::now(),
+        }
+    }
+
+    fn update(&mut self, p: &Progress) {
+        let phase = if p.finetuning { " (finetune)" } else { "" };
+        if let Some(bar) = &self.bar {
+            bar.set_length(u64::from(p.steps));
+            bar.set_position(u64::from(p.step));
+            bar.set_message(format!(
+                "loss {:.2e}  psnr~{:.2} dB{phase}",
+                p.loss, p.psnr_estimate
+            ));
+        } else if self.last_line.elapsed() >= Duration::from_secs(10) || p.step == p.steps {
+            self.last_line = Instant::now();
+            let rate = p.elapsed.as_secs_f64() / f64::from(p.step);
+            let eta = rate * f64::from(p.steps - p.step);
+            eprintln!(
+                "step {}/{}  loss {:.3e}  psnr~{:.2} dB{phase}  {:.0} s elapsed, eta {:.0} s",
+                p.step,
+                p.steps,
+                p.loss,
+                p.psnr_estimate,
+                p.elapsed.as_secs_f64(),
+                eta
+            );
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish();
+        }
+    }
+}

@@ -1,0 +1,43 @@
+//! `ntc report`: NTC profiles and BC baselines over many sets.
+
+use anyhow::Result;
+use ntc_train::report::{ReportConfig, ReportRun};
+use ntc_train::train::TrainConfig;
+
+use super::with_threads;
+use crate::args::{ReportArgs, all_cores};
+
+pub fn run(args: &ReportArgs) -> Result<()> {
+    let threads = args.threads.unwrap_or_else(all_cores);
+    let options = ntc_train::Options {
+        train: TrainConfig {
+            steps: args.steps,
+            batch: args.batch,
+            seed: args.seed,
+            threads,
+            time_budget: Some(args.time_budget),
+            ..TrainConfig::default()
+        },
+        ..ntc_train::Options::default()
+    };
+    options.check()?;
+    let run = ReportRun {
+        sets: args.sets.clone(),
+        output: args.output.clone(),
+        config: ReportConfig {
+            profiles: args.profiles.clone(),
+            baselines: args.baselines.clone(),
+            train: options.train,
+        },
+        max_size: args.max_size,
+        force: args.force,
+        command: std::env::args().collect(),
+    };
+    let files = with_threads(Some(threads), || {
+        ntc_train::report::run(&run, |line| eprintln!("{line}"))
+    })??;
+    for f in &files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
