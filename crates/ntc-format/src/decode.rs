@@ -206,7 +206,7 @@ impl<'m> ReferenceDecoder<'m> {
     ///
     /// # Panics
     /// If `mip >= mip_count`.
-    pub fn level(&self, mip: u32) -> &'m FeatureLevel {
+    fn level(&self, mip: u32) -> &'m FeatureLevel {
         &self.material.latents.levels[self.level_of_mip[mip as usize]]
     }
 

@@ -9,6 +9,9 @@
 //! - [`Material::from_bytes`] reads and validates a file once, within [`Limits`], and
 //!   [`Material::to_bytes`] writes one; [`Material::read_from_path`] and
 //!   [`Material::write_to_path`] do the same on files, writing atomically;
+//! - [`validate`] checks a material against every rule of the format: the reader runs it on
+//!   what it parsed, the writer before writing, and [`ReferenceDecoder::new`] on materials
+//!   built in memory;
 //! - [`ReferenceDecoder`] decodes any texel: it is the executable specification that the
 //!   trainer, the SIMD decoders and the WGSL decoder are tested against.
 //!

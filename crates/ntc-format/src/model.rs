@@ -279,7 +279,8 @@ pub struct Grid {
 }
 
 impl Grid {
-    /// Number of values, `width * height * channels` (saturating).
+    /// Number of values, `width * height * channels` (exact for every grid within the
+    /// format's limits).
     pub fn len(&self) -> u64 {
         u64::from(self.width) * u64::from(self.height) * u64::from(self.channels)
     }
