@@ -1,6 +1,6 @@
 //! The block-compression baseline: a texture set encoded the way games ship it today, one
 //! BCn texture per source map and per mip, so that NTC figures have a peer measured by the
-//! same definitions (`docs/MEASURING.md`).
+//! same definitions (`docs/MODEL.md`, "How we measure").
 //!
 //! The two profiles are the paper's (section 6.1):
 //!

@@ -1,4 +1,4 @@
-//! Quality figures by the project's definitions (`docs/MEASURING.md`): PSNR =
+//! Quality figures by the project's definitions (`docs/MODEL.md`, "How we measure"): PSNR =
 //! 10 log10(1 / MSE), MSE pooled over all channels and all mips down to 4x4 (both sides at
 //! least 4 texels), values in [0, 1] as stored; per channel and per mip too. And the one
 //! record of a measurement ([`Measurement`]) that `ntc eval --json`, `ntc report`'s

@@ -575,6 +575,21 @@ mod tests {
     }
 
     #[test]
+    fn kernels_parse_by_name_and_list_the_names_when_misspelt() {
+        for k in Kernel::ALL {
+            assert_eq!(k.name().parse::<Kernel>(), Ok(k));
+            assert_eq!(k.to_string(), k.name());
+        }
+        assert_eq!("AVX512".parse::<Kernel>(), Ok(Kernel::Avx512));
+        let e = "avx3".parse::<Kernel>().unwrap_err().to_string();
+        assert!(
+            e.contains("\"avx3\"") && e.contains("scalar, portable, avx2, avx512"),
+            "{e}"
+        );
+        assert!(Kernel::fastest().is_supported());
+    }
+
+    #[test]
     fn every_kernel_matches_a_plain_product() {
         let mut rng = crate::rng::Rng::new(3);
         for isa in Kernel::ALL {

@@ -1,15 +1,32 @@
-//! The pure-Rust CPU trainer for neural texture compression, and the `ntc` command-line tool.
+//! The pure-Rust CPU trainer for neural texture compression (and, with the `cli` feature,
+//! the `ntc` command-line tool).
 //!
-//! The pipeline: [`load`] reads a material folder or manifest into stored values and their
+//! [`compress`] is the one pipeline that `ntc compress`, `ntc report` and any asset
+//! pipeline call: [`load`] reads a material folder or manifest into stored values and their
 //! mip chain; [`train::init_model`] lays out the feature levels of a [`profile::Shape`];
 //! [`train::train`] optimises latents and network (simulated quantization, Adam, cosine
 //! annealing, rounding and a network-only finetune); [`material_from_model`] packs the
-//! result as an `ntc_format::Material`. [`eval`] measures it and [`decompress`] writes the
-//! maps back as images.
+//! result as an `ntc_format::Material`; [`eval`] measures it ([`eval::Measurement`] is the
+//! one record of a measurement) and [`decompress`] writes the maps back as images.
+//!
+//! ```no_run
+//! # fn main() -> anyhow::Result<()> {
+//! let options = ntc_train::Options::default(); // profile 1.0, 8000 steps, all cores
+//! let compressed = ntc_train::compress("materials/Rock029".as_ref(), &options, |_event| {})?;
+//! compressed.material.write_to_path("Rock029.ntc")?;
+//! println!("{:.2} dB in {} bytes", compressed.quality.psnr, compressed.bytes);
+//! # Ok(()) }
+//! ```
 //!
 //! The forward pass ([`model::Model`]) computes what `ntc_format::ReferenceDecoder`
-//! computes, with the same summation order; tests check it, and check every gradient
-//! against finite differences.
+//! computes, with the same summation order, on the [`Kernel`] chosen at run time; tests
+//! check it, and check every gradient against finite differences.
+//!
+//! Features: `baseline` (the BC1/BC4/BC5/BC7 baseline, [`baseline`]), `report` (the
+//! rate-distortion report and its plot), `cli` (the `ntc` binary; on by default). With
+//! `default-features = false` the library compiles none of their dependencies.
+//!
+//! The steps one by one, on a set made in memory:
 //!
 //! ```
 //! use ntc_train::{load::{Mip, mip_chain}, profile::Shape, train};

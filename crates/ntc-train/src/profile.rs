@@ -310,6 +310,40 @@ mod tests {
     }
 
     #[test]
+    fn typed_options_parse_and_overrides_apply() {
+        for p in Profile::ALL {
+            assert_eq!(p.name().parse::<Profile>().unwrap(), p);
+            assert_eq!(Shape::profile(p.name()).unwrap(), p.shape());
+        }
+        assert_eq!("4".parse::<Bits>().unwrap().get(), 4);
+        for bad in ["3", "0", "16", "x"] {
+            assert!(bad.parse::<Bits>().is_err(), "{bad}");
+        }
+        assert_eq!("2".parse::<G0Divisor>().unwrap(), G0Divisor::Two);
+        assert!("3".parse::<G0Divisor>().is_err());
+        let o = ShapeOverrides {
+            g0_divisor: Some(G0Divisor::Two),
+            c0: Some(6),
+            b1: Bits::new(2),
+            hidden: Some(vec![32, 48]),
+            ..ShapeOverrides::default()
+        };
+        let s = Profile::P0_2.shape().with(&o).unwrap();
+        assert_eq!((s.g0_shift, s.c0, s.b0, s.c1, s.b1), (1, 6, 2, 12, 2));
+        assert_eq!(s.hidden, vec![32, 48]);
+        let too_wide = ShapeOverrides {
+            hidden: Some(vec![2000]),
+            ..ShapeOverrides::default()
+        };
+        assert!(Profile::P1_0.shape().with(&too_wide).is_err());
+        let no_channels = ShapeOverrides {
+            c1: Some(0),
+            ..ShapeOverrides::default()
+        };
+        assert!(Profile::P1_0.shape().with(&no_channels).is_err());
+    }
+
+    #[test]
     fn profiles_parse_by_value() {
         assert_eq!(Shape::profile("1").unwrap().g0_shift, 1);
         assert_eq!(Shape::profile("0.50").unwrap().c0, 12);

@@ -1,5 +1,5 @@
 //! The training loop: LOD sampling, simulated quantization, Adam with cosine annealing,
-//! the final rounding and the network-only finetune (`../shared/DESIGN.md`, paper §4.2, §5.1).
+//! the final rounding and the network-only finetune (`docs/MODEL.md`, paper §4.2, §5.1).
 
 use std::time::{Duration, Instant};
 
