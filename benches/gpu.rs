@@ -13,6 +13,7 @@
 
 use std::time::{Duration, Instant};
 
+use pollster::block_on;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use ntc_format::{ColorSpace, Material, SampleFormat, Semantic, SourceMap};
 use ntc_wgpu::{GpuMaterial, Runtime, RuntimeOptions};
@@ -83,7 +84,7 @@ fn wait(gpu: &Gpu) {
 
 fn decode_on_load(c: &mut Criterion) {
     let Some(gpu) = open() else { return };
-    let runtime = Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default()).unwrap();
+    let runtime = block_on(Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default())).unwrap();
     eprintln!(
         "adapter: {}, decoder precision {:?}",
         gpu.name,
@@ -94,7 +95,7 @@ fn decode_on_load(c: &mut Criterion) {
     group.measurement_time(Duration::from_secs(10));
     for size in [1024u32, 2048] {
         let m = material(size);
-        let gm = runtime.upload(&m).unwrap();
+        let gm = block_on(runtime.upload(&m)).unwrap();
         let texels: u64 = (0..m.texture_set.mip_count)
             .map(|i| {
                 let (w, h) = m.texture_set.mip_size(i);
@@ -102,7 +103,7 @@ fn decode_on_load(c: &mut Criterion) {
             })
             .sum();
         group.throughput(Throughput::Elements(texels));
-        let decoded = runtime.decode_to_textures(&gm).unwrap();
+        let decoded = block_on(runtime.decode_to_textures(&gm)).unwrap();
         wait(&gpu);
         eprintln!(
             "{size}^2: {} bytes compressed in GPU memory, {} decoded",
@@ -113,7 +114,7 @@ fn decode_on_load(c: &mut Criterion) {
             // About a minute per decode on a CPU rasterizer: time one instead of criterion's
             // minimum of ten.
             let start = Instant::now();
-            drop(runtime.decode_to_textures(&gm).unwrap());
+            drop(block_on(runtime.decode_to_textures(&gm)).unwrap());
             wait(&gpu);
             let t = start.elapsed();
             eprintln!(
@@ -128,7 +129,7 @@ fn decode_on_load(c: &mut Criterion) {
             b.iter_custom(|iters| {
                 let start = Instant::now();
                 for _ in 0..iters {
-                    let d = runtime.decode_to_textures(&gm).unwrap();
+                    let d = block_on(runtime.decode_to_textures(&gm)).unwrap();
                     wait(&gpu);
                     drop(d);
                 }
@@ -193,7 +194,7 @@ fn pipeline(
 
 fn ntc_pass(gpu: &Gpu, runtime: &Runtime, gm: &GpuMaterial) -> Pass {
     let (w, _) = gm.size();
-    let source = runtime.shader_library(gm.shape(), 0)
+    let source = gm.shader_library(0)
         + FULLSCREEN_VS
         + &format!(
             "
@@ -214,7 +215,7 @@ fn fs(@builtin(position) p: vec4<f32>) -> @location(0) vec4<f32> {{
 
 fn texture_pass(gpu: &Gpu, runtime: &Runtime, gm: &GpuMaterial) -> Pass {
     let device = &gpu.device;
-    let decoded = runtime.decode_to_textures(gm).unwrap();
+    let decoded = block_on(runtime.decode_to_textures(gm)).unwrap();
     assert_eq!(decoded.textures.len(), 3);
     let (w, _) = gm.size();
     let mut entries: Vec<wgpu::BindGroupLayoutEntry> = (0..3)
@@ -327,9 +328,9 @@ fn frame_time(gpu: &Gpu, pass: &Pass, target: &wgpu::TextureView, frames: u32) -
 
 fn decode_on_sample(c: &mut Criterion) {
     let Some(gpu) = open() else { return };
-    let runtime = Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default()).unwrap();
+    let runtime = block_on(Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default())).unwrap();
     let m = material(1024);
-    let gm = runtime.upload(&m).unwrap();
+    let gm = block_on(runtime.upload(&m)).unwrap();
     let ntc = ntc_pass(&gpu, &runtime, &gm);
     let textured = texture_pass(&gpu, &runtime, &gm);
     let target = gpu

@@ -1,27 +1,65 @@
-// viewer.wgsl: the ntc-viewer's shading. ntc-viewer puts in front of it the decode library
-// (bindings at group 1), `viewer_sample` for the chosen filter, and the generated texture
-// bindings (group 2) with `viewer_sample_textures` / `viewer_sample_reference`.
-
-struct Scene {
-    view_proj: mat4x4<f32>,
-    eye: vec4<f32>,
-    // Direction towards the light, intensity.
-    light: vec4<f32>,
-    // x: split position in pixels (left of it shows the reference), or negative for none.
-    split: vec4<f32>,
-    // frame index, view (0 lit, 1 albedo, 2 normal, 3 one channel, 4 mip), channel, 0
-    state: vec4<u32>,
-    // albedo r, g, b, roughness
-    map0: vec4<u32>,
-    // normal x, y, z, ao
-    map1: vec4<u32>,
-    // metalness, height, albedo is sRGB, 0
-    map2: vec4<u32>,
-}
-@group(0) @binding(0) var<uniform> scene: Scene;
+// viewer.wgsl: the ntc-viewer's shading, accumulation and resolve. ntc-viewer puts in front
+// of it the decode library (bindings at group 1) and viewer_scene.wgsl (group 0), and after
+// it a generated prelude for the material's decoded textures (group 2):
+//
+//   @group(2) @binding(0) var viewer_sampler: sampler;
+//   @group(2) @binding(1 + k) var decoded_{k}: texture_2d<f32>;       k < N
+//   @group(2) @binding(1 + N + k) var reference_{k}: texture_2d<f32>;
+//   const VIEWER_TEXTURE_CHANNELS = array<vec4<u32>, N>(...);  channel in R, G, B, A or NONE
+//   const VIEWER_TEXTURE_SRGB = array<bool, N>(...);           sampled through an sRGB view
+//   fn viewer_sample_textures(uv, ddx, ddy) -> NtcTexel       and viewer_sample_reference:
+//       one `t = viewer_put(t, k, textureSampleGrad(decoded_{k}, ...));` per texture
+//
+// (WGSL cannot index textures, so the one sampling line per binding is generated.)
 
 const NONE: u32 = 0xffffffffu;
 const PI: f32 = 3.14159265;
+
+// The filter, set per pipeline (crates/ntc-viewer/src/render/pipelines.rs, filter_id).
+override VIEWER_FILTER: u32 = 1u;
+const FILTER_NEAREST: u32 = 0u;
+const FILTER_STOCHASTIC: u32 = 1u;
+const FILTER_GAUSSIAN: u32 = 2u;
+const FILTER_TRILINEAR: u32 = 3u;
+const FILTER_TEXTURES: u32 = 4u;
+
+// The material at uv with the pipeline's filter.
+fn viewer_sample(uv: vec2<f32>, ddx: vec2<f32>, ddy: vec2<f32>, noise: vec4<f32>) -> NtcTexel {
+    var t: NtcTexel;
+    switch VIEWER_FILTER {
+        case FILTER_NEAREST: {
+            let loc = ntc_stochastic_location(uv, ddx, ddy, vec2<f32>(0.0), 1.0);
+            t = ntc_decode_texel(loc.mip, loc.texel);
+        }
+        case FILTER_GAUSSIAN: {
+            t = ntc_sample_stochastic_gaussian(uv, ddx, ddy, noise, 0.5);
+        }
+        case FILTER_TRILINEAR: {
+            t = ntc_sample_trilinear(uv, ddx, ddy);
+        }
+        case FILTER_TEXTURES: {
+            t = viewer_sample_textures(uv, ddx, ddy);
+        }
+        default: {
+            t = ntc_sample_stochastic(uv, ddx, ddy, noise);
+        }
+    }
+    return t;
+}
+
+// `t` with texture `k`'s sample `s` stored into the channels the texture holds.
+fn viewer_put(t: NtcTexel, k: u32, s: vec4<f32>) -> NtcTexel {
+    var out = t;
+    let channels = VIEWER_TEXTURE_CHANNELS[k];
+    for (var i = 0u; i < 4u; i++) {
+        let c = channels[i];
+        if c != NONE {
+            // sRGB views return linear values; NtcTexel holds stored (encoded) ones.
+            out.v[c / 4u][c % 4u] = select(s[i], linear_to_srgb1(s[i]), VIEWER_TEXTURE_SRGB[k]);
+        }
+    }
+    return out;
+}
 
 struct VertexOut {
     @builtin(position) position: vec4<f32>,

@@ -2,6 +2,7 @@
 //! paths (decode to f32 buffers, and decode on load into textures).
 
 use libtest_mimic::Failed;
+use pollster::block_on;
 use ntc_format::{Limits, MipImage, ReferenceDecoder};
 use ntc_wgpu::{Precision, Runtime, RuntimeOptions, TextureEncoding};
 
@@ -28,13 +29,13 @@ const F16_MEAN: f64 = 5e-4;
 
 fn runtime(precision: Precision) -> Runtime {
     let g = gpu();
-    Runtime::new(
+    block_on(Runtime::new(
         &g.device,
         &g.queue,
         &RuntimeOptions {
             precision: Some(precision),
         },
-    )
+    ))
     .expect("runtime")
 }
 
@@ -48,11 +49,11 @@ fn reference_mips(m: &ntc_format::Material) -> Vec<MipImage> {
 fn compare(precision: Precision, max_bound: f32, mean_bound: f64) -> Result<(), Failed> {
     let rt = runtime(precision);
     for (name, m) in materials::all() {
-        let gpu_material = rt.upload(&m)?;
+        let gpu_material = block_on(rt.upload(&m))?;
         let mut worst = 0f32;
         let (mut sum, mut n) = (0f64, 0usize);
         for (mip, want) in reference_mips(&m).iter().enumerate() {
-            let got = rt.read_mip(&gpu_material, mip as u32)?;
+            let got = block_on(rt.read_mip(&gpu_material, mip as u32))?;
             assert_eq!(
                 (got.width, got.height, got.channels),
                 (want.width, want.height, want.channels)
@@ -130,7 +131,7 @@ fn read_texture(
         size,
     );
     gpu().queue.submit([encoder.finish()]);
-    let bytes = ntc_wgpu::read_buffer(device, &buffer).unwrap();
+    let bytes = block_on(ntc_wgpu::low_level::read_buffer(device, &buffer)).unwrap();
     let mut out = Vec::new();
     for r in bytes.chunks_exact(row as usize) {
         for x in 0..size.width as usize {
@@ -150,8 +151,8 @@ fn read_texture(
 fn decode_on_load() -> Result<(), Failed> {
     let rt = runtime(Precision::F32);
     for (name, m) in materials::all() {
-        let gpu_material = rt.upload(&m)?;
-        let decoded = rt.decode_to_textures(&gpu_material)?;
+        let gpu_material = block_on(rt.upload(&m))?;
+        let decoded = block_on(rt.decode_to_textures(&gpu_material))?;
         let reference = reference_mips(&m);
         // Every channel lands exactly once, four or fewer to a texture.
         let mut seen = vec![0; m.texture_set.channels.len()];

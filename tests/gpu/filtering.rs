@@ -3,6 +3,7 @@
 //! m + 1 with probability fract(lod). Also the 8-decode software trilinear against the CPU.
 
 use libtest_mimic::Failed;
+use pollster::block_on;
 use ntc_format::{Addressing, Limits, Material, MipImage, ReferenceDecoder};
 use ntc_wgpu::{GpuMaterial, Precision, Runtime, RuntimeOptions};
 use wgpu::util::DeviceExt as _;
@@ -115,7 +116,7 @@ fn run(
 ) -> Vec<f32> {
     let g = gpu();
     let device = &g.device;
-    let source = rt.shader_library(gpu_material.shape(), 0)
+    let source = gpu_material.shader_library(0)
         + &format!("const N: u32 = {N}u;\nconst SIGMA: f32 = {SIGMA:?};\n")
         + KERNEL;
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -205,7 +206,7 @@ fn run(
     }
     encoder.copy_buffer_to_buffer(&out, 0, &readback, 0, size);
     g.queue.submit([encoder.finish()]);
-    bytemuck::cast_slice(&ntc_wgpu::read_buffer(device, &readback).unwrap()).to_vec()
+    bytemuck::cast_slice(&block_on(ntc_wgpu::low_level::read_buffer(device, &readback)).unwrap()).to_vec()
 }
 
 fn wrap(i: i64, n: u32, addressing: Addressing) -> usize {
@@ -287,16 +288,16 @@ fn mip_split(p: &Probe, mip_count: u32) -> (u32, f64) {
 
 fn setup() -> (Runtime, Material, GpuMaterial, Vec<MipImage>) {
     let g = gpu();
-    let rt = Runtime::new(
+    let rt = block_on(Runtime::new(
         &g.device,
         &g.queue,
         &RuntimeOptions {
             precision: Some(Precision::F32),
         },
-    )
+    ))
     .unwrap();
     let m = materials::trained(40, 24, 3, "0.5", 60);
-    let gm = rt.upload(&m).unwrap();
+    let gm = block_on(rt.upload(&m)).unwrap();
     let r = ReferenceDecoder::new(&m).unwrap();
     let mips = (0..m.texture_set.mip_count)
         .map(|i| r.decode_mip(i, &Limits::default()).unwrap())

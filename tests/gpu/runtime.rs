@@ -1,6 +1,7 @@
 //! The runtime's API contract: feature and argument errors, memory accounting.
 
 use libtest_mimic::Failed;
+use pollster::block_on;
 use ntc_format::{Activation, Layer};
 use ntc_wgpu::{Error, Precision, Runtime, RuntimeOptions};
 
@@ -17,24 +18,24 @@ pub const TESTS: &[(&str, crate::Test)] = &[
 fn features_and_arguments() -> Result<(), Failed> {
     // A device created without SHADER_F16 refuses f16 with a clear error, and defaults to f32.
     let plain = open(wgpu::Features::empty())?;
-    let err = Runtime::new(
+    let err = block_on(Runtime::new(
         &plain.device,
         &plain.queue,
         &RuntimeOptions {
             precision: Some(Precision::F16),
         },
-    )
+    ))
     .unwrap_err();
     assert!(
         matches!(err, Error::MissingFeature { feature, .. } if feature == wgpu::Features::SHADER_F16),
         "{err}"
     );
     assert!(err.to_string().contains("SHADER_F16"), "{err}");
-    let rt = Runtime::new(&plain.device, &plain.queue, &RuntimeOptions::default())?;
+    let rt = block_on(Runtime::new(&plain.device, &plain.queue, &RuntimeOptions::default()))?;
     assert_eq!(rt.precision(), Precision::F32);
 
     let g = gpu();
-    let rt = Runtime::new(&g.device, &g.queue, &RuntimeOptions::default())?;
+    let rt = block_on(Runtime::new(&g.device, &g.queue, &RuntimeOptions::default()))?;
     let expected = if g.device.features().contains(wgpu::Features::SHADER_F16) {
         Precision::F16
     } else {
@@ -57,19 +58,19 @@ fn features_and_arguments() -> Result<(), Failed> {
         weights: vec![0.0; 300 * last.outputs as usize],
         ..last
     });
-    let err = rt.upload(&m).unwrap_err();
+    let err = block_on(rt.upload(&m)).unwrap_err();
     assert!(matches!(err, Error::Unsupported(_)), "{err}");
     assert!(err.to_string().contains("64x300"), "{err}");
 
     // An invalid material built in memory is refused by the format's validation.
     let mut bad = materials::trained(16, 16, 2, "0.2", 2);
     bad.latents.levels[0].g0.codes.pop();
-    assert!(matches!(rt.upload(&bad).unwrap_err(), Error::Format(_)));
+    assert!(matches!(block_on(rt.upload(&bad)).unwrap_err(), Error::Format(_)));
 
     // Arguments out of range.
     let good = materials::trained(16, 16, 2, "0.2", 2);
-    let gm = rt.upload(&good)?;
-    let err = rt.read_mip(&gm, 99).unwrap_err();
+    let gm = block_on(rt.upload(&good))?;
+    let err = block_on(rt.read_mip(&gm, 99)).unwrap_err();
     assert!(matches!(err, Error::InvalidArgument(_)), "{err}");
 
     // A material uploaded at one precision cannot be decoded by a runtime of the other.
@@ -78,14 +79,14 @@ fn features_and_arguments() -> Result<(), Failed> {
     } else {
         Precision::F16
     };
-    if let Ok(rt2) = Runtime::new(
+    if let Ok(rt2) = block_on(Runtime::new(
         &g.device,
         &g.queue,
         &RuntimeOptions {
             precision: Some(other),
         },
-    ) {
-        let err = rt2.decode_to_textures(&gm).unwrap_err();
+    )) {
+        let err = block_on(rt2.decode_to_textures(&gm)).unwrap_err();
         assert!(matches!(err, Error::InvalidArgument(_)), "{err}");
     }
     Ok(())
@@ -94,17 +95,17 @@ fn features_and_arguments() -> Result<(), Failed> {
 fn memory() -> Result<(), Failed> {
     let g = gpu();
     for precision in [Precision::F32, Precision::F16] {
-        let Ok(rt) = Runtime::new(
+        let Ok(rt) = block_on(Runtime::new(
             &g.device,
             &g.queue,
             &RuntimeOptions {
                 precision: Some(precision),
             },
-        ) else {
+        )) else {
             continue;
         };
         let m = materials::label_pbr(materials::trained(64, 64, 7, "0.5", 2));
-        let gm = rt.upload(&m)?;
+        let gm = block_on(rt.upload(&m))?;
         // Latents at their stored bit depth: each grid's packed bytes, rounded up to words.
         let latents: u64 = m
             .latents
@@ -129,9 +130,9 @@ fn memory() -> Result<(), Failed> {
             .sum();
         assert_eq!(
             gm.memory_bytes(),
-            ntc_wgpu::MATERIAL_UNIFORM_SIZE + latents + weights
+            ntc_wgpu::low_level::MATERIAL_UNIFORM_SIZE + latents + weights
         );
-        let decoded = rt.decode_to_textures(&gm)?;
+        let decoded = block_on(rt.decode_to_textures(&gm))?;
         eprintln!(
             "{precision:?}: 64x64x7 profile 0.5 on the GPU: {} bytes compressed ({} latents), {} bytes decoded",
             gm.memory_bytes(),

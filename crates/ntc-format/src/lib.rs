@@ -73,7 +73,9 @@ pub use decode::{
 };
 pub use error::{Error, Result, Tag};
 pub use io::{read_bounded, write_atomic};
-pub use limits::{Limits, MAX_DIMENSION};
+pub use limits::{
+    Limits, MAX_DIMENSION, MAX_GPU_LAYER_WIDTH, MAX_GPU_LAYERS, MAX_GPU_LEVELS, check_gpu_limits,
+};
 pub use model::*;
 
 impl Material {

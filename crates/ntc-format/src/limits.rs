@@ -1,12 +1,68 @@
 //! Budgets that bound what a file from a stranger can make us allocate.
 
 use crate::error::{Error, Result};
+use crate::model::Material;
 
 /// The largest width or height (of the texture set or of a latent grid) the format allows.
 ///
 /// It keeps every coordinate computation of the decoder inside 32-bit unsigned integers on
 /// the GPU (see `docs/FORMAT.md`, "Sampling").
 pub const MAX_DIMENSION: u32 = 32768;
+
+/// Most network layers the GPU decoder (`ntc-wgpu`) runs. The format allows as many
+/// ([`crate::MAX_LAYERS`]).
+pub const MAX_GPU_LAYERS: usize = 8;
+
+/// Widest layer (inputs or outputs) the GPU decoder runs: its activations live in
+/// registers. The format allows up to [`crate::MAX_LAYER_WIDTH`].
+pub const MAX_GPU_LAYER_WIDTH: u32 = 256;
+
+/// Most feature levels the GPU decoder runs (16 mips cover 32768 texels). The format
+/// allows as many ([`crate::MAX_LEVELS`]).
+pub const MAX_GPU_LEVELS: usize = 16;
+
+/// Checks a valid `material` against the GPU decoder's limits ([`MAX_GPU_LAYERS`],
+/// [`MAX_GPU_LAYER_WIDTH`], [`MAX_GPU_LEVELS`]): a material that passes runs on
+/// `ntc-wgpu`.
+///
+/// # Errors
+/// [`Error::LimitExceeded`] naming the first limit exceeded.
+pub fn check_gpu_limits(material: &Material) -> Result<()> {
+    let exceeded = |what: String, requested: u64, limit: u64| {
+        Err(Error::LimitExceeded {
+            what,
+            requested,
+            limit,
+        })
+    };
+    let levels = material.latents.levels.len();
+    if levels > MAX_GPU_LEVELS {
+        return exceeded(
+            "feature levels on the GPU".into(),
+            levels as u64,
+            MAX_GPU_LEVELS as u64,
+        );
+    }
+    let layers = &material.network.layers;
+    if layers.len() > MAX_GPU_LAYERS {
+        return exceeded(
+            "network layers on the GPU".into(),
+            layers.len() as u64,
+            MAX_GPU_LAYERS as u64,
+        );
+    }
+    for (i, l) in layers.iter().enumerate() {
+        let width = l.inputs.max(l.outputs);
+        if width > MAX_GPU_LAYER_WIDTH {
+            return exceeded(
+                format!("layer {i} ({}x{}) on the GPU", l.inputs, l.outputs),
+                width.into(),
+                MAX_GPU_LAYER_WIDTH.into(),
+            );
+        }
+    }
+    Ok(())
+}
 
 /// Resource limits for reading and decoding.
 ///

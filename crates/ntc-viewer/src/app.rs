@@ -82,7 +82,11 @@ impl ViewerApp {
         reference: Option<PathBuf>,
         scene: Scene,
     ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
-        let runtime = Runtime::new(&state.device, &state.queue, &RuntimeOptions::default())?;
+        let runtime = pollster::block_on(Runtime::new(
+            &state.device,
+            &state.queue,
+            &RuntimeOptions::default(),
+        ))?;
         let renderer = Renderer::new(&runtime, &state.queue);
         let mut app = ViewerApp {
             state: state.clone(),

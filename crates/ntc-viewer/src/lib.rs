@@ -84,7 +84,7 @@ pub struct Shot {
 pub fn screenshot(shot: &Shot) -> Result<(image::RgbaImage, String)> {
     let (material, bytes) = read_material(shot.material.as_deref())?;
     let (adapter, device, queue) = headless_device()?;
-    let runtime = Runtime::new(&device, &queue, &RuntimeOptions::default())?;
+    let runtime = pollster::block_on(Runtime::new(&device, &queue, &RuntimeOptions::default()))?;
     let mut renderer = render::Renderer::new(&runtime, &queue);
     let loaded = renderer.load(material, bytes, shot.reference.as_deref())?;
     let mut gpu_ms = Vec::new();

@@ -130,7 +130,7 @@ impl Reference {
                 };
                 mips.push(bytes);
             }
-            let texture = crate::render::texture_with_mips(
+            let texture = crate::render::textures::texture_with_mips(
                 device,
                 queue,
                 tex.encoding,

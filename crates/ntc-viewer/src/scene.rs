@@ -253,39 +253,104 @@ impl ChannelMap {
     }
 }
 
-/// Size of [`uniform_words`]' output in bytes.
-pub const SCENE_UNIFORM_SIZE: u64 = 64 + 16 * 7;
+/// The scene uniform (`Scene` in `shaders/viewer_scene.wgsl`; a unit test compares the
+/// layouts).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SceneUniform {
+    /// View-projection, column-major.
+    pub view_proj: [f32; 16],
+    /// The eye position, 1.
+    pub eye: [f32; 4],
+    /// Direction towards the light, intensity.
+    pub light: [f32; 4],
+    /// Split position in pixels (left of it shows the reference) or -1; 0, 0, 0.
+    pub split: [f32; 4],
+    /// Frame index, view (0 lit, 1 albedo, 2 normal, 3 one channel, 4 mip), channel, 0.
+    pub state: [u32; 4],
+    /// Albedo R, G, B, roughness channels.
+    pub map0: [u32; 4],
+    /// Normal X, Y, Z, AO channels.
+    pub map1: [u32; 4],
+    /// Metalness, height channels, albedo is sRGB, 0.
+    pub map2: [u32; 4],
+}
 
-/// The scene uniform (`Scene` in the viewer's WGSL) for a frame.
-pub fn uniform_words(scene: &Scene, map: &ChannelMap, size: (u32, u32), frame: u32) -> Vec<u32> {
-    let mut f: Vec<f32> = scene
-        .camera
-        .view_proj(size.0 as f32 / size.1.max(1) as f32)
-        .to_cols_array()
-        .to_vec();
-    let eye = scene.camera.eye();
-    let l = scene.light.direction();
-    f.extend_from_slice(&[eye.x, eye.y, eye.z, 1.0]);
-    f.extend_from_slice(&[l.x, l.y, l.z, scene.light.intensity]);
-    let split = scene.split.map_or(-1.0, |s| s * size.0 as f32);
-    f.extend_from_slice(&[split, 0.0, 0.0, 0.0]);
-    let mut w: Vec<u32> = f.iter().map(|v| v.to_bits()).collect();
-    let (view, channel) = match scene.view {
-        View::Lit => (0, 0),
-        View::Semantic(Semantic::Albedo) => (1, 0),
-        View::Semantic(Semantic::Normal) => (2, 0),
-        View::Semantic(Semantic::Roughness) => (3, map.roughness),
-        View::Semantic(Semantic::Ao) => (3, map.ao),
-        View::Semantic(Semantic::Metalness) => (3, map.metalness),
-        View::Semantic(Semantic::Height) => (3, map.height),
-        View::Semantic(_) => (3, NONE),
-        View::Channel(c) => (3, c),
-        View::Mip => (4, 0),
-    };
-    w.extend_from_slice(&[frame, view, channel, 0]);
-    w.extend_from_slice(&[map.albedo[0], map.albedo[1], map.albedo[2], map.roughness]);
-    w.extend_from_slice(&[map.normal[0], map.normal[1], map.normal[2], map.ao]);
-    w.extend_from_slice(&[map.metalness, map.height, u32::from(map.albedo_srgb), 0]);
-    debug_assert_eq!(w.len() as u64 * 4, SCENE_UNIFORM_SIZE);
-    w
+/// Size of [`SceneUniform`] in bytes.
+pub const SCENE_UNIFORM_SIZE: u64 = size_of::<SceneUniform>() as u64;
+
+impl SceneUniform {
+    /// The uniform for a frame of `scene` at `size`.
+    pub fn new(scene: &Scene, map: &ChannelMap, size: (u32, u32), frame: u32) -> Self {
+        let eye = scene.camera.eye();
+        let l = scene.light.direction();
+        let split = scene.split.map_or(-1.0, |s| s * size.0 as f32);
+        let (view, channel) = match scene.view {
+            View::Lit => (0, 0),
+            View::Semantic(Semantic::Albedo) => (1, 0),
+            View::Semantic(Semantic::Normal) => (2, 0),
+            View::Semantic(Semantic::Roughness) => (3, map.roughness),
+            View::Semantic(Semantic::Ao) => (3, map.ao),
+            View::Semantic(Semantic::Metalness) => (3, map.metalness),
+            View::Semantic(Semantic::Height) => (3, map.height),
+            View::Semantic(_) => (3, NONE),
+            View::Channel(c) => (3, c),
+            View::Mip => (4, 0),
+        };
+        SceneUniform {
+            view_proj: scene
+                .camera
+                .view_proj(size.0 as f32 / size.1.max(1) as f32)
+                .to_cols_array(),
+            eye: [eye.x, eye.y, eye.z, 1.0],
+            light: [l.x, l.y, l.z, scene.light.intensity],
+            split: [split, 0.0, 0.0, 0.0],
+            state: [frame, view, channel, 0],
+            map0: [map.albedo[0], map.albedo[1], map.albedo[2], map.roughness],
+            map1: [map.normal[0], map.normal[1], map.normal[2], map.ao],
+            map2: [map.metalness, map.height, u32::from(map.albedo_srgb), 0],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::mem::offset_of;
+
+    use super::SceneUniform;
+
+    /// `SceneUniform` and `Scene` in `shaders/viewer_scene.wgsl`: the same size and every
+    /// member at the same offset with the same size, as naga lays the WGSL out.
+    #[test]
+    fn scene_uniform_matches_its_wgsl_twin() {
+        let source = crate::render::SCENE_WGSL;
+        let module = naga::front::wgsl::parse_str(source).expect("viewer_scene.wgsl parses");
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        let (handle, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some("Scene"))
+            .expect("struct Scene");
+        let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+            panic!("Scene is not a struct")
+        };
+        let wgsl: Vec<(String, u32, u32)> = members
+            .iter()
+            .map(|m| (m.name.clone().unwrap_or_default(), m.offset, layouter[m.ty].size))
+            .collect();
+        let zero = <SceneUniform as bytemuck::Zeroable>::zeroed();
+        macro_rules! fields {
+            ($($f:ident),*) => {
+                vec![$((
+                    stringify!($f).to_string(),
+                    offset_of!(SceneUniform, $f) as u32,
+                    size_of_val(&zero.$f) as u32,
+                )),*]
+            };
+        }
+        let rust = fields!(view_proj, eye, light, split, state, map0, map1, map2);
+        assert_eq!(wgsl, rust);
+        assert_eq!(layouter[handle].size as usize, size_of::<SceneUniform>());
+    }
 }

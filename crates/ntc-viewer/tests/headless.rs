@@ -4,8 +4,6 @@
 //! tests in `tests/gpu`, a machine without an adapter reports these as ignored, and
 //! `NTC_REQUIRE_GPU=1` fails them instead.
 
-use std::path::PathBuf;
-
 use libtest_mimic::{Arguments, Failed, Trial};
 use ntc_viewer::Shot;
 use ntc_viewer::scene::{Filter, Light, Scene, View};
@@ -162,23 +160,30 @@ fn bad_input_is_a_clear_error() -> Result<(), Failed> {
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("bad.ntc"), "{stderr}");
     assert!(!out.exists());
-    // The demo was made from 1024^2 files: a reference folder of them does not match.
-    let shared =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/materials/PavingStones113");
-    if shared.is_dir() {
-        let o = run(&[
-            "--reference".as_ref(),
-            shared.as_os_str(),
-            "--screenshot".as_ref(),
-            out.as_os_str(),
-        ]);
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{stderr}");
-        assert!(
-            stderr.contains("1024x1024") && stderr.contains("256x256"),
-            "{stderr}"
-        );
+    // A reference folder whose files are not the material's size is refused, naming both
+    // sizes: the demo's source files, written at 32x32 in a temporary folder.
+    let (demo, _) = ntc_viewer::read_material(None)?;
+    let t = &demo.texture_set;
+    let small = dir.join("small-reference");
+    std::fs::create_dir_all(&small)?;
+    for source in &t.sources {
+        image::RgbaImage::from_pixel(32, 32, image::Rgba([128, 128, 128, 255]))
+            .save(small.join(&source.name))?;
     }
+    let o = run(&[
+        "--reference".as_ref(),
+        small.as_os_str(),
+        "--screenshot".as_ref(),
+        out.as_os_str(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    let material_size = format!("{}x{}", t.width, t.height);
+    assert!(
+        stderr.contains("32x32") && stderr.contains(&material_size),
+        "{stderr}"
+    );
+    assert!(!out.exists());
     let o = run(&["--size".as_ref(), "0x5".as_ref()]);
     assert_eq!(o.status.code(), Some(2));
     // A good run writes the PNG.

@@ -224,12 +224,14 @@ pub fn run(options: &Options) -> Result<Rendered, Box<dyn Error>> {
     }))?;
 
     // 2. One runtime per device; upload the material (stays compressed in GPU memory).
-    let runtime = Runtime::new(&device, &queue, &RuntimeOptions::default())?;
-    let gpu = runtime.upload(&material)?;
+    //    The runtime's calls that wait for the device are async (WebGPU needs that); a
+    //    native program without an executor blocks on them.
+    let runtime = pollster::block_on(Runtime::new(&device, &queue, &RuntimeOptions::default()))?;
+    let gpu = pollster::block_on(runtime.upload(&material))?;
 
-    // 3. The engine's shader: the library for this material's shape at group 1, then the
-    //    engine's own code calling ntc_sample_stochastic.
-    let source = runtime.shader_library(gpu.shape(), 1) + &channel_constants(&gpu) + ENGINE_WGSL;
+    // 3. The engine's shader: the library for this material's shape and precision at
+    //    group 1, then the engine's own code calling ntc_sample_stochastic.
+    let source = gpu.shader_library(1) + &channel_constants(&gpu) + ENGINE_WGSL;
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("lit_quad"),
         source: wgpu::ShaderSource::Wgsl(source.into()),
@@ -388,7 +390,7 @@ pub fn run(options: &Options) -> Result<Rendered, Box<dyn Error>> {
         target.size(),
     );
     queue.submit([encoder.finish()]);
-    let bytes = ntc_wgpu::read_buffer(&device, &readback)?;
+    let bytes = pollster::block_on(ntc_wgpu::low_level::read_buffer(&device, &readback))?;
 
     // Tone map (clamp) and encode sRGB.
     let encode = |v: f32| {

@@ -48,8 +48,9 @@ pub enum Error {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// Runs `f` inside validation and out-of-memory error scopes and turns what they catch into
-/// [`Error::Gpu`].
-pub(crate) fn scoped<T>(
+/// [`Error::Gpu`]. Both scopes are popped before anything is awaited (error scopes belong to
+/// the calling thread); on native wgpu the awaits are immediate, on WebGPU they are promises.
+pub(crate) async fn scoped<T>(
     device: &wgpu::Device,
     context: &'static str,
     f: impl FnOnce() -> T,
@@ -57,8 +58,10 @@ pub(crate) fn scoped<T>(
     let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let value = f();
-    let first = pollster::block_on(validation.pop());
-    let second = pollster::block_on(oom.pop());
+    let validation = validation.pop();
+    let oom = oom.pop();
+    let first = validation.await;
+    let second = oom.await;
     match first.or(second) {
         None => Ok(value),
         Some(e) => Err(Error::Gpu {

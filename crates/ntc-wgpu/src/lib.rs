@@ -4,26 +4,29 @@
 //!
 //! - **Decode on load**: [`Runtime::decode_to_textures`] runs a compute pass that writes
 //!   every mip into ordinary `rgba8unorm` / `rgba8unorm-srgb` / `rgba16float` textures,
-//!   channels grouped four per texture ([`TexturePlan`]); the engine keeps its samplers.
+//!   channels grouped four per texture ([`DecodedMaterial`]); the engine keeps its samplers.
 //! - **Decode on sample**: the material stays compressed in GPU memory ([`GpuMaterial`]:
 //!   latents at their stored bit depth, weights in f16 or f32) and the engine's own shader
-//!   includes the WGSL library ([`shader_library`], from `shaders/ntc_decode.wgsl`) to call
-//!   `ntc_decode_texel(mip, xy)` or `ntc_sample_stochastic(uv, ddx, ddy, noise)`.
+//!   starts with the WGSL library ([`GpuMaterial::shader_library`], from
+//!   `shaders/ntc_decode.wgsl`) to call `ntc_decode_texel(mip, xy)` or
+//!   `ntc_sample_stochastic(uv, ddx, ddy, noise)`.
 //!
-//! The engine owns the `wgpu::Device`; this crate never creates one.
+//! The engine owns the `wgpu::Device`; this crate never creates one. Calls that wait for
+//! the device (error scopes, buffer mapping) are `async`, so they work on a browser's
+//! WebGPU; native callers without an executor wrap them in `pollster::block_on`.
 //!
 //! ```no_run
-//! # fn demo(device: &wgpu::Device, queue: &wgpu::Queue, bytes: &[u8]) -> Result<(), ntc_wgpu::Error> {
+//! # async fn demo(device: &wgpu::Device, queue: &wgpu::Queue, bytes: &[u8]) -> Result<(), ntc_wgpu::Error> {
 //! use ntc_wgpu::{Runtime, RuntimeOptions, format::{Limits, Material}};
 //! let material = Material::from_bytes(bytes, &Limits::default())?;
-//! let runtime = Runtime::new(device, queue, &RuntimeOptions::default())?;
-//! let gpu = runtime.upload(&material)?;
+//! let runtime = Runtime::new(device, queue, &RuntimeOptions::default()).await?;
+//! let gpu = runtime.upload(&material).await?;
 //! // Decode on sample: put the library first in your shader, its bindings at group 1...
-//! let wgsl = runtime.shader_library(gpu.shape(), 1) + "/* your shader */";
+//! let wgsl = gpu.shader_library(1) + "/* your shader */";
 //! // ...with runtime.bind_group_layout() at index 1 of your pipeline layout, and
 //! // pass.set_bind_group(1, gpu.bind_group(), &[]) when drawing.
 //! // Decode on load: ordinary textures.
-//! let textures = runtime.decode_to_textures(&gpu)?;
+//! let textures = runtime.decode_to_textures(&gpu).await?;
 //! println!("{} bytes compressed, {} decoded", gpu.memory_bytes(), textures.memory_bytes());
 //! # let _ = wgsl; Ok(()) }
 //! ```
@@ -33,23 +36,28 @@
 mod decode;
 mod error;
 mod material;
+mod readback;
 mod runtime;
 mod shader;
 mod shape;
 #[cfg(test)]
 mod tests;
 
-pub use decode::{
-    ChannelLocation, DecodedMaterial, DecodedTexture, TextureEncoding, TexturePlan, read_buffer,
-};
+pub use decode::{ChannelLocation, DecodedMaterial, DecodedTexture, TextureEncoding};
 pub use error::{Error, Result};
-pub use material::{GpuMaterial, MaterialUniform};
+pub use material::GpuMaterial;
 pub use runtime::{Runtime, RuntimeOptions};
-pub use shader::{
-    LIBRARY_WGSL, MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, binding,
-    shader_library,
-};
-pub use shape::{LayerShape, MAX_GPU_LAYER_WIDTH, MAX_GPU_LAYERS, MAX_GPU_LEVELS, NetworkShape};
+pub use shader::Precision;
+pub use shape::NetworkShape;
+
+/// What tools, tests and benchmarks use beyond what an engine needs: the material uniform's
+/// layout (the contract between the uploader and `shaders/ntc_decode.wgsl`) and reading
+/// buffers back. Engines should not need it; it changes with the shaders.
+pub mod low_level {
+    pub use crate::material::{LevelUniform, MaterialUniform};
+    pub use crate::readback::read_buffer;
+    pub use crate::shader::MATERIAL_UNIFORM_SIZE;
+}
 
 /// The `.ntc` format crate this runtime reads materials with.
 pub use ntc_format as format;

@@ -1,59 +1,78 @@
 //! A material uploaded for decoding on the GPU.
 
-use ntc_format::{Addressing, Channel, Material};
+use bytemuck::Zeroable as _;
+use ntc_format::{Addressing, Channel, MAX_CHANNELS, MAX_GPU_LEVELS, Material};
 
 use crate::error::{Error, Result};
-use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision};
+use crate::shader::Precision;
 use crate::shape::NetworkShape;
 
-/// The material uniform's contents (`NtcMaterial` in `shaders/ntc_decode.wgsl`), as words.
-#[derive(Clone, Debug, PartialEq)]
+/// One feature level in the material uniform (`NtcLevel` in `shaders/ntc_decode.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct LevelUniform {
+    /// G0: width, height, log2(bits), first u32 word in the latent buffer.
+    pub g0: [u32; 4],
+    /// G1: the same.
+    pub g1: [u32; 4],
+    /// First mip, last mip, 0, 0.
+    pub mips: [u32; 4],
+}
+
+/// The material uniform (`NtcMaterial` in `shaders/ntc_decode.wgsl`): what differs between
+/// materials of one [`NetworkShape`]. A unit test compares every member's offset and the
+/// size with what naga lays out for the WGSL struct.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct MaterialUniform {
-    /// `MATERIAL_UNIFORM_SIZE / 4` words: u32 fields as themselves, f32 fields as bits.
-    pub words: Vec<u32>,
+    /// Width, height, mip count, addressing (0 wrap, 1 clamp).
+    pub size: [u32; 4],
+    /// Feature level count, channel count, 0, 0.
+    pub counts: [u32; 4],
+    /// The feature level of mip `m` is `level_of_mip[m / 4][m % 4]`.
+    pub level_of_mip: [[u32; 4]; 4],
+    /// The feature levels (zero past the level count).
+    pub levels: [LevelUniform; MAX_GPU_LEVELS],
+    /// Scale, offset, 0, 0 of each channel's output mapping (zero past the channel count).
+    pub mapping: [[f32; 4]; MAX_CHANNELS],
 }
 
 impl MaterialUniform {
-    const SIZE: usize = 0;
-    const COUNTS: usize = 4;
-    const LEVEL_OF_MIP: usize = 8;
-    const LEVELS: usize = 24;
-    const MAPPING: usize = 24 + 16 * 12;
-
     /// Lays out `material`, with each grid's first word in the latent buffer from
     /// `grid_words` (level 0's G0, G1, level 1's G0, ...).
     pub(crate) fn new(material: &Material, grid_words: &[u32]) -> Self {
         let t = &material.texture_set;
-        let mut w = vec![0u32; (MATERIAL_UNIFORM_SIZE / 4) as usize];
-        w[Self::SIZE..Self::SIZE + 4].copy_from_slice(&[
+        let mut u = MaterialUniform::zeroed();
+        u.size = [
             t.width,
             t.height,
             t.mip_count,
             u32::from(t.addressing == Addressing::Clamp),
-        ]);
-        w[Self::COUNTS] = material.latents.levels.len() as u32;
-        w[Self::COUNTS + 1] = t.channels.len() as u32;
+        ];
+        u.counts[0] = material.latents.levels.len() as u32;
+        u.counts[1] = t.channels.len() as u32;
         for (j, level) in material.latents.levels.iter().enumerate() {
             for m in level.first_mip..=level.last_mip {
-                w[Self::LEVEL_OF_MIP + m as usize] = j as u32;
+                u.level_of_mip[m as usize / 4][m as usize % 4] = j as u32;
             }
-            let base = Self::LEVELS + 12 * j;
-            for (k, g) in [&level.g0, &level.g1].into_iter().enumerate() {
-                w[base + 4 * k..base + 4 * k + 4].copy_from_slice(&[
+            let grid = |g: &ntc_format::Grid, k: usize| {
+                [
                     g.width,
                     g.height,
                     u32::from(g.bits).trailing_zeros(),
                     grid_words[2 * j + k],
-                ]);
-            }
-            w[base + 8] = level.first_mip;
-            w[base + 9] = level.last_mip;
+                ]
+            };
+            u.levels[j] = LevelUniform {
+                g0: grid(&level.g0, 0),
+                g1: grid(&level.g1, 1),
+                mips: [level.first_mip, level.last_mip, 0, 0],
+            };
         }
         for (c, ch) in t.channels.iter().enumerate() {
-            w[Self::MAPPING + 4 * c] = ch.mapping.scale.to_bits();
-            w[Self::MAPPING + 4 * c + 1] = ch.mapping.offset.to_bits();
+            u.mapping[c] = [ch.mapping.scale, ch.mapping.offset, 0.0, 0.0];
         }
-        MaterialUniform { words: w }
+        u
     }
 }
 
@@ -133,6 +152,19 @@ pub struct GpuMaterial {
 }
 
 impl GpuMaterial {
+    /// The decode library, WGSL that an engine puts **at the start** of its own shader
+    /// module (it may begin with `enable f16;`, which must precede every declaration): a
+    /// generated prelude for this material's [`NetworkShape`] and precision (an `NtcFloat`
+    /// alias, the shape as constants, three bindings at `@group(group)`) followed by
+    /// `shaders/ntc_decode.wgsl`.
+    ///
+    /// Its bindings match [`crate::Runtime::bind_group_layout`] of the runtime that uploaded
+    /// the material; set [`GpuMaterial::bind_group`] at index `group`. Materials of an equal
+    /// shape uploaded by one runtime get the same source, so they can share pipelines.
+    pub fn shader_library(&self, group: u32) -> String {
+        crate::shader::library_source(&self.shape, group, self.precision)
+    }
+
     /// The bind group to set at the index the decode library was generated for.
     pub fn bind_group(&self) -> &wgpu::BindGroup {
         &self.bind_group

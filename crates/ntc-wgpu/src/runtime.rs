@@ -8,10 +8,11 @@ use wgpu::util::DeviceExt as _;
 
 use crate::error::{Error, Result, scoped};
 use crate::material::{GpuMaterial, MaterialUniform, pack_latents, weight_bytes, weight_values};
-use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, shader_library};
+use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, binding};
 use crate::shape::NetworkShape;
 
-type PipelineCache = Arc<Mutex<HashMap<String, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>>>;
+type Pipelines = HashMap<String, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>;
+type PipelineCache = Arc<Mutex<Pipelines>>;
 
 /// How to create a [`Runtime`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -76,7 +77,7 @@ impl Runtime {
     /// [`Error::MissingFeature`] if `options` asks for f16 and the device was created without
     /// [`wgpu::Features::SHADER_F16`]; [`Error::Limit`] if the device cannot bind the
     /// decoder's storage buffers (e.g. WebGL2-level limits).
-    pub fn new(
+    pub async fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         options: &RuntimeOptions,
@@ -99,7 +100,8 @@ impl Runtime {
                 label: Some("ntc material"),
                 entries: &bind_group_layout_entries(precision),
             })
-        })?;
+        })
+        .await?;
         Ok(Runtime {
             device: device.clone(),
             queue: queue.clone(),
@@ -125,15 +127,10 @@ impl Runtime {
     }
 
     /// The layout of every [`GpuMaterial::bind_group`]; put it in the engine's pipeline
-    /// layout at the group index the library was generated for.
+    /// layout at the group index the library ([`GpuMaterial::shader_library`]) was
+    /// generated for.
     pub fn bind_group_layout(&self) -> &wgpu::BindGroupLayout {
         &self.layout
-    }
-
-    /// The decode library for `shape` with its bindings at `@group(group)`, at this runtime's
-    /// precision. See [`shader_library`].
-    pub fn shader_library(&self, shape: &NetworkShape, group: u32) -> String {
-        shader_library(shape, group, self.precision)
     }
 
     /// Uploads `material` for decoding: latents at their stored bit depth, weights at the
@@ -143,9 +140,9 @@ impl Runtime {
     /// [`Error::Unsupported`] for a network the GPU decoder does not run (see
     /// [`NetworkShape::of`]), [`Error::Limit`] if the latents exceed the device's storage
     /// buffer binding size, [`Error::Format`] if the material is invalid.
-    pub fn upload(&self, material: &Material) -> Result<GpuMaterial> {
+    pub async fn upload(&self, material: &Material) -> Result<GpuMaterial> {
         // Materials built in memory have not been through the reader's validation.
-        ntc_format::ReferenceDecoder::new(material)?;
+        ntc_format::validate(material, &ntc_format::Limits::none())?;
         let shape = NetworkShape::of(material)?;
         let (latents, starts) = pack_latents(material)?;
         let weights = weight_bytes(&weight_values(material, &shape), self.precision);
@@ -169,7 +166,7 @@ impl Runtime {
             let buffers = [
                 make(
                     "ntc material uniform",
-                    bytemuck::cast_slice(&uniform.words),
+                    bytemuck::bytes_of(&uniform),
                     wgpu::BufferUsages::UNIFORM,
                 ),
                 make(
@@ -184,21 +181,22 @@ impl Runtime {
                 layout: &self.layout,
                 entries: &[
                     wgpu::BindGroupEntry {
-                        binding: crate::binding::MATERIAL,
+                        binding: binding::MATERIAL,
                         resource: buffers[0].as_entire_binding(),
                     },
                     wgpu::BindGroupEntry {
-                        binding: crate::binding::LATENTS,
+                        binding: binding::LATENTS,
                         resource: buffers[1].as_entire_binding(),
                     },
                     wgpu::BindGroupEntry {
-                        binding: crate::binding::WEIGHTS,
+                        binding: binding::WEIGHTS,
                         resource: buffers[2].as_entire_binding(),
                     },
                 ],
             });
             (buffers, bind_group)
-        })?;
+        })
+        .await?;
         Ok(GpuMaterial {
             shape,
             precision: self.precision,
@@ -235,15 +233,15 @@ impl Runtime {
 
     /// A compute pipeline for `source` (cached by source text), entry point `entry`, with the
     /// material's layout at group 0 and a layout of `pass_entries` at group 1.
-    pub(crate) fn compute_pipeline(
+    pub(crate) async fn compute_pipeline(
         &self,
         source: String,
         entry: &'static str,
         pass_entries: &[wgpu::BindGroupLayoutEntry],
     ) -> Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout)> {
-        let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(p) = cache.get(&source) {
-            return Ok(p.clone());
+        let cached = self.lock_pipelines().get(&source).cloned();
+        if let Some(p) = cached {
+            return Ok(p);
         }
         let device = &self.device;
         let made = scoped(device, "compiling a decode kernel", || {
@@ -269,8 +267,13 @@ impl Runtime {
                 cache: None,
             });
             (pipeline, pass_layout)
-        })?;
-        cache.insert(source, made.clone());
+        })
+        .await?;
+        self.lock_pipelines().insert(source, made.clone());
         Ok(made)
+    }
+
+    fn lock_pipelines(&self) -> std::sync::MutexGuard<'_, Pipelines> {
+        self.pipelines.lock().unwrap_or_else(|e| e.into_inner())
     }
 }

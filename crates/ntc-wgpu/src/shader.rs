@@ -4,11 +4,13 @@ use std::fmt::Write as _;
 
 use crate::shape::NetworkShape;
 
-/// The library's functions (`shaders/ntc_decode.wgsl`), before the generated prelude.
-pub const LIBRARY_WGSL: &str = include_str!("../../../shaders/ntc_decode.wgsl");
+use crate::material::MaterialUniform;
 
-/// Size in bytes of the material uniform (`NtcMaterial` in WGSL, [`crate::MaterialUniform`]).
-pub const MATERIAL_UNIFORM_SIZE: u64 = 16 + 16 + 4 * 16 + 16 * 48 + 16 * 16;
+/// The library's functions (`shaders/ntc_decode.wgsl`), before the generated prelude.
+pub(crate) const LIBRARY_WGSL: &str = include_str!("../../../shaders/ntc_decode.wgsl");
+
+/// Size in bytes of the material uniform (`NtcMaterial` in WGSL, [`MaterialUniform`]).
+pub const MATERIAL_UNIFORM_SIZE: u64 = std::mem::size_of::<MaterialUniform>() as u64;
 
 /// Arithmetic precision of the decoding network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -31,22 +33,19 @@ impl Precision {
 }
 
 /// Binding numbers inside the library's bind group.
-pub mod binding {
+pub(crate) mod binding {
     /// `var<uniform> ntc_material: NtcMaterial` (sizes, levels, output mappings).
-    pub const MATERIAL: u32 = 0;
+    pub(crate) const MATERIAL: u32 = 0;
     /// `var<storage, read> ntc_latents: array<u32>` (packed codes at their stored bit depth).
-    pub const LATENTS: u32 = 1;
+    pub(crate) const LATENTS: u32 = 1;
     /// `var<storage, read> ntc_weights: array<vec4<NtcFloat>>` (layers, see the format doc).
-    pub const WEIGHTS: u32 = 2;
+    pub(crate) const WEIGHTS: u32 = 2;
 }
 
-/// The WGSL source an engine puts **at the start** of its own shader module (it may begin
-/// with `enable f16;`, which must precede every declaration): the generated prelude for
-/// `shape`, with its three bindings at `@group(group)`, followed by `shaders/ntc_decode.wgsl`.
-///
-/// The bindings match [`crate::bind_group_layout_entries`]; bind a
-/// [`crate::GpuMaterial::bind_group`] of the same shape at that index.
-pub fn shader_library(shape: &NetworkShape, group: u32, precision: Precision) -> String {
+/// The decode library for `shape` at `precision` with its bindings at `@group(group)`: the
+/// generated prelude followed by `shaders/ntc_decode.wgsl`. Engines get it from
+/// [`crate::GpuMaterial::shader_library`], which takes both from the material.
+pub(crate) fn library_source(shape: &NetworkShape, group: u32, precision: Precision) -> String {
     let mut s = String::with_capacity(LIBRARY_WGSL.len() + 2048);
     let float = match precision {
         Precision::F32 => "f32",
@@ -126,8 +125,9 @@ pub fn shader_library(shape: &NetworkShape, group: u32, precision: Precision) ->
     s
 }
 
-/// The layout entries of the library's bind group, visible to fragment and compute shaders.
-pub fn bind_group_layout_entries(precision: Precision) -> [wgpu::BindGroupLayoutEntry; 3] {
+/// The layout entries of the library's bind group, visible to fragment and compute shaders
+/// (what [`crate::Runtime::bind_group_layout`] is made of).
+pub(crate) fn bind_group_layout_entries(precision: Precision) -> [wgpu::BindGroupLayoutEntry; 3] {
     let visibility = wgpu::ShaderStages::FRAGMENT | wgpu::ShaderStages::COMPUTE;
     let storage = |binding, min: u64| wgpu::BindGroupLayoutEntry {
         binding,

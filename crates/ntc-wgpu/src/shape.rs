@@ -1,19 +1,12 @@
 //! The network shape a decoding shader is specialised for.
 
-use ntc_format::{Activation, Material};
+use ntc_format::{Activation, MAX_GPU_LAYERS, Material};
 
 use crate::error::{Error, Result};
 
-/// Most layers the GPU decoder runs.
-pub const MAX_GPU_LAYERS: usize = 8;
-/// Widest layer (inputs or outputs) the GPU decoder runs: its activations live in registers.
-pub const MAX_GPU_LAYER_WIDTH: u32 = 256;
-/// Most feature levels a material may have on the GPU (16 mips cover 32768 texels).
-pub const MAX_GPU_LEVELS: usize = 16;
-
 /// One layer of a [`NetworkShape`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub struct LayerShape {
+pub(crate) struct LayerShape {
     /// Inputs.
     pub inputs: u32,
     /// Outputs.
@@ -24,17 +17,18 @@ pub struct LayerShape {
 
 /// Everything about a material that its decoding shader is compiled for: grid channel
 /// counts, the channel count and the layers. Materials trained with the same profile and the
-/// same channel count share a shape, and so share shaders and pipelines.
+/// same channel count share a shape, and so share shaders and pipelines: key an engine's
+/// pipeline cache on it.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct NetworkShape {
     /// Channels of every level's G0 grid.
-    pub g0_channels: u32,
+    pub(crate) g0_channels: u32,
     /// Channels of every level's G1 grid.
-    pub g1_channels: u32,
+    pub(crate) g1_channels: u32,
     /// Texture channels (network outputs).
-    pub channels: u32,
+    pub(crate) channels: u32,
     /// The layers, input first.
-    pub layers: Vec<LayerShape>,
+    pub(crate) layers: Vec<LayerShape>,
 }
 
 /// Where one layer's weights and biases sit in the weight buffer, in `vec4` units.
@@ -50,19 +44,14 @@ impl NetworkShape {
     /// The shape of `material`'s network.
     ///
     /// # Errors
-    /// [`Error::Unsupported`] if the network has more than [`MAX_GPU_LAYERS`] layers, a layer
-    /// wider than [`MAX_GPU_LAYER_WIDTH`], an activation the shader does not know, or more
-    /// than [`MAX_GPU_LEVELS`] feature levels.
+    /// [`Error::Unsupported`] if the material exceeds the GPU decoder's limits
+    /// ([`ntc_format::check_gpu_limits`]: layers, layer width, feature levels) or has an
+    /// activation the shader does not know.
     pub fn of(material: &Material) -> Result<Self> {
+        ntc_format::check_gpu_limits(material).map_err(|e| Error::Unsupported(e.to_string()))?;
         let levels = &material.latents.levels;
-        if levels.len() > MAX_GPU_LEVELS {
-            return Err(Error::Unsupported(format!(
-                "{} feature levels (at most {MAX_GPU_LEVELS})",
-                levels.len()
-            )));
-        }
         let layers = &material.network.layers;
-        if layers.is_empty() || layers.len() > MAX_GPU_LAYERS {
+        if layers.is_empty() {
             return Err(Error::Unsupported(format!(
                 "{} network layers (1..={MAX_GPU_LAYERS})",
                 layers.len()
@@ -70,12 +59,6 @@ impl NetworkShape {
         }
         let mut shapes = Vec::with_capacity(layers.len());
         for (i, l) in layers.iter().enumerate() {
-            if l.inputs > MAX_GPU_LAYER_WIDTH || l.outputs > MAX_GPU_LAYER_WIDTH {
-                return Err(Error::Unsupported(format!(
-                    "layer {i} is {}x{} (at most {MAX_GPU_LAYER_WIDTH} wide)",
-                    l.inputs, l.outputs
-                )));
-            }
             let hard_gelu = match l.activation {
                 Activation::Identity => false,
                 Activation::HardGelu => true,
@@ -97,6 +80,11 @@ impl NetworkShape {
             channels: material.texture_set.channels.len() as u32,
             layers: shapes,
         })
+    }
+
+    /// Texture channels: the network's outputs, `NTC_CHANNELS` in the library.
+    pub fn channels(&self) -> u32 {
+        self.channels
     }
 
     /// Network inputs: `4*C0 + C1 + 13`.

@@ -2,8 +2,13 @@
 
 use naga::valid::{Capabilities, ValidationFlags, Validator};
 
-use crate::decode::{TextureEncoding, buffer_kernel, textures_kernel};
-use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, shader_library};
+use std::mem::offset_of;
+
+use crate::decode::{PassUniform, TextureEncoding, WORKGROUP, buffer_kernel, textures_kernel};
+use crate::material::{LevelUniform, MaterialUniform};
+use crate::shader::{
+    MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, library_source as shader_library,
+};
 use crate::shape::{LayerShape, NetworkShape};
 
 fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
@@ -145,4 +150,84 @@ fn library_bindings_read_back_by_naga_equal_the_rust_layout() {
         }
     }
     assert_eq!(MATERIAL_UNIFORM_SIZE, 1120);
+}
+
+/// The WGSL struct `name` in `module` as naga lays it out: its size and every member's
+/// (name, offset, size).
+fn wgsl_layout(module: &naga::Module, name: &str) -> (u32, Vec<(String, u32, u32)>) {
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).unwrap();
+    let (handle, ty) = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("no struct {name}"));
+    let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+        panic!("{name} is not a struct")
+    };
+    let members = members
+        .iter()
+        .map(|m| {
+            (
+                m.name.clone().unwrap_or_default(),
+                m.offset,
+                layouter[m.ty].size,
+            )
+        })
+        .collect();
+    (layouter[handle].size, members)
+}
+
+/// A `#[repr(C)]` struct's size and every listed field's (name, offset, size).
+macro_rules! rust_layout {
+    ($t:ty { $($f:ident),* $(,)? }) => {{
+        let zero = <$t as bytemuck::Zeroable>::zeroed();
+        (
+            size_of::<$t>() as u32,
+            vec![$((
+                stringify!($f).to_string(),
+                offset_of!($t, $f) as u32,
+                std::mem::size_of_val(&zero.$f) as u32,
+            )),*],
+        )
+    }};
+}
+
+#[test]
+fn uniform_structs_match_their_wgsl_twins() {
+    for precision in [Precision::F32, Precision::F16] {
+        let library = shader_library(&shapes()[0], 0, precision);
+        let module = validate(&library, precision);
+        assert_eq!(
+            wgsl_layout(&module, "NtcMaterial"),
+            rust_layout!(MaterialUniform {
+                size,
+                counts,
+                level_of_mip,
+                levels,
+                mapping
+            })
+        );
+        assert_eq!(
+            wgsl_layout(&module, "NtcLevel"),
+            rust_layout!(LevelUniform { g0, g1, mips })
+        );
+        let kernel = validate(&buffer_kernel(&library), precision);
+        assert_eq!(
+            wgsl_layout(&kernel, "NtcPass"),
+            rust_layout!(PassUniform { mip, p0, p1, p2 })
+        );
+    }
+    assert_eq!(MATERIAL_UNIFORM_SIZE, size_of::<MaterialUniform>() as u64);
+}
+
+#[test]
+fn kernels_use_the_dispatch_workgroup_size() {
+    let library = shader_library(&shapes()[0], 0, Precision::F32);
+    let textures = [(TextureEncoding::Unorm8, vec![0])];
+    for source in [buffer_kernel(&library), textures_kernel(&library, &textures)] {
+        let module = validate(&source, Precision::F32);
+        assert_eq!(module.entry_points.len(), 1);
+        assert_eq!(module.entry_points[0].workgroup_size, [WORKGROUP, WORKGROUP, 1]);
+    }
 }
