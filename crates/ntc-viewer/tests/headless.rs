@@ -167,7 +167,7 @@ fn bad_input_is_a_clear_error() -> Result<(), Failed> {
     let small = dir.join("small-reference");
     std::fs::create_dir_all(&small)?;
     for source in &t.sources {
-        image::RgbaImage::from_pixel(32, 32, image::Rgba([128, 128, 128, 255]))
+        image::RgbImage::from_pixel(32, 32, image::Rgb([128, 128, 128]))
             .save(small.join(&source.name))?;
     }
     let o = run(&[
