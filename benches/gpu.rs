@@ -13,10 +13,10 @@
 
 use std::time::{Duration, Instant};
 
-use pollster::block_on;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use ntc_format::{ColorSpace, Material, SampleFormat, Semantic, SourceMap};
 use ntc_wgpu::{GpuMaterial, Runtime, RuntimeOptions};
+use pollster::block_on;
 
 const SCREEN: (u32, u32) = (1920, 1080);
 const TARGET: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -84,7 +84,12 @@ fn wait(gpu: &Gpu) {
 
 fn decode_on_load(c: &mut Criterion) {
     let Some(gpu) = open() else { return };
-    let runtime = block_on(Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default())).unwrap();
+    let runtime = block_on(Runtime::new(
+        &gpu.device,
+        &gpu.queue,
+        &RuntimeOptions::default(),
+    ))
+    .unwrap();
     eprintln!(
         "adapter: {}, decoder precision {:?}",
         gpu.name,
@@ -328,7 +333,12 @@ fn frame_time(gpu: &Gpu, pass: &Pass, target: &wgpu::TextureView, frames: u32) -
 
 fn decode_on_sample(c: &mut Criterion) {
     let Some(gpu) = open() else { return };
-    let runtime = block_on(Runtime::new(&gpu.device, &gpu.queue, &RuntimeOptions::default())).unwrap();
+    let runtime = block_on(Runtime::new(
+        &gpu.device,
+        &gpu.queue,
+        &RuntimeOptions::default(),
+    ))
+    .unwrap();
     let m = material(1024);
     let gm = block_on(runtime.upload(&m)).unwrap();
     let ntc = ntc_pass(&gpu, &runtime, &gm);

@@ -2,9 +2,9 @@
 //! paths (decode to f32 buffers, and decode on load into textures).
 
 use libtest_mimic::Failed;
-use pollster::block_on;
 use ntc_format::{Limits, MipImage, ReferenceDecoder};
 use ntc_wgpu::{Precision, Runtime, RuntimeOptions, TextureEncoding};
+use pollster::block_on;
 
 use crate::{gpu, materials};
 

@@ -3,9 +3,9 @@
 //! m + 1 with probability fract(lod). Also the 8-decode software trilinear against the CPU.
 
 use libtest_mimic::Failed;
-use pollster::block_on;
 use ntc_format::{Addressing, Limits, Material, MipImage, ReferenceDecoder};
 use ntc_wgpu::{GpuMaterial, Precision, Runtime, RuntimeOptions};
+use pollster::block_on;
 use wgpu::util::DeviceExt as _;
 
 use crate::{gpu, materials};
@@ -206,7 +206,8 @@ fn run(
     }
     encoder.copy_buffer_to_buffer(&out, 0, &readback, 0, size);
     g.queue.submit([encoder.finish()]);
-    bytemuck::cast_slice(&block_on(ntc_wgpu::low_level::read_buffer(device, &readback)).unwrap()).to_vec()
+    bytemuck::cast_slice(&block_on(ntc_wgpu::low_level::read_buffer(device, &readback)).unwrap())
+        .to_vec()
 }
 
 fn wrap(i: i64, n: u32, addressing: Addressing) -> usize {

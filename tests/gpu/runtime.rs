@@ -1,9 +1,9 @@
 //! The runtime's API contract: feature and argument errors, memory accounting.
 
 use libtest_mimic::Failed;
-use pollster::block_on;
 use ntc_format::{Activation, Layer};
 use ntc_wgpu::{Error, Precision, Runtime, RuntimeOptions};
+use pollster::block_on;
 
 use crate::{gpu, materials, open};
 
@@ -31,11 +31,19 @@ fn features_and_arguments() -> Result<(), Failed> {
         "{err}"
     );
     assert!(err.to_string().contains("SHADER_F16"), "{err}");
-    let rt = block_on(Runtime::new(&plain.device, &plain.queue, &RuntimeOptions::default()))?;
+    let rt = block_on(Runtime::new(
+        &plain.device,
+        &plain.queue,
+        &RuntimeOptions::default(),
+    ))?;
     assert_eq!(rt.precision(), Precision::F32);
 
     let g = gpu();
-    let rt = block_on(Runtime::new(&g.device, &g.queue, &RuntimeOptions::default()))?;
+    let rt = block_on(Runtime::new(
+        &g.device,
+        &g.queue,
+        &RuntimeOptions::default(),
+    ))?;
     let expected = if g.device.features().contains(wgpu::Features::SHADER_F16) {
         Precision::F16
     } else {
@@ -65,7 +73,10 @@ fn features_and_arguments() -> Result<(), Failed> {
     // An invalid material built in memory is refused by the format's validation.
     let mut bad = materials::trained(16, 16, 2, "0.2", 2);
     bad.latents.levels[0].g0.codes.pop();
-    assert!(matches!(block_on(rt.upload(&bad)).unwrap_err(), Error::Format(_)));
+    assert!(matches!(
+        block_on(rt.upload(&bad)).unwrap_err(),
+        Error::Format(_)
+    ));
 
     // Arguments out of range.
     let good = materials::trained(16, 16, 2, "0.2", 2);

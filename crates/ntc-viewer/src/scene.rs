@@ -337,7 +337,13 @@ mod tests {
         };
         let wgsl: Vec<(String, u32, u32)> = members
             .iter()
-            .map(|m| (m.name.clone().unwrap_or_default(), m.offset, layouter[m.ty].size))
+            .map(|m| {
+                (
+                    m.name.clone().unwrap_or_default(),
+                    m.offset,
+                    layouter[m.ty].size,
+                )
+            })
             .collect();
         let zero = <SceneUniform as bytemuck::Zeroable>::zeroed();
         macro_rules! fields {

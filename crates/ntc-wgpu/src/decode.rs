@@ -214,7 +214,11 @@ pub(crate) fn textures_kernel(library: &str, textures: &[(TextureEncoding, Vec<u
     let table: Vec<String> = textures
         .iter()
         .map(|(_, channels)| {
-            let c = |i: usize| channels.get(i).map_or("NTC_NO_CHANNEL".into(), |c| format!("{c}u"));
+            let c = |i: usize| {
+                channels
+                    .get(i)
+                    .map_or("NTC_NO_CHANNEL".into(), |c| format!("{c}u"))
+            };
             format!("vec4<u32>({}, {}, {}, {})", c(0), c(1), c(2), c(3))
         })
         .collect();
@@ -389,12 +393,13 @@ impl Runtime {
                     count: None,
                 });
             }
-            let (pipeline, pass_layout) = self.compute_pipeline(
-                textures_kernel(&library, chunk),
-                "ntc_decode_to_textures",
-                &entries,
-            )
-            .await?;
+            let (pipeline, pass_layout) = self
+                .compute_pipeline(
+                    textures_kernel(&library, chunk),
+                    "ntc_decode_to_textures",
+                    &entries,
+                )
+                .await?;
             let groups = scoped(device, "binding decoded textures", || {
                 (0..mips)
                     .map(|m| {
@@ -492,12 +497,13 @@ impl Runtime {
                 count: None,
             },
         ];
-        let (pipeline, pass_layout) = self.compute_pipeline(
-            buffer_kernel(&material.shader_library(0)),
-            "ntc_decode_to_buffer",
-            &entries,
-        )
-        .await?;
+        let (pipeline, pass_layout) = self
+            .compute_pipeline(
+                buffer_kernel(&material.shader_library(0)),
+                "ntc_decode_to_buffer",
+                &entries,
+            )
+            .await?;
         let uniforms = self.pass_uniforms(mip + 1);
         let device = &self.device;
         let group = scoped(device, "binding a decode buffer", || {

@@ -225,9 +225,15 @@ fn uniform_structs_match_their_wgsl_twins() {
 fn kernels_use_the_dispatch_workgroup_size() {
     let library = shader_library(&shapes()[0], 0, Precision::F32);
     let textures = [(TextureEncoding::Unorm8, vec![0])];
-    for source in [buffer_kernel(&library), textures_kernel(&library, &textures)] {
+    for source in [
+        buffer_kernel(&library),
+        textures_kernel(&library, &textures),
+    ] {
         let module = validate(&source, Precision::F32);
         assert_eq!(module.entry_points.len(), 1);
-        assert_eq!(module.entry_points[0].workgroup_size, [WORKGROUP, WORKGROUP, 1]);
+        assert_eq!(
+            module.entry_points[0].workgroup_size,
+            [WORKGROUP, WORKGROUP, 1]
+        );
     }
 }

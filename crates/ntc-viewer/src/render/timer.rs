@@ -82,7 +82,7 @@ impl GpuTimer {
 
     /// The frame pass's timestamp writes, if the timer is free to measure this frame.
     pub(super) fn pass_writes(&self) -> Option<wgpu::RenderPassTimestampWrites<'_>> {
-        (self.state == State::Idle).then(|| wgpu::RenderPassTimestampWrites {
+        (self.state == State::Idle).then_some(wgpu::RenderPassTimestampWrites {
             query_set: &self.queries,
             beginning_of_pass_write_index: Some(0),
             end_of_pass_write_index: Some(1),
