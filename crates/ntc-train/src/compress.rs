@@ -233,6 +233,8 @@ pub fn compress_set(
         ("threads".to_string(), config.threads.to_string()),
     ];
     let mut material = crate::material_from_model(&model, data, metadata);
+    // The shape was checked before training; this also covers the level count.
+    ntc_format::check_gpu_limits(&material)?;
     let seconds = start.elapsed().as_secs_f64();
     let decoded = rayon::ThreadPoolBuilder::new()
         .num_threads(config.threads)

@@ -203,16 +203,35 @@ impl Shape {
             }
         }
         if let Some(h) = &overrides.hidden {
-            ensure!(
-                !h.is_empty()
-                    && h.len() < ntc_format::MAX_LAYERS
-                    && h.iter().all(|&w| (1..=1024).contains(&w)),
-                "--hidden takes 1 to {} widths of 1..=1024",
-                ntc_format::MAX_LAYERS - 1
-            );
             self.hidden = h.clone();
         }
+        self.check()?;
         Ok(self)
+    }
+
+    /// Checks that a material of this shape runs everywhere: the format stores it and the
+    /// GPU decoder (`ntc-wgpu`) runs it (at most [`ntc_format::MAX_GPU_LAYERS`] layers of
+    /// at most [`ntc_format::MAX_GPU_LAYER_WIDTH`] inputs and outputs).
+    ///
+    /// # Errors
+    /// Naming the option that breaks a limit.
+    pub fn check(&self) -> Result<()> {
+        let width = ntc_format::MAX_GPU_LAYER_WIDTH as usize;
+        let layers = ntc_format::MAX_GPU_LAYERS.min(ntc_format::MAX_LAYERS);
+        let h = &self.hidden;
+        ensure!(
+            !h.is_empty() && h.len() < layers && h.iter().all(|&w| (1..=width).contains(&w)),
+            "--hidden takes 1 to {} widths of 1..={width} (the GPU decoder's limits)",
+            layers - 1
+        );
+        let inputs = ntc_format::input_len(self.c0, self.c1);
+        ensure!(
+            inputs as usize <= width,
+            "c0 = {} and c1 = {} give {inputs} network inputs (4 c0 + c1 + 13); the GPU decoder runs at most {width}",
+            self.c0,
+            self.c1
+        );
+        Ok(())
     }
 }
 
@@ -331,11 +350,30 @@ mod tests {
         let s = Profile::P0_2.shape().with(&o).unwrap();
         assert_eq!((s.g0_shift, s.c0, s.b0, s.c1, s.b1), (1, 6, 2, 12, 2));
         assert_eq!(s.hidden, vec![32, 48]);
-        let too_wide = ShapeOverrides {
-            hidden: Some(vec![2000]),
+        // Shapes the GPU decoder cannot run are refused: layers over 256 wide, or too many.
+        for hidden in [vec![257], vec![2000], vec![64; 8]] {
+            let o = ShapeOverrides {
+                hidden: Some(hidden.clone()),
+                ..ShapeOverrides::default()
+            };
+            let e = Profile::P1_0.shape().with(&o).unwrap_err().to_string();
+            assert!(e.contains("GPU decoder"), "{hidden:?}: {e}");
+        }
+        let ok = ShapeOverrides {
+            hidden: Some(vec![256; 7]),
             ..ShapeOverrides::default()
         };
-        assert!(Profile::P1_0.shape().with(&too_wide).is_err());
+        assert!(Profile::P1_0.shape().with(&ok).is_ok());
+        let wide_input = ShapeOverrides {
+            c0: Some(64),
+            ..ShapeOverrides::default()
+        };
+        let e = Profile::P1_0
+            .shape()
+            .with(&wide_input)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("network inputs"), "{e}");
         let no_channels = ShapeOverrides {
             c1: Some(0),
             ..ShapeOverrides::default()
