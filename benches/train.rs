@@ -1,14 +1,15 @@
 //! Training-step throughput: `cargo bench -p ntc-benches --bench train`.
 //!
-//! For profiles 0.2, 0.5 and 1.0 on a synthetic 9-channel 512^2 set, with each kernel this
-//! CPU has, criterion times `train_step` in texel-samples per second (`Throughput` is the
-//! batch). Before each group the FMA peak is measured on the spot, and the achieved
-//! GFLOP/s and fraction of that peak are printed beside the result.
+//! For profiles 0.2, 0.5, 1.0 and 2.25 on a synthetic 9-channel 512^2 set, with each kernel
+//! this CPU has, criterion times `train_step` in texel-samples per second (`Throughput` is
+//! the batch). After each kernel the peak of the unit its products run on (AMX tile loop,
+//! AVX512-BF16 dot products, FP32 FMA) is measured on the spot, and the achieved GFLOP/s
+//! and fraction of that peak are printed beside the result.
 
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use ntc_train::bench::{peak_for, synthetic_set, training_flops_per_sample};
+use ntc_train::bench::{peak_for, peak_unit, synthetic_set, training_flops_per_sample};
 use ntc_train::model::Kernel;
 use ntc_train::profile::Shape;
 use ntc_train::train::{TrainConfig, init_model, train};
@@ -22,7 +23,7 @@ fn train_step(c: &mut Criterion) {
         "train_step on {} ({threads} threads)",
         ntc_benches::cpu_name()
     );
-    for profile in ["0.2", "0.5", "1.0"] {
+    for profile in ["0.2", "0.5", "1.0", "2.25"] {
         let shape = Shape::profile(profile).expect("known profile");
         let mut group = c.benchmark_group(format!("train_step/profile{profile}"));
         group.throughput(Throughput::Elements(BATCH as u64));
@@ -60,9 +61,10 @@ fn train_step(c: &mut Criterion) {
             let gflops = samples as f64 * flops / busy.as_secs_f64() / 1e9;
             match peak_for(kernel, threads) {
                 Some(peak) => eprintln!(
-                    "  {kernel:?}: {:.2} M texel-samples/s, {gflops:.1} GFLOP/s = {:.1}% of the {peak:.0} GFLOP/s FMA peak measured now",
+                    "  {kernel:?}: {:.2} M texel-samples/s, {gflops:.1} GFLOP/s = {:.1}% of the {peak:.0} GFLOP/s {} peak measured now",
                     samples as f64 / busy.as_secs_f64() / 1e6,
-                    100.0 * gflops / peak
+                    100.0 * gflops / peak,
+                    peak_unit(kernel)
                 ),
                 None => eprintln!("  {kernel:?}: {gflops:.1} GFLOP/s"),
             }

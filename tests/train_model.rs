@@ -56,25 +56,47 @@ fn sse_and_grads_noisy(
     (sse, grads)
 }
 
-/// Agreement of a central finite difference (step 1e-3, f32 forward) with an analytic
-/// gradient: `|analytic - numeric| <= 2% of the kind's largest gradient + 5e-4`. The
-/// absolute term covers f32 rounding of the loss divided by the step (~1e-4 here) and the
-/// rare hardGELU kink inside the step.
+/// Agreement of a central finite difference (step 1e-3, of the f32 loss: an FP32 kernel)
+/// with an analytic gradient: `|analytic - numeric| <= tolerance x the kind's largest
+/// gradient + 5e-4`, the tolerance 2% for an FP32 kernel's gradient and 10% for a bf16
+/// kernel's (its products round their operands to bf16; a wrong derivation is off by far
+/// more). The absolute term covers f32 rounding of the loss divided by the step (~1e-4
+/// here) and the rare hardGELU kink inside the step.
 const GRAD_TOLERANCE: f64 = 2e-2;
+const GRAD_TOLERANCE_BF16: f64 = 1e-1;
 const GRAD_ABSOLUTE: f64 = 5e-4;
 
-fn check(kind: &str, analytic: f32, numeric: f64, scale: f64) {
+fn check(kind: &str, analytic: f32, numeric: f64, scale: f64, tolerance: f64) {
     let err = ((f64::from(analytic) - numeric).abs() - GRAD_ABSOLUTE).max(0.0) / scale;
     assert!(
-        err <= GRAD_TOLERANCE,
+        err <= tolerance,
         "{kind}: analytic {analytic:e}, finite difference {numeric:e}, error {err:e} (scale {scale:e})"
     );
 }
 
+/// On the default kernel (the one training runs: AMX where the CPU has it) and on its FP32
+/// counterpart.
 #[test]
 fn gradients_match_finite_differences_for_every_parameter_kind() {
+    let default = Kernel::detect();
+    for kernel in [default, default.exact()] {
+        eprintln!("{kernel:?} gradients against finite differences");
+        gradients_match_finite_differences(kernel);
+        if !kernel.is_bf16() {
+            break;
+        }
+    }
+}
+
+fn gradients_match_finite_differences(kernel: Kernel) {
+    let tolerance = if kernel.is_bf16() {
+        GRAD_TOLERANCE_BF16
+    } else {
+        GRAD_TOLERANCE
+    };
     let data = synthetic_set(24, 20, 3);
     let mut model = init_model(&data, &small_shape(), 3);
+    assert!(model.set_kernel(kernel));
     // Move off the initial point so hidden units are active in all regimes.
     let config = TrainConfig {
         steps: 20,
@@ -91,10 +113,13 @@ fn gradients_match_finite_differences_for_every_parameter_kind() {
             *v += rng.uniform(-0.02, 0.02);
         }
     }
+    // The finite differences on an FP32 copy: the loss itself, not its bf16 rounding.
+    let analytic = model.clone();
+    assert!(model.set_kernel(kernel.exact()));
     for mip in [0u32, 1, 3] {
         let (w, h) = model.mip_size(mip);
         let texels: Vec<(u32, u32)> = (0..40).map(|_| (rng.below(w), rng.below(h))).collect();
-        let (base, grads) = sse_and_grads(&model, &data, mip, &texels);
+        let (base, grads) = sse_and_grads(&analytic, &data, mip, &texels);
         assert!(base > 0.0);
         let eps = 1e-3f32;
         let numeric = |model: &mut Model, set: &dyn Fn(&mut Model, f32)| -> f64 {
@@ -121,6 +146,7 @@ fn gradients_match_finite_differences_for_every_parameter_kind() {
                     grads.w[l][i],
                     num,
                     scale_w,
+                    tolerance,
                 );
             }
             let scale_b = grads.b[l]
@@ -133,6 +159,7 @@ fn gradients_match_finite_differences_for_every_parameter_kind() {
                     grads.b[l][i],
                     num,
                     scale_b,
+                    tolerance,
                 );
             }
         }
@@ -162,6 +189,7 @@ fn gradients_match_finite_differences_for_every_parameter_kind() {
                     g[i],
                     num,
                     scale,
+                    tolerance,
                 );
             }
         }
@@ -277,6 +305,33 @@ fn training_is_deterministic_for_a_seed_and_thread_count() {
     };
     assert_eq!(run(2), run(2));
     assert_eq!(run(1), run(1));
+    // And for each kernel: a seed, thread count and kernel give the same file.
+    let with = |kernel: Kernel| {
+        let mut model = init_model(&data, &small_shape(), 11);
+        if !model.set_kernel(kernel) {
+            return None;
+        }
+        let config = TrainConfig {
+            steps: 25,
+            batch: 300,
+            threads: 2,
+            seed: 11,
+            ..Default::default()
+        };
+        train(&mut model, &data, &config, |_| {}).unwrap();
+        Some(
+            ntc_train::material_from_model(&model, &data, vec![])
+                .to_bytes()
+                .unwrap(),
+        )
+    };
+    for kernel in Kernel::ALL {
+        let first = with(kernel);
+        if first.is_none() {
+            eprintln!("{kernel:?}: not supported on this CPU, not checked");
+        }
+        assert_eq!(first, with(kernel), "{kernel:?}");
+    }
 }
 
 /// Largest `|a - b|` over two gradient sets, relative to the largest magnitude in `b`.
@@ -298,9 +353,12 @@ fn grads_distance(a: &ntc_train::model::Grads, b: &ntc_train::model::Grads) -> f
     worst
 }
 
-/// Every dispatched kernel (portable, AVX2, AVX-512: those this CPU has) against the
-/// scalar reference-order path, on random inputs: outputs within 1e-5 absolute, gradients
-/// within 1e-4 of each tensor's largest value, the loss within 1e-5 relative.
+/// Every dispatched kernel (those this CPU has) against the scalar reference-order path, on
+/// random inputs. FP32 kernels: outputs within 1e-5 absolute, gradients within 1e-4 of each
+/// tensor's largest value, the loss within 1e-5 relative. bf16 kernels (AVX512-BF16, AMX),
+/// whose products round their operands to bf16 (relative 2^-8 each): outputs within 2e-2,
+/// gradients within 1e-1 of each tensor's largest value (measured: up to 5e-2 at mip 2,
+/// where a tensor's largest values are few), the loss within 2e-2 relative.
 #[test]
 fn every_kernel_agrees_with_the_scalar_path() {
     let data = synthetic_set(40, 24, 5);
@@ -340,9 +398,14 @@ fn every_kernel_agrees_with_the_scalar_path() {
                 }
                 let (sse_k, grads_k) = sse_and_grads(&m, &data, mip, &texels);
                 let (sse_kn, grads_kn) = sse_and_grads_noisy(&m, &data, mip, &texels, Some(&noise));
+                let (out_tol, grad_tol, loss_tol) = if kernel.is_bf16() {
+                    (2e-2, 1e-1, 2e-2)
+                } else {
+                    (1e-5, 1e-4, 1e-5)
+                };
                 let noisy_err = grads_distance(&grads_kn, &grads_n);
                 assert!(
-                    noisy_err <= 1e-4 && ((sse_kn - sse_n) / sse_n).abs() <= 1e-5,
+                    noisy_err <= grad_tol && ((sse_kn - sse_n) / sse_n).abs() <= loss_tol,
                     "{kernel:?} with noise: gradients {noisy_err:e}, loss {sse_kn} vs {sse_n}"
                 );
                 let mut out = vec![0.0; texels.len() * 5];
@@ -353,18 +416,60 @@ fn every_kernel_agrees_with_the_scalar_path() {
                     .fold(0.0f32, |a, (x, y)| a.max((x - y).abs()));
                 let grad_err = grads_distance(&grads_k, &grads);
                 eprintln!(
-                    "profile {profile} mip {mip} {kernel:?}: outputs {out_err:e}, gradients {grad_err:e}"
+                    "profile {profile} mip {mip} {kernel:?}: outputs {out_err:e}, gradients {grad_err:e} (noisy {noisy_err:e}), loss {:e}",
+                    ((sse_k - sse) / sse).abs()
                 );
-                assert!(out_err <= 1e-5, "{kernel:?} outputs differ by {out_err:e}");
                 assert!(
-                    grad_err <= 1e-4,
+                    out_err <= out_tol,
+                    "{kernel:?} outputs differ by {out_err:e}"
+                );
+                assert!(
+                    grad_err <= grad_tol,
                     "{kernel:?} gradients differ by {grad_err:e}"
                 );
                 assert!(
-                    ((sse_k - sse) / sse).abs() <= 1e-5,
+                    ((sse_k - sse) / sse).abs() <= loss_tol,
                     "{kernel:?} loss {sse_k} vs {sse}"
                 );
             }
         }
+    }
+}
+
+/// The quality guard of the bf16 kernels: at equal steps, a material trained with bf16
+/// products (AMX, else AVX512-BF16) scores within 0.1 dB of one trained with the FP32
+/// kernel, on a small generated set at profiles 0.5 and 1.0 (both decoded exactly, by the
+/// FP32 path). Skipped, and said so, on a CPU without either.
+#[test]
+fn bf16_training_is_within_a_tenth_of_a_db_of_fp32() {
+    let Some(bf16) = [Kernel::Amx, Kernel::Avx512Bf16]
+        .into_iter()
+        .find(|k| k.is_supported())
+    else {
+        eprintln!("no bf16 kernel on this CPU: the guard is not checked here");
+        return;
+    };
+    let data = synthetic_set(96, 96, 5);
+    for profile in ["0.5", "1.0"] {
+        let psnr = |kernel: Kernel| {
+            let mut model = init_model(&data, &Shape::profile(profile).unwrap(), 4);
+            assert!(model.set_kernel(kernel));
+            let config = TrainConfig {
+                steps: 600,
+                batch: 2048,
+                threads: 2,
+                seed: 4,
+                ..Default::default()
+            };
+            train(&mut model, &data, &config, |_| {}).unwrap();
+            let material = ntc_train::material_from_model(&model, &data, vec![]);
+            ntc_train::eval::quality(&data, &ntc_train::decode_all(&material)).psnr
+        };
+        let (exact, rounded) = (psnr(bf16.exact()), psnr(bf16));
+        eprintln!("profile {profile}: FP32 {exact:.3} dB, {bf16:?} {rounded:.3} dB");
+        assert!(
+            rounded >= exact - 0.1,
+            "profile {profile}: {bf16:?} {rounded:.3} dB against FP32 {exact:.3} dB"
+        );
     }
 }

@@ -154,20 +154,39 @@ pub fn measure_against_peak(
     Ok((best.expect("at least one repeat"), peak))
 }
 
-/// The peak to compare a kernel with: the FMA peak of its instruction set (AVX-512 or
-/// AVX2), or of the best one this CPU has for the scalar and portable paths.
+/// The peak to compare a kernel with: the peak of the unit its products run on (the AMX
+/// tile loop, the AVX512-BF16 dot-product loop, the AVX-512 or AVX2 FMA loop), or the FMA
+/// peak of the best FP32 instruction set this CPU has for the scalar and portable paths.
 pub fn peak_for(kernel: Kernel, threads: usize) -> Option<f64> {
-    let simd = match kernel {
-        Kernel::Avx512 | Kernel::Avx2 => kernel,
-        _ => Kernel::fastest(),
+    let unit = match kernel {
+        Kernel::Scalar | Kernel::Portable => crate::kernels::fastest_exact(),
+        k => k,
     };
-    peak_gflops(simd, threads, 0.5)
+    peak_gflops(unit, threads, 0.5)
 }
 
-/// FLOPs of `iterations` rounds of the peak loop: 24 independent chains of `lanes`-wide
-/// fused multiply-adds, 2 FLOPs each.
-fn peak_flops(iterations: u64, lanes: u64) -> f64 {
-    (iterations * 24 * lanes * 2) as f64
+/// What [`peak_for`] measures for `kernel`: `AMX bf16`, `AVX512-BF16`, `FMA`.
+pub fn peak_unit(kernel: Kernel) -> &'static str {
+    match kernel {
+        Kernel::Amx => "AMX bf16",
+        Kernel::Avx512Bf16 => "AVX512-BF16",
+        _ => "FP32 FMA",
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bf16")]
+fn peak_avx512bf16(iterations: u64) -> f32 {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm512_setzero_ps(); 24];
+    let a: __m512bh = _mm512_cvtne2ps_pbh(_mm512_set1_ps(0.5), _mm512_set1_ps(0.25));
+    let b: __m512bh = _mm512_cvtne2ps_pbh(_mm512_set1_ps(1e-3), _mm512_set1_ps(2e-3));
+    for _ in 0..iterations {
+        for x in acc.iter_mut() {
+            *x = _mm512_dpbf16_ps(*x, a, b);
+        }
+    }
+    acc.iter().map(|&x| _mm512_reduce_add_ps(x)).sum()
 }
 
 #[inline(always)]
@@ -206,10 +225,10 @@ fn peak_avx2(iterations: u64) -> f32 {
     unsafe { peak_loop::<crate::kernels::x86::Avx2>(iterations) }
 }
 
-/// The FP32 fused-multiply-add peak of `kernel`'s instruction set on `threads` threads,
-/// measured for about `seconds`: GFLOP/s of 24 independent FMA chains per thread, the
-/// machine's ceiling for the blocked kernels. `None` for the scalar and portable paths,
-/// which have no FMA instruction to measure.
+/// The peak of the unit `kernel`'s products run on, on `threads` threads, measured for about
+/// `seconds`: GFLOP/s of 24 independent FMA (or bf16 dot-product) chains per thread, or of
+/// four independent AMX tile products per thread. `None` for the scalar and portable
+/// paths, which have no instruction of their own to measure.
 ///
 /// # Panics
 /// If this CPU does not support `kernel`.
@@ -218,16 +237,29 @@ pub fn peak_gflops(kernel: Kernel, threads: usize, seconds: f64) -> Option<f64> 
         kernel.is_supported(),
         "{kernel:?} is not supported on this CPU"
     );
-    let run: fn(u64) -> f32 = match kernel {
+    // Each loop with the FLOPs of one iteration: 24 chains of 16- or 8-lane FMAs, 24 chains
+    // of 16-lane two-pair dot products, 4 tile products of 16 x 16 x 32.
+    let (run, flops): (fn(u64) -> f32, f64) = match kernel {
         // SAFETY: support was just checked.
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx512 => |n| unsafe { peak_avx512(n) },
+        Kernel::Avx512 => (|n| unsafe { peak_avx512(n) }, 24.0 * 16.0 * 2.0),
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 => |n| unsafe { peak_avx2(n) },
+        Kernel::Avx2 => (|n| unsafe { peak_avx2(n) }, 24.0 * 8.0 * 2.0),
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512Bf16 => (|n| unsafe { peak_avx512bf16(n) }, 24.0 * 16.0 * 4.0),
+        // SAFETY: as above (support includes the OS permission).
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Amx => (
+            |n| {
+                unsafe { crate::kernels::amx::peak_loop(n) };
+                0.0
+            },
+            4.0 * crate::kernels::amx::TILE_FLOPS,
+        ),
         _ => return None,
     };
-    let lanes = if kernel == Kernel::Avx512 { 16 } else { 8 };
     // Calibrate on one thread, then run all threads together for the duration.
     let mut iterations = 1u64 << 16;
     loop {
@@ -246,5 +278,5 @@ pub fn peak_gflops(kernel: Kernel, threads: usize, seconds: f64) -> Option<f64> 
             s.spawn(|| std::hint::black_box(run(std::hint::black_box(iterations))));
         }
     });
-    Some(peak_flops(iterations, lanes) * threads as f64 / start.elapsed().as_secs_f64() / 1e9)
+    Some(iterations as f64 * flops * threads as f64 / start.elapsed().as_secs_f64() / 1e9)
 }

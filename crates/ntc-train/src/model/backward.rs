@@ -79,6 +79,7 @@ impl Model {
                     cols: ip,
                     depth: n,
                     init: Init::Accumulate,
+                    packed_w: None,
                 },
             );
             // dA = dZ W
@@ -97,6 +98,7 @@ impl Model {
                         cols,
                         depth: no,
                         init: Init::Zero,
+                        packed_w: layer.packed.as_deref().map(|p| &p.1),
                     },
                 );
             }

@@ -107,7 +107,8 @@ impl Model {
                 })
                 .collect(),
             mapping: t.channels.iter().map(|c| c.mapping).collect(),
-            kernel: Kernel::detect(),
+            // Decoding must match the reference decoder: an FP32 kernel, never a bf16 one.
+            kernel: Kernel::detect().exact(),
         };
         model.sync_transposed();
         model

@@ -40,6 +40,7 @@ impl Model {
                     cols: op,
                     depth: ni,
                     init: Init::Bias(&layer.b),
+                    packed_w: layer.packed.as_deref().map(|p| &p.0),
                 },
             );
             match layer.activation {

@@ -27,7 +27,7 @@ pub use params::{Dense, LatentGrid, Model, ModelLevel};
 
 use ntc_format::{Activation, Addressing, OutputMapping, input_len};
 
-use crate::kernels::padded;
+use crate::kernels::{PackedW, padded};
 use crate::rng::Rng;
 
 /// Texels processed together through all layers, so activations stay in L1/L2.
@@ -164,6 +164,7 @@ impl Model {
         let ok = kernel.is_supported();
         if ok {
             self.kernel = kernel;
+            self.sync_transposed();
         }
         ok
     }
@@ -191,8 +192,10 @@ impl Model {
         ntc_format::mip_size(self.width, self.height, mip)
     }
 
-    /// Rebuilds every layer's transposed weights after an update.
+    /// Rebuilds every layer's transposed weights after an update, and for a bf16 kernel
+    /// the packed forms of both (packed once per step, not once per tile).
     pub fn sync_transposed(&mut self) {
+        let bf16 = self.kernel.is_bf16();
         for l in &mut self.layers {
             let (ip, op) = (l.in_stride(), l.out_stride());
             for o in 0..l.outputs {
@@ -200,6 +203,12 @@ impl Model {
                     l.wt[i * op + o] = l.w[o * ip + i];
                 }
             }
+            l.packed = bf16.then(|| {
+                Box::new((
+                    PackedW::new(&l.wt, op, l.inputs, op),
+                    PackedW::new(&l.w, ip, l.outputs, ip),
+                ))
+            });
         }
     }
 

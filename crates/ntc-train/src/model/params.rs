@@ -3,7 +3,7 @@
 
 use ntc_format::{Activation, Addressing, OutputMapping, dequantize, quantize};
 
-use crate::kernels::{Kernel, padded};
+use crate::kernels::{Kernel, PackedW, padded};
 
 /// A latent grid with continuous values during training.
 #[derive(Clone, Debug, PartialEq)]
@@ -71,6 +71,9 @@ pub struct Dense {
     /// Weights transposed for the forward pass, `inputs x padded(outputs)`; rebuilt by
     /// [`Model::sync_transposed`].
     pub wt: Vec<f32>,
+    /// `wt` and `w` packed for the bf16 kernels (empty for the others); rebuilt by
+    /// [`Model::sync_transposed`].
+    pub packed: Option<Box<(PackedW, PackedW)>>,
 }
 
 impl Dense {
@@ -105,6 +108,7 @@ impl Dense {
             w: wp,
             b: bp,
             wt: vec![0.0; inputs * op],
+            packed: None,
         }
     }
 

@@ -36,8 +36,9 @@ pub enum Command {
     },
     /// Write the maps of a .ntc file back as image files.
     Decompress(DecompressArgs),
-    /// Measure training speed: texel-samples/s, GFLOP/s and the fraction of this machine's
-    /// FMA peak, measured on the spot, for each kernel and thread count.
+    /// Measure training speed: texel-samples/s, GFLOP/s and the fraction of the peak of the
+    /// unit each kernel's products run on (AMX, AVX512-BF16, FP32 FMA), measured on the
+    /// spot, for each kernel and thread count.
     BenchTrain(BenchTrainArgs),
     /// Rate-distortion report: NTC profiles and BC baselines on material sets, written as
     /// markdown (report.md), JSON (results.json) and a PSNR-over-BPPC plot (rd.png).
@@ -210,9 +211,9 @@ pub struct DecompressArgs {
 
 #[derive(Args, Debug)]
 pub struct BenchTrainArgs {
-    /// Profile to train.
-    #[arg(long, default_value = "0.5")]
-    pub profile: Profile,
+    /// Profiles to train, comma-separated (e.g. 0.2,0.5,1.0,2.25).
+    #[arg(long = "profile", value_delimiter = ',', default_value = "0.5")]
+    pub profiles: Vec<Profile>,
     /// Channels of the synthetic set.
     #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u8).range(1..=16))]
     pub channels: u8,
@@ -234,7 +235,8 @@ pub struct BenchTrainArgs {
     /// Interleaved repeats of each measurement (the best of each is reported).
     #[arg(long, default_value_t = 3)]
     pub repeats: u32,
-    /// Measure only this kernel (`scalar`, `portable`, `avx2`, `avx512`).
+    /// Measure only this kernel (`scalar`, `portable`, `avx2`, `avx512`, `avx512bf16`,
+    /// `amx`).
     #[arg(long)]
     pub kernel: Option<Kernel>,
 }

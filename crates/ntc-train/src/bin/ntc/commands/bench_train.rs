@@ -7,12 +7,23 @@ use crate::args::{BenchTrainArgs, all_cores};
 
 pub fn run(args: &BenchTrainArgs) -> Result<()> {
     ensure!(args.batch >= 1, "--batch must be at least 1");
-    let shape = args.profile.shape();
     let set = bench::synthetic_set(args.size, args.size, usize::from(args.channels));
-    let model = train::init_model(&set, &shape, 1);
+    for profile in &args.profiles {
+        profile_table(args, &set, *profile)?;
+    }
+    println!();
+    Ok(())
+}
+
+fn profile_table(
+    args: &BenchTrainArgs,
+    set: &ntc_train::load::TextureSetData,
+    profile: ntc_train::profile::Profile,
+) -> Result<()> {
+    let shape = profile.shape();
+    let model = train::init_model(set, &shape, 1);
     println!(
-        "profile {}, {} channels, {s}x{s}, batch {}: {} MLP multiply-adds per texel, {:.0} training FLOP per texel-sample",
-        args.profile,
+        "profile {profile}, {} channels, {s}x{s}, batch {}: {} MLP multiply-adds per texel, {:.0} training FLOP per texel-sample",
         args.channels,
         args.batch,
         model.multiply_adds(),
@@ -20,8 +31,8 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
         s = args.size,
     );
     println!(
-        "{:<9} {:>7} {:>16} {:>9} {:>12} {:>9}",
-        "kernel", "threads", "texel-samples/s", "GFLOP/s", "FMA peak", "of peak"
+        "{:<11} {:>7} {:>16} {:>9} {:>26} {:>8}",
+        "kernel", "threads", "texel-samples/s", "GFLOP/s", "peak of its unit", "of peak"
     );
     let kernels: Vec<Kernel> = match args.kernel {
         Some(k) => {
@@ -41,7 +52,7 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
             // Best of interleaved peak and training measurements on the same threads: the
             // machine is shared, so only the ratio of the two is meaningful.
             let (m, peak) = bench::measure_against_peak(
-                &set,
+                set,
                 &shape,
                 kernel,
                 t,
@@ -51,13 +62,13 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
             )?;
             let (peak_s, frac) = match peak {
                 Some(p) => (
-                    format!("{p:.0} GFLOP/s"),
+                    format!("{p:.0} GFLOP/s {}", bench::peak_unit(kernel)),
                     format!("{:.1}%", 100.0 * m.gflops / p),
                 ),
                 None => ("-".to_string(), "-".to_string()),
             };
             println!(
-                "{:<9} {:>7} {:>16.0} {:>9.1} {:>12} {:>9}",
+                "{:<11} {:>7} {:>16.0} {:>9.1} {:>26} {:>8}",
                 format!("{kernel:?}"),
                 t,
                 m.samples_per_second,
@@ -67,5 +78,6 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
             );
         }
     }
+    println!();
     Ok(())
 }

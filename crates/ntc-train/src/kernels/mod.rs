@@ -1,5 +1,7 @@
-//! Register-blocked matrix kernels for the MLP's forward and backward passes over a tile of
-//! texels, with AVX-512, AVX2 and portable instantiations chosen at run time.
+//! The matrix kernels of the MLP's forward and backward passes over a tile of texels, and
+//! the [`Kernel`] that chooses them at run time: the reference-order scalar loops, the FP32
+//! register-blocked products (`fp32`: portable, AVX2, AVX-512) and the bf16 products with
+//! f32 accumulation (`bf16`: AVX512-BF16, and AMX through `amx`).
 //!
 //! Everything the MLP does per tile is one shape of product,
 //! `out[r][j] (+)= sum_k a(r, k) * w[k][j]`, with `a` read through two strides (so the same
@@ -7,6 +9,16 @@
 //! to a multiple of 16 floats. A block of `R` rows by `V` vectors of output stays in
 //! registers for the whole `k` loop: each step loads `V` vectors of `w`, broadcasts `R`
 //! values of `a` and issues `R * V` fused multiply-adds.
+
+pub(crate) mod amx;
+mod bf16;
+mod fp32;
+
+pub use bf16::PackedW;
+#[cfg(test)]
+pub(crate) use bf16::round_bf16;
+pub(crate) use fp32::{Simd, x86};
+use fp32::{product_avx2, product_avx512, product_portable};
 
 /// Padded row length for `n` floats: a multiple of 16 (one AVX-512 vector).
 #[inline]
@@ -58,7 +70,9 @@ macro_rules! dispatch {
         match $kernel {
             // SAFETY: the CPU supports the kernel (see above).
             #[cfg(target_arch = "x86_64")]
-            $crate::kernels::Kernel::Avx512 => unsafe { $recv.$avx512($($arg),*) },
+            $crate::kernels::Kernel::Avx512
+            | $crate::kernels::Kernel::Avx512Bf16
+            | $crate::kernels::Kernel::Amx => unsafe { $recv.$avx512($($arg),*) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
             $crate::kernels::Kernel::Avx2 => unsafe { $recv.$avx2($($arg),*) },
@@ -69,7 +83,9 @@ macro_rules! dispatch {
         match $kernel {
             // SAFETY: the CPU supports the kernel (see above).
             #[cfg(target_arch = "x86_64")]
-            $crate::kernels::Kernel::Avx512 => unsafe { $avx512($($arg),*) },
+            $crate::kernels::Kernel::Avx512
+            | $crate::kernels::Kernel::Avx512Bf16
+            | $crate::kernels::Kernel::Amx => unsafe { $avx512($($arg),*) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
             $crate::kernels::Kernel::Avx2 => unsafe { $avx2($($arg),*) },
@@ -115,6 +131,9 @@ pub struct Product<'a> {
     pub depth: usize,
     /// Initial value of the output.
     pub init: Init<'a>,
+    /// `w` already packed for the bf16 kernels (the same values), if the caller keeps one;
+    /// ignored by the others.
+    pub packed_w: Option<&'a PackedW>,
 }
 
 impl Product<'_> {
@@ -143,254 +162,16 @@ impl Product<'_> {
     }
 }
 
-/// A SIMD vector type the kernels are written over.
-pub(crate) trait Simd {
-    const LANES: usize;
-    type V: Copy;
-    /// # Safety
-    /// The CPU supports the instruction set.
-    unsafe fn zero() -> Self::V;
-    /// # Safety
-    /// As `zero`.
-    unsafe fn splat(x: f32) -> Self::V;
-    /// # Safety
-    /// `p` points to `LANES` readable floats.
-    unsafe fn load(p: *const f32) -> Self::V;
-    /// # Safety
-    /// `p` points to `LANES` writable floats.
-    unsafe fn store(p: *mut f32, v: Self::V);
-    /// # Safety
-    /// As `zero`.
-    unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
-}
-
-/// Plain Rust: eight-float arrays, which the compiler vectorises for the target it has.
-pub(crate) struct Portable;
-
-impl Simd for Portable {
-    const LANES: usize = 8;
-    type V = [f32; 8];
-    #[inline(always)]
-    unsafe fn zero() -> [f32; 8] {
-        [0.0; 8]
-    }
-    #[inline(always)]
-    unsafe fn splat(x: f32) -> [f32; 8] {
-        [x; 8]
-    }
-    #[inline(always)]
-    unsafe fn load(p: *const f32) -> [f32; 8] {
-        // SAFETY: the caller guarantees 8 readable floats.
-        unsafe { p.cast::<[f32; 8]>().read_unaligned() }
-    }
-    #[inline(always)]
-    unsafe fn store(p: *mut f32, v: [f32; 8]) {
-        // SAFETY: the caller guarantees 8 writable floats.
-        unsafe { p.cast::<[f32; 8]>().write_unaligned(v) }
-    }
-    #[inline(always)]
-    unsafe fn fma(a: [f32; 8], b: [f32; 8], c: [f32; 8]) -> [f32; 8] {
-        let mut out = c;
-        for i in 0..8 {
-            out[i] += a[i] * b[i];
-        }
-        out
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-pub(crate) mod x86 {
-    use super::Simd;
-    use std::arch::x86_64::*;
-
-    pub struct Avx2;
-    impl Simd for Avx2 {
-        const LANES: usize = 8;
-        type V = __m256;
-        #[inline(always)]
-        unsafe fn zero() -> __m256 {
-            // SAFETY: the caller runs with AVX.
-            unsafe { _mm256_setzero_ps() }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m256 {
-            // SAFETY: as above.
-            unsafe { _mm256_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m256 {
-            // SAFETY: the caller guarantees 8 readable floats.
-            unsafe { _mm256_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m256) {
-            // SAFETY: the caller guarantees 8 writable floats.
-            unsafe { _mm256_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
-            // SAFETY: the caller runs with FMA.
-            unsafe { _mm256_fmadd_ps(a, b, c) }
-        }
-    }
-
-    pub struct Avx512;
-    impl Simd for Avx512 {
-        const LANES: usize = 16;
-        type V = __m512;
-        #[inline(always)]
-        unsafe fn zero() -> __m512 {
-            // SAFETY: the caller runs with AVX-512F.
-            unsafe { _mm512_setzero_ps() }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m512 {
-            // SAFETY: as above.
-            unsafe { _mm512_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m512 {
-            // SAFETY: the caller guarantees 16 readable floats.
-            unsafe { _mm512_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m512) {
-            // SAFETY: the caller guarantees 16 writable floats.
-            unsafe { _mm512_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn fma(a: __m512, b: __m512, c: __m512) -> __m512 {
-            // SAFETY: the caller runs with AVX-512F.
-            unsafe { _mm512_fmadd_ps(a, b, c) }
-        }
-    }
-}
-
-/// One `R x (V * LANES)` block of the product at row `r0`, column `c0`.
-///
-/// # Safety
-/// The CPU supports `S`; `p.check()` passed and the block lies inside `rows x cols`.
-#[inline(always)]
-unsafe fn block<S: Simd, const R: usize, const V: usize>(
-    p: &mut Product<'_>,
-    r0: usize,
-    c0: usize,
-) {
-    let l = S::LANES;
-    let a = p.a.as_ptr();
-    let w = p.w.as_ptr();
-    let out = p.out.as_mut_ptr();
-    // SAFETY: all offsets are inside the slices, as `check` and the caller established.
-    unsafe {
-        let mut acc = [[S::zero(); V]; R];
-        for (r, row) in acc.iter_mut().enumerate() {
-            for (v, x) in row.iter_mut().enumerate() {
-                let col = c0 + v * l;
-                *x = match p.init {
-                    Init::Zero => S::zero(),
-                    Init::Accumulate => S::load(out.add((r0 + r) * p.out_row + col)),
-                    Init::Bias(b) => S::load(b.as_ptr().add(col)),
-                };
-            }
-        }
-        for k in 0..p.depth {
-            let wk = w.add(k * p.w_row + c0);
-            let mut wv = [S::zero(); V];
-            for (v, x) in wv.iter_mut().enumerate() {
-                *x = S::load(wk.add(v * l));
-            }
-            let ak = a.add(r0 * p.a_row + k * p.a_k);
-            for (r, row) in acc.iter_mut().enumerate() {
-                let x = S::splat(*ak.add(r * p.a_row));
-                for v in 0..V {
-                    row[v] = S::fma(x, wv[v], row[v]);
-                }
-            }
-        }
-        for (r, row) in acc.iter().enumerate() {
-            for (v, x) in row.iter().enumerate() {
-                S::store(out.add((r0 + r) * p.out_row + c0 + v * l), *x);
-            }
-        }
-    }
-}
-
-/// All rows of one column block of `V` vectors: blocks of `R` rows, then single rows.
-///
-/// # Safety
-/// As [`block`].
-#[inline(always)]
-unsafe fn column<S: Simd, const R: usize, const V: usize>(p: &mut Product<'_>, c0: usize) {
-    let mut r = 0;
-    while r + R <= p.rows {
-        // SAFETY: rows r..r+R exist.
-        unsafe { block::<S, R, V>(p, r, c0) };
-        r += R;
-    }
-    while r < p.rows {
-        // SAFETY: row r exists.
-        unsafe { block::<S, 1, V>(p, r, c0) };
-        r += 1;
-    }
-}
-
-macro_rules! product_for {
-    ($name:ident, $simd:ty, $feature:literal, $r4:literal, $r2:literal, $r1:literal) => {
-        #[cfg_attr(target_arch = "x86_64", target_feature(enable = $feature))]
-        fn $name(p: &mut Product<'_>) {
-            let lanes = <$simd as Simd>::LANES;
-            let mut c0 = 0;
-            while c0 < p.cols {
-                let vectors = match (p.cols - c0) / lanes {
-                    1 => 1,
-                    2 | 3 => 2,
-                    _ => 4,
-                };
-                // SAFETY: `check` passed (see `product`), the column block is inside `cols`,
-                // and this function only runs where its instruction set was detected.
-                unsafe {
-                    match vectors {
-                        1 => column::<$simd, $r1, 1>(p, c0),
-                        2 => column::<$simd, $r2, 2>(p, c0),
-                        _ => column::<$simd, $r4, 4>(p, c0),
-                    }
-                }
-                c0 += vectors * lanes;
-            }
-        }
-    };
-}
-
-// Register budgets: AVX-512 has 32 vector registers (6x4 + 4 + 1), AVX2 16 (2x4 + 4 + 1).
-#[cfg(target_arch = "x86_64")]
-product_for!(
-    product_avx512,
-    x86::Avx512,
-    "avx512f,avx512vl,fma",
-    6,
-    8,
-    12
-);
-#[cfg(target_arch = "x86_64")]
-product_for!(product_avx2, x86::Avx2, "avx2,fma", 2, 4, 8);
-
-fn product_portable(p: &mut Product<'_>) {
-    let mut c0 = 0;
-    while c0 < p.cols {
-        // SAFETY: `check` passed; portable code has no CPU requirement.
-        unsafe { column::<Portable, 4, 2>(p, c0) };
-        c0 += 16;
-    }
-}
-
 /// The kernels the model's tile loops and products run, chosen at run time: one choice
 /// for everything a model computes.
 ///
 /// `Scalar` computes exactly what `ntc_format::ReferenceDecoder` computes (same operations
-/// in the same order, no fused multiply-add): it is the executable check of the others.
-/// The rest run register-blocked products, which sum in another order and with fused
-/// multiply-adds, and the loops around them compiled for their instruction set; tests bound
-/// their distance to `Scalar`.
+/// in the same order): it is the executable check of the others. `Portable`, `Avx2` and
+/// `Avx512` run FP32 register-blocked products, which sum with fused multiply-adds, and
+/// the loops around them compiled for their instruction set. `Avx512Bf16` and `Amx` round
+/// each product's operands to bf16 and accumulate in f32 (on the vector units, or on the
+/// matrix units), with the AVX-512 loops around them: for training only; a decoder runs
+/// the [`Kernel::exact`] counterpart. Tests bound every kernel's distance to `Scalar`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Kernel {
     /// Reference-order loops.
@@ -401,6 +182,10 @@ pub enum Kernel {
     Avx2,
     /// Blocked kernels, AVX-512 + FMA.
     Avx512,
+    /// bf16 products with f32 accumulation on AVX512-BF16 (`vdpbf16ps`).
+    Avx512Bf16,
+    /// bf16 products with f32 accumulation on the AMX matrix units (`tdpbf16ps`).
+    Amx,
 }
 
 /// A kernel name that is not one of [`Kernel::ALL`].
@@ -440,21 +225,37 @@ impl std::fmt::Display for Kernel {
 
 impl Kernel {
     /// Every kernel, slowest first.
-    pub const ALL: [Kernel; 4] = [
+    pub const ALL: [Kernel; 6] = [
         Kernel::Scalar,
         Kernel::Portable,
         Kernel::Avx2,
         Kernel::Avx512,
+        Kernel::Avx512Bf16,
+        Kernel::Amx,
     ];
 
-    /// The name `NTC_KERNEL` and `--kernel` take: `scalar`, `portable`, `avx2`, `avx512`.
+    /// The name `NTC_KERNEL` and `--kernel` take: `scalar`, `portable`, `avx2`, `avx512`,
+    /// `avx512bf16`, `amx`.
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Scalar => "scalar",
             Kernel::Portable => "portable",
             Kernel::Avx2 => "avx2",
             Kernel::Avx512 => "avx512",
+            Kernel::Avx512Bf16 => "avx512bf16",
+            Kernel::Amx => "amx",
         }
+    }
+
+    /// Whether its products round their operands to bf16.
+    pub fn is_bf16(self) -> bool {
+        matches!(self, Kernel::Avx512Bf16 | Kernel::Amx)
+    }
+
+    /// The FP32 kernel of the same instruction set (itself for the FP32 ones): what a
+    /// decoder runs, since decoded values must match the reference decoder.
+    pub fn exact(self) -> Kernel {
+        if self.is_bf16() { Kernel::Avx512 } else { self }
     }
 
     /// Whether this CPU runs it.
@@ -469,17 +270,35 @@ impl Kernel {
                     && is_x86_feature_detected!("avx512vl")
                     && is_x86_feature_detected!("fma")
             }
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512Bf16 => {
+                Kernel::Avx512.is_supported()
+                    && is_x86_feature_detected!("avx512bw")
+                    && is_x86_feature_detected!("avx512bf16")
+            }
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Amx => {
+                Kernel::Avx512.is_supported()
+                    && is_x86_feature_detected!("avx512bw")
+                    && amx::usable()
+            }
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
         }
     }
 
-    /// The fastest kernel this CPU runs.
+    /// The fastest kernel this CPU runs: AMX where the CPU and the OS allow it, then
+    /// AVX512-BF16, AVX-512, AVX2, portable.
     pub fn fastest() -> Kernel {
-        [Kernel::Avx512, Kernel::Avx2]
-            .into_iter()
-            .find(|k| k.is_supported())
-            .unwrap_or(Kernel::Portable)
+        [
+            Kernel::Amx,
+            Kernel::Avx512Bf16,
+            Kernel::Avx512,
+            Kernel::Avx2,
+        ]
+        .into_iter()
+        .find(|k| k.is_supported())
+        .unwrap_or(Kernel::Portable)
     }
 
     /// The kernel `NTC_KERNEL` names, if it is set: an error for a name that is not a
@@ -508,6 +327,11 @@ impl Kernel {
             .flatten()
             .unwrap_or_else(Kernel::fastest)
     }
+}
+
+/// The fastest FP32 kernel this CPU runs (for decoding).
+pub fn fastest_exact() -> Kernel {
+    Kernel::fastest().exact()
 }
 
 /// The reference order: for each output, the initial value, then the reduction ascending,
@@ -547,6 +371,12 @@ pub fn product(kernel: Kernel, p: &mut Product<'_>) {
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2 => unsafe { product_avx2(p) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512Bf16 => unsafe { bf16::product_avx512bf16(p) },
+        // SAFETY: as above (support includes the OS permission).
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Amx => unsafe { bf16::product_amx(p) },
         _ => product_portable(p),
     }
 }
@@ -555,7 +385,9 @@ pub fn product(kernel: Kernel, p: &mut Product<'_>) {
 mod tests {
     use super::*;
 
-    fn reference(p: &Product<'_>, before: &[f32]) -> Vec<f32> {
+    /// The product in f64, of the operands as given or (`bf16`) rounded to bf16 first.
+    fn reference(p: &Product<'_>, before: &[f32], bf16: bool) -> Vec<f32> {
+        let op = |x: f32| f64::from(if bf16 { round_bf16(x) } else { x });
         let mut out = before.to_vec();
         for r in 0..p.rows {
             for j in 0..p.cols {
@@ -565,8 +397,7 @@ mod tests {
                     Init::Bias(b) => f64::from(b[j]),
                 };
                 for k in 0..p.depth {
-                    acc +=
-                        f64::from(p.a[r * p.a_row + k * p.a_k]) * f64::from(p.w[k * p.w_row + j]);
+                    acc += op(p.a[r * p.a_row + k * p.a_k]) * op(p.w[k * p.w_row + j]);
                 }
                 out[r * p.out_row + j] = acc as f32;
             }
@@ -583,11 +414,21 @@ mod tests {
         assert_eq!("AVX512".parse::<Kernel>(), Ok(Kernel::Avx512));
         let e = "avx3".parse::<Kernel>().unwrap_err().to_string();
         assert!(
-            e.contains("\"avx3\"") && e.contains("scalar, portable, avx2, avx512"),
+            e.contains("\"avx3\"") && e.contains("scalar, portable, avx2, avx512, avx512bf16, amx"),
             "{e}"
         );
         assert!(Kernel::fastest().is_supported());
+        assert!(!fastest_exact().is_bf16());
+        assert_eq!(Kernel::Amx.exact(), Kernel::Avx512);
     }
+
+    /// Every kernel this CPU runs against the f64 product: the FP32 ones within f32
+    /// rounding of the sum; the bf16 ones within f32 rounding of the product of the
+    /// bf16-rounded operands (so the rounding is the only difference), and within the bf16
+    /// bound (2^-7 of the sum of |a w|, two roundings of 2^-8) of the unrounded product.
+    /// Shapes: every layer shape the profiles use (inputs 57, 71, 81, 89 before padding;
+    /// hidden 64; 5-16 outputs; tiles of 64 texels and their tails) and odd ones (rows not a
+    /// multiple of 16, reductions not a multiple of 32, five column vectors).
 
     #[test]
     fn every_kernel_matches_a_plain_product() {
@@ -600,9 +441,17 @@ mod tests {
             for (rows, cols, depth) in [
                 (1, 16, 1),
                 (64, 64, 71),
+                (64, 64, 57),
+                (64, 64, 81),
+                (64, 64, 89),
+                (64, 16, 64),
+                (9, 96, 64),
+                (64, 96, 9),
+                (37, 64, 64),
                 (13, 48, 64),
                 (7, 16, 5),
                 (64, 80, 64),
+                (69, 32, 33),
                 (6, 32, 0),
             ] {
                 for transposed in [false, true] {
@@ -631,14 +480,20 @@ mod tests {
                             cols,
                             depth,
                             init,
+                            packed_w: None,
                         };
-                        let want = reference(&p, &before);
+                        let want = reference(&p, &before, isa.is_bf16());
+                        let exact = reference(&p, &before, false);
                         product(isa, &mut p);
+                        // Inputs in [-1, 1]: the sum of |a w| is at most `depth`.
+                        let bound = 1e-5 * (1.0 + depth as f32);
+                        let bf16_bound = depth as f32 / 128.0 + bound;
                         for (i, (g, e)) in out.iter().zip(&want).enumerate() {
                             assert!(
-                                (g - e).abs() <= 1e-5 * (1.0 + depth as f32),
+                                (g - e).abs() <= bound,
                                 "{isa:?} {rows}x{cols}x{depth} {init:?} t={transposed} [{i}]: {g} vs {e}"
                             );
+                            assert!((g - exact[i]).abs() <= bf16_bound);
                         }
                     }
                 }
