@@ -46,7 +46,11 @@ fn fast_decoder(c: &mut Criterion) {
     let mut group = c.benchmark_group("fast_decoder");
     group.throughput(Throughput::Elements(texels));
     group.sample_size(10);
-    for kernel in Kernel::ALL.into_iter().filter(|k| k.is_supported()) {
+    // Decoding runs FP32 kernels only (the bf16 ones are for training).
+    for kernel in Kernel::ALL
+        .into_iter()
+        .filter(|k| k.is_supported() && !k.is_bf16())
+    {
         let mut model = Model::from_material(&material);
         if !model.set_kernel(kernel) {
             continue;
