@@ -284,9 +284,11 @@ impl<'m> ReferenceDecoder<'m> {
                 .zip(&layer.biases)
                 .enumerate()
             {
+                // docs/FORMAT.md §6.4: from the bias, ascending inputs, one fused
+                // multiply-add (a single rounding) per input.
                 let mut acc = bias;
                 for (w, x) in row.iter().zip(&a[..n_in]) {
-                    acc += w * x;
+                    acc = w.mul_add(*x, acc);
                 }
                 b[o] = layer.activation.apply(acc);
             }

@@ -171,6 +171,19 @@ pub enum Error {
         field: String,
     },
 
+    /// A source map's name is not a plain file name (`docs/FORMAT.md` §2): empty, `.` or
+    /// `..`, containing a path separator or a control character, or the name of another
+    /// source of the same texture set.
+    #[error("{field} {name:?} is not allowed: {rule}")]
+    BadName {
+        /// The field, named as in `docs/FORMAT.md`.
+        field: String,
+        /// The name found.
+        name: String,
+        /// The rule it breaks.
+        rule: &'static str,
+    },
+
     /// Fields that are each valid contradict one another.
     #[error("inconsistent material: {0}")]
     Inconsistent(String),

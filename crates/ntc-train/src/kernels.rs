@@ -521,8 +521,9 @@ fn product_scalar(p: &mut Product<'_>) {
                 Init::Accumulate => p.out[o],
                 Init::Bias(b) => b[j],
             };
+            // Fused multiply-add, ascending `k`: the order and rounding of docs/FORMAT.md §6.4.
             for k in 0..p.depth {
-                acc += p.a[r * p.a_row + k * p.a_k] * p.w[k * p.w_row + j];
+                acc = p.a[r * p.a_row + k * p.a_k].mul_add(p.w[k * p.w_row + j], acc);
             }
             p.out[o] = acc;
         }

@@ -136,7 +136,9 @@ fn read_container(bytes: &[u8]) -> Result<Vec<RawSection<'_>>> {
     let section_count = le32(&header[12..16]);
     let stored = le32(&header[16..20]);
     let computed = crc32fast::hash(&header[..16]);
-    if stored != computed {
+    // Under the fuzzer (`cfg(fuzzing)`, set by cargo-fuzz) checksums are not checked, so
+    // that mutated bytes reach the parsers instead of stopping here.
+    if stored != computed && !cfg!(fuzzing) {
         return Err(Error::Checksum {
             what: "file header".into(),
             stored,
@@ -186,7 +188,7 @@ fn read_container(bytes: &[u8]) -> Result<Vec<RawSection<'_>>> {
         let body_end = pos + SECTION_HEADER_LEN + length;
         let stored = le32(&bytes[body_end..body_end + SECTION_CRC_LEN]);
         let computed = crc32fast::hash(&bytes[pos..body_end]);
-        if stored != computed {
+        if stored != computed && !cfg!(fuzzing) {
             return Err(Error::Checksum {
                 what: format!("section {tag} at offset {pos}"),
                 stored,

@@ -48,6 +48,14 @@ fn validate_texture_set(t: &TextureSet, limits: &Limits) -> Result<()> {
     check_source_count(t.sources.len())?;
     for (i, s) in t.sources.iter().enumerate() {
         check_name_len(&format!("name of source {i}"), s.name.len())?;
+        check_source_name(i, &s.name)?;
+        if t.sources[..i].iter().any(|o| o.name == s.name) {
+            return Err(Error::BadName {
+                field: format!("name of source {i}"),
+                name: s.name.clone(),
+                rule: "two source maps have this name",
+            });
+        }
         if !(1..=4).contains(&s.components) {
             return Err(Error::invalid(
                 format!("components of source {i} ({})", s.name),
@@ -280,6 +288,27 @@ pub(super) fn check_name_len(field: &str, len: usize) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// A source map's name is a plain file name, so that a decompressor can write it into a
+/// folder as it stands: not empty, not `.` or `..`, no `/`, `\` or control character.
+fn check_source_name(index: usize, name: &str) -> Result<()> {
+    let rule = if name.is_empty() {
+        "a source name must not be empty"
+    } else if name == "." || name == ".." {
+        "a source name must not be . or .."
+    } else if name.contains(['/', '\\']) {
+        "a source name is a file name, not a path (no / or \\)"
+    } else if name.chars().any(char::is_control) {
+        "a source name must not contain control characters"
+    } else {
+        return Ok(());
+    };
+    Err(Error::BadName {
+        field: format!("name of source {index}"),
+        name: name.to_string(),
+        rule,
+    })
 }
 
 /// The number of feature levels: `1..=MAX_LEVELS`.
