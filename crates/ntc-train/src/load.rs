@@ -386,7 +386,8 @@ fn image_limits() -> image::Limits {
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(ntc_format::MAX_DIMENSION);
     limits.max_image_height = Some(ntc_format::MAX_DIMENSION);
-    limits.max_alloc = Some(4 << 30);
+    // Under the fuzzer, small enough that the f32 copy fits libFuzzer's memory limit.
+    limits.max_alloc = Some(if cfg!(fuzzing) { 4 << 20 } else { 4 << 30 });
     limits
 }
 
