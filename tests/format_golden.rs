@@ -3,7 +3,10 @@
 //! form of the sample-position formula) that must agree with `ReferenceDecoder`.
 
 use ntc_format::{Limits, Material, ReferenceDecoder};
-use ntc_tests::{GOLDEN_PATH, RawSection, build_container, golden_material, split_sections};
+use ntc_tests::{
+    GOLDEN_CLAMP_PATH, GOLDEN_PATH, RawSection, build_container, golden_clamp_material,
+    golden_material, split_sections,
+};
 
 /// Largest difference allowed between the f32 reference decoder and the f64 decoder below,
 /// on stored values in [0, 1]. f32 rounding over a 32-16-16-6 network gives about 1.5e-7 here.
@@ -11,25 +14,34 @@ const TOLERANCE: f64 = 2e-6;
 
 #[test]
 fn golden_file_is_reproducible() {
-    let bytes = golden_material()
-        .to_bytes()
-        .expect("golden material is valid");
+    check_reproducible(GOLDEN_PATH, &golden_material());
+}
+
+#[test]
+fn golden_clamp_file_is_reproducible() {
+    check_reproducible(GOLDEN_CLAMP_PATH, &golden_clamp_material());
+}
+
+/// `material` serialises to the file at `path` (rewritten first under `UPDATE_GOLDEN`), and
+/// the file reads back as `material`.
+fn check_reproducible(path: &str, material: &Material) {
+    let bytes = material.to_bytes().expect("golden material is valid");
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
-        std::fs::write(GOLDEN_PATH, &bytes).expect("write golden file");
+        std::fs::write(path, &bytes).expect("write golden file");
     }
-    let on_disk = std::fs::read(GOLDEN_PATH).expect(
-        "tests/data/golden.ntc is missing: run `UPDATE_GOLDEN=1 cargo test -p ntc-tests golden`",
-    );
+    let on_disk = std::fs::read(path).unwrap_or_else(|_| {
+        panic!("{path} is missing: run `UPDATE_GOLDEN=1 cargo test -p ntc-tests golden`")
+    });
     assert!(
         on_disk == bytes,
-        "golden_material() no longer serialises to tests/data/golden.ntc ({} vs {} bytes): the \
+        "the golden material no longer serialises to {path} ({} vs {} bytes): the \
          writer changed. If the change is intended (and FORMAT.md says so), regenerate with \
          UPDATE_GOLDEN=1",
         bytes.len(),
         on_disk.len()
     );
     let read = Material::from_bytes(&on_disk, &Limits::default()).expect("golden file reads");
-    assert_eq!(read, golden_material());
+    assert_eq!(&read, material);
 }
 
 #[test]
@@ -46,7 +58,13 @@ fn golden_file_with_clamp_addressing_decodes_as_the_spec_says() {
     assert_eq!(tset.payload[9], 0, "golden file is wrap-addressed");
     tset.payload[9] = 1; // addressing: clamp
     let patched = build_container(major, minor, &sections);
-    compare_all_texels(&patched);
+    // The checked-in twin is exactly the golden file with that one byte (and its CRC).
+    let twin = std::fs::read(GOLDEN_CLAMP_PATH).expect("golden clamp file");
+    assert!(
+        patched == twin,
+        "golden_clamp.ntc is not golden.ntc with clamp addressing"
+    );
+    compare_all_texels(&twin);
 }
 
 fn compare_all_texels(bytes: &[u8]) {

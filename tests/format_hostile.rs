@@ -367,3 +367,115 @@ fn regression_files_are_clean_errors() {
     }
     assert!(count >= 2, "only {count} regression files found in {dir}");
 }
+
+#[test]
+fn source_names_must_be_plain_distinct_file_names() {
+    for bad in ["", ".", "..", "maps/color.png", "..\\color.png", "a\nb.png"] {
+        let mut m = golden_material();
+        m.texture_set.sources[0].name = bad.into();
+        let err = m.to_bytes().expect_err(bad);
+        assert!(matches!(err, Error::BadName { .. }), "{bad:?}: {err}");
+    }
+    let mut m = golden_material();
+    m.texture_set.sources[1].name = m.texture_set.sources[0].name.clone();
+    let err = m.to_bytes().expect_err("duplicate");
+    assert!(matches!(err, Error::BadName { .. }), "{err}");
+    // The reader refuses the same in a file: `golden_color.png` -> `golden/color.png`.
+    let bytes = with_payload(
+        |p| {
+            let at = p
+                .windows(16)
+                .position(|w| w == b"golden_color.png")
+                .unwrap();
+            p[at + 6] = b'/';
+        },
+        b"TSET",
+    );
+    let err = expect_err(&bytes, "a path as a source name");
+    assert!(matches!(err, Error::BadName { .. }), "{err}");
+}
+
+#[test]
+fn any_number_of_channels_may_have_no_source() {
+    let mut m = golden_material();
+    for ch in &mut m.texture_set.channels[..3] {
+        ch.source = None;
+        ch.component = 0;
+    }
+    let bytes = m.to_bytes().expect("three channels without a source");
+    assert_eq!(Material::from_bytes(&bytes, &limits()).unwrap(), m);
+}
+
+#[test]
+fn the_required_flag_of_a_known_section_is_ignored_and_any_tag_bytes_are_a_tag() {
+    let (major, minor, mut sections) = split_sections(&golden());
+    for s in &mut sections {
+        s.flags ^= 1; // TSET, LATN, MLPW clear; META set
+    }
+    // An optional section whose tag is not ASCII is skipped like any unknown tag.
+    sections.insert(
+        1,
+        RawSection {
+            tag: [0xFF, b'T', b'R', 0],
+            flags: 0,
+            payload: vec![1, 2, 3],
+        },
+    );
+    let bytes = build_container(major, minor, &sections);
+    let read = read_bounded(&bytes).expect("flags of known sections carry no meaning");
+    assert_eq!(read, golden_material());
+    sections[1].flags = 1;
+    let err = expect_err(
+        &build_container(major, minor, &sections),
+        "required FF 54 52 00",
+    );
+    assert!(matches!(err, Error::UnknownRequiredSection { .. }), "{err}");
+}
+
+#[test]
+fn section_counts_below_three_lack_a_required_section() {
+    let (major, minor, sections) = split_sections(&golden());
+    for n in 0..3 {
+        let err = expect_err(
+            &build_container(major, minor, &sections[..n]),
+            "few sections",
+        );
+        assert!(matches!(err, Error::MissingSection { .. }), "{n}: {err}");
+    }
+}
+
+#[test]
+fn the_header_crc_is_checked_before_the_version() {
+    let mut bytes = golden();
+    bytes[8] = 2; // major 2, header CRC now wrong
+    let err = expect_err(&bytes, "major 2 with a bad CRC");
+    assert!(matches!(err, Error::Checksum { .. }), "{err}");
+    fix_checksums(&mut bytes);
+    let err = expect_err(&bytes, "major 2");
+    assert!(matches!(err, Error::UnsupportedVersion { .. }), "{err}");
+}
+
+#[test]
+fn nonzero_padding_and_invalid_utf8_metadata_are_refused() {
+    // The golden file's last grid (level 1 G1: 3 codes of 1 bit) ends the LATN payload
+    // with 5 unused bits and 3 padding bytes.
+    for (byte, bit) in [(4, 0x80), (1, 0x01)] {
+        let bytes = with_payload(
+            |p| {
+                let at = p.len() - byte;
+                p[at] |= bit;
+            },
+            b"LATN",
+        );
+        expect_err(&bytes, "nonzero padding");
+    }
+    let bytes = with_payload(
+        |p| {
+            let last = p.len() - 1;
+            p[last] = 0xFF;
+        },
+        b"META",
+    );
+    let err = expect_err(&bytes, "invalid UTF-8 in META");
+    assert!(matches!(err, Error::BadString { .. }), "{err}");
+}

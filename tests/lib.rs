@@ -11,6 +11,9 @@ use ntc_format::*;
 /// Path of the checked-in golden file.
 pub const GOLDEN_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/golden.ntc");
 
+/// Path of the checked-in clamp-addressed twin of the golden file.
+pub const GOLDEN_CLAMP_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/golden_clamp.ntc");
+
 /// SplitMix64: a tiny, fully specified PRNG (Steele, Lea, Flood 2014), so the golden file
 /// can be regenerated bit for bit by anyone.
 #[derive(Debug, Clone)]
@@ -162,6 +165,16 @@ pub fn golden_material() -> Material {
             ),
         ],
     }
+}
+
+/// The clamp-addressed twin of [`golden_material`]: the same material with addressing 1
+/// (clamp) instead of 0 (wrap), so that the edge texels of the test vectors in
+/// `docs/FORMAT.md` exercise both rules of §6.2. Its bytes differ from the golden file's
+/// in the addressing byte of `TSET` and that section's CRC only.
+pub fn golden_clamp_material() -> Material {
+    let mut m = golden_material();
+    m.texture_set.addressing = Addressing::Clamp;
+    m
 }
 
 /// One section as laid out in a file.

@@ -1,0 +1,147 @@
+//! Every CPU decoder gives the reference decoder's values bit for bit (`docs/FORMAT.md`
+//! §6.6): the trainer's model on every kernel this CPU runs (`Kernel::Scalar` and the SIMD
+//! products accumulate with fused multiply-adds from the bias, inputs ascending) and
+//! `ntc_train::decode_all`, the path of `ntc decompress`. `Kernel::Portable` does not fuse
+//! yet: see [`NOT_YET_FUSED`].
+
+use ntc_format::{
+    Addressing, ColorSpace, Limits, Material, ReferenceDecoder, SampleFormat, Semantic, SourceMap,
+};
+use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_PATH};
+use ntc_train::Kernel;
+use ntc_train::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
+use ntc_train::model::Model;
+use ntc_train::profile::Shape;
+use ntc_train::train::{TrainConfig, init_model, train};
+
+const DEMO_PATH: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../crates/ntc-viewer/assets/demo.ntc"
+);
+
+fn read(path: &str) -> Material {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    Material::from_bytes(&bytes, &Limits::default()).expect("reads")
+}
+
+/// A small material trained here: 19x11 (odd sizes), 3 channels, a few steps, clamp.
+fn trained() -> Material {
+    let (w, h, c) = (19u32, 11u32, 3usize);
+    let data: Vec<f32> = (0..w * h)
+        .flat_map(|i| {
+            let (x, y) = ((i % w) as f32, (i / w) as f32);
+            [x / 18.0, y / 10.0, ((x * 0.7 + y * 1.3).sin() + 1.0) / 2.0]
+        })
+        .collect();
+    let channel = |i: u8| ChannelInfo {
+        name: format!("c{i}"),
+        semantic: Semantic::Other,
+        color_space: ColorSpace::Linear,
+        source: 0,
+        component: i,
+    };
+    let set = TextureSetData {
+        width: w,
+        height: h,
+        channels: (0..c as u8).map(channel).collect(),
+        sources: vec![SourceMap {
+            name: "t.png".into(),
+            components: 3,
+            sample_format: SampleFormat::U8,
+            inverted: 0,
+        }],
+        mips: mip_chain(
+            Mip {
+                width: w,
+                height: h,
+                data,
+            },
+            c,
+        ),
+    };
+    let mut model = init_model(&set, &Shape::profile("0.5").unwrap(), 7);
+    model.addressing = Addressing::Clamp;
+    let config = TrainConfig {
+        steps: 20,
+        batch: 128,
+        threads: 1,
+        ..Default::default()
+    };
+    train(&mut model, &set, &config, |_| {}).unwrap();
+    let material = ntc_train::material_from_model(&model, &set, vec![]);
+    Material::from_bytes(&material.to_bytes().unwrap(), &Limits::default()).unwrap()
+}
+
+/// Every mip of `material` decoded by the reference decoder, as f32 bit patterns.
+fn reference_bits(material: &Material) -> Vec<Vec<u32>> {
+    let r = ReferenceDecoder::new(material).unwrap();
+    (0..material.texture_set.mip_count)
+        .map(|m| {
+            let image = r.decode_mip(m, &Limits::default()).unwrap();
+            image.data.iter().map(|v| v.to_bits()).collect()
+        })
+        .collect()
+}
+
+fn bits(values: &[f32]) -> Vec<u32> {
+    values.iter().map(|v| v.to_bits()).collect()
+}
+
+/// Kernels that do not yet follow §6.4: `Portable` multiplies and adds without fusing (a
+/// fused multiply-add is a slow library call without FMA hardware). It is held to the
+/// GPU tolerance of §6.6 until it fuses; every other kernel must match bit for bit.
+const NOT_YET_FUSED: [Kernel; 1] = [Kernel::Portable];
+const NOT_YET_FUSED_TOLERANCE: f32 = 5e-6;
+
+fn check(name: &str, material: &Material) {
+    let want = reference_bits(material);
+    let mut kernels = 0;
+    for &kernel in Kernel::ALL.iter() {
+        let mut model = Model::from_material(material);
+        if !model.set_kernel(kernel) {
+            continue; // not supported by this CPU
+        }
+        kernels += 1;
+        for (m, want) in want.iter().enumerate() {
+            let got = model.decode_mip(m as u32);
+            assert_eq!(got.len(), want.len());
+            if NOT_YET_FUSED.contains(&kernel) {
+                let worst = got
+                    .iter()
+                    .zip(want)
+                    .map(|(a, &b)| (a - f32::from_bits(b)).abs())
+                    .fold(0.0, f32::max);
+                assert!(
+                    worst <= NOT_YET_FUSED_TOLERANCE,
+                    "{name}: {kernel:?} kernel, mip {m}: |diff| {worst:e}"
+                );
+                continue;
+            }
+            let got = bits(&got);
+            let differ = got.iter().zip(want).filter(|(a, b)| a != b).count();
+            assert!(
+                differ == 0,
+                "{name}: {kernel:?} kernel, mip {m}: {differ} of {} values differ from the \
+                 reference decoder",
+                want.len()
+            );
+        }
+    }
+    assert!(kernels >= 2, "Scalar and Portable run everywhere");
+    let all = ntc_train::decode_all(material);
+    for (m, (got, want)) in all.iter().zip(&want).enumerate() {
+        assert!(bits(got) == *want, "{name}: decode_all, mip {m}");
+    }
+}
+
+#[test]
+fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_the_golden_files() {
+    check("golden.ntc", &read(GOLDEN_PATH));
+    check("golden_clamp.ntc", &read(GOLDEN_CLAMP_PATH));
+}
+
+#[test]
+fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_trained_materials() {
+    check("demo.ntc", &read(DEMO_PATH));
+    check("a small trained material", &trained());
+}
