@@ -85,7 +85,13 @@ pub fn decode(material: &Material, all_mips: bool) -> (Vec<Option<Vec<f32>>>, De
 /// As above, or a failed write.
 pub fn write_images(images: &[OutputImage], input: &Path, force: bool) -> Result<()> {
     let input_abs = crate::compress::absolute(input);
-    for image in images {
+    for (i, image) in images.iter().enumerate() {
+        // Two sources whose names differ only in the extension (`a.png`, `a.exr`).
+        ensure!(
+            !images[..i].iter().any(|o| o.path == image.path),
+            "two source maps would both be written to {}",
+            image.path.display()
+        );
         ensure!(
             crate::compress::absolute(&image.path) != input_abs,
             "refusing to overwrite the input {}",
@@ -150,11 +156,15 @@ pub fn images(
             let (w, h) = t.mip_size(m as u32);
             let mut values = Vec::with_capacity(w as usize * h as usize * n);
             for texel in data.chunks_exact(c) {
+                // docs/FORMAT.md §6.5: a mapped component is its stored value, inverted
+                // if the mask says so; a component no channel maps to is 1.0 as written,
+                // whatever its inverted bit.
                 for (k, f) in feed.iter().enumerate() {
-                    let mut v = f.map_or(1.0, |i| texel[i]);
-                    if source.inverted >> k & 1 == 1 {
-                        v = 1.0 - v;
-                    }
+                    let v = match f {
+                        Some(i) if source.inverted >> k & 1 == 1 => 1.0 - texel[*i],
+                        Some(i) => texel[*i],
+                        None => 1.0,
+                    };
                     values.push(v.clamp(0.0, 1.0));
                 }
             }

@@ -26,7 +26,21 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
         s,
         "size          {file_bytes} bytes, {bppc:.3} bits per pixel per channel"
     );
-    let _ = writeln!(s, "channels");
+    let _ = writeln!(s, "sources       (the files a decompressor writes back)");
+    for (i, src) in t.sources.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  {i:>2} {:<24} {} components, {}, inverted {}",
+            src.name,
+            src.components,
+            sample_format(src.sample_format),
+            component_mask(src.inverted),
+        );
+    }
+    let _ = writeln!(
+        s,
+        "channels      (stored value = clamp(scale * y + offset, 0, 1))"
+    );
     for (i, ch) in t.channels.iter().enumerate() {
         let source = match ch.source {
             Some(src) => {
@@ -41,17 +55,25 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
         };
         let _ = writeln!(
             s,
-            "  {i:>2} {:<14} {:<12} {:<8} from {source}",
+            "  {i:>2} {:<14} {:<12} {:<8} from {source:<24} scale {} offset {}",
             ch.name,
             format!("{:?}", ch.semantic).to_lowercase(),
             format!("{:?}", ch.color_space).to_lowercase(),
+            ch.mapping.scale,
+            ch.mapping.offset,
         );
     }
     let _ = writeln!(s, "feature levels ({:?})", material.latents.layout);
-    let mut latent_bits = 0u64;
+    // Per grid: bits of the codes, the bytes they pack into, and the bytes stored in the
+    // file once each grid is padded to 4 bytes (docs/FORMAT.md §3).
+    let (mut latent_bits, mut packed, mut stored) = (0u64, 0u64, 0u64);
     for (j, l) in material.latents.levels.iter().enumerate() {
-        let bits = |g: &ntc_format::Grid| g.len() * u64::from(g.bits);
-        latent_bits += bits(&l.g0) + bits(&l.g1);
+        for g in [&l.g0, &l.g1] {
+            let bits = g.len() * u64::from(g.bits);
+            latent_bits += bits;
+            packed += bits.div_ceil(8);
+            stored += bits.div_ceil(32) * 4;
+        }
         let _ = writeln!(
             s,
             "  F{j}  mips {}-{}  G0 {}x{} x {} ch x {} bit   G1 {}x{} x {} ch x {} bit",
@@ -82,6 +104,15 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
         .iter()
         .map(|l| u64::from(l.inputs) * u64::from(l.outputs))
         .sum();
+    let activations: Vec<&str> = n
+        .layers
+        .iter()
+        .map(|l| match l.activation {
+            ntc_format::Activation::Identity => "identity",
+            ntc_format::Activation::HardGelu => "hardgelu",
+            _ => "unknown",
+        })
+        .collect();
     let _ = writeln!(
         s,
         "network       {:?} {}, {:?} weights ({params} parameters, {macs} multiply-adds per texel)",
@@ -89,14 +120,43 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
         shape.join(" -> "),
         n.precision,
     );
+    let _ = writeln!(s, "activations   {}", activations.join(", "));
     let _ = writeln!(
         s,
-        "latents       {} bytes of {} total",
-        latent_bits / 8,
-        file_bytes
+        "latents       {latent_bits} bits: {packed} bytes packed, {stored} bytes as stored \
+         (each grid padded to 4 bytes), of {file_bytes} total"
     );
     for (k, v) in &material.metadata {
         let _ = writeln!(s, "meta          {k} = {v}");
+        if k == "profile" {
+            let _ = writeln!(
+                s,
+                "              (the ntc profile trained with: its name is the rate it gives on \
+                 the paper's sets, not this file's BPPC)"
+            );
+        }
     }
     Ok(s)
+}
+
+/// `u8`, `u16`, `f16`, `f32`, or the unknown code.
+fn sample_format(f: ntc_format::SampleFormat) -> String {
+    use ntc_format::SampleFormat as F;
+    match f {
+        F::U8 => "u8".into(),
+        F::U16 => "u16".into(),
+        F::F16 => "f16".into(),
+        F::F32 => "f32".into(),
+        F::Unknown(code) => format!("unknown sample format {code}"),
+        _ => format!("sample format {}", f.code()),
+    }
+}
+
+/// The components whose bits are set in `mask` (`rgba` letters), or `-`.
+fn component_mask(mask: u8) -> String {
+    let set: String = (0..4)
+        .filter(|c| mask >> c & 1 == 1)
+        .map(|c| ['r', 'g', 'b', 'a'][c])
+        .collect();
+    if set.is_empty() { "-".into() } else { set }
 }

@@ -132,6 +132,18 @@ fn compress_info_decompress_eval_end_to_end() {
         "roughness",
         "height",
         "srgb",
+        // Sources with sample format and inverted mask (the DirectX normal's green).
+        "Test_normal.png",
+        "3 components, u8, inverted g",
+        "Test_height.png",
+        "1 components, u16, inverted -",
+        // Mappings, activations, latents as stored, and what the profile means.
+        "scale ",
+        " offset ",
+        "activations   hardgelu, hardgelu, identity",
+        "bytes as stored",
+        "profile = 2.25",
+        "not this file's BPPC",
     ] {
         assert!(info.contains(needle), "info lacks {needle:?}:\n{info}");
     }
@@ -626,4 +638,66 @@ fn a_closed_stdout_does_not_stop_the_work() {
     );
     assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
     assert!(t.path("dec").join("Test_height_mip4.png").is_file());
+}
+
+const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/golden.ntc");
+
+fn golden() -> ntc_format::Material {
+    ntc_format::Material::read_from_path(GOLDEN, &ntc_format::Limits::default()).unwrap()
+}
+
+#[test]
+fn info_shows_mappings_masks_formats_activations_and_latent_bytes_as_stored() {
+    let o = ntc(&["info", GOLDEN]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info = stdout(&o);
+    for needle in [
+        "13 x 7, 4 mips, 6 channels, Wrap addressing",
+        "golden_normal.png",
+        "3 components, u8, inverted g",
+        "1 components, u16, inverted -",
+        "albedo.r",
+        "scale 0.25 offset 0.5",
+        "activations   hardgelu, hardgelu, identity",
+        // 224 + 96 + 64 + 3 bits; the last grid's 3 bits take a byte and pad to 4.
+        "387 bits: 49 bytes packed, 52 bytes as stored (each grid padded to 4 bytes)",
+    ] {
+        assert!(info.contains(needle), "info lacks {needle:?}:\n{info}");
+    }
+}
+
+#[test]
+fn decompress_writes_an_unmapped_component_as_one_whatever_its_inverted_bit() {
+    let t = TempDir::new("unmapped");
+    let mut m = golden();
+    // golden_normal.png has 3 components; channels map x and y. Mark z inverted too.
+    assert_eq!(m.texture_set.sources[1].inverted, 0b010);
+    m.texture_set.sources[1].inverted = 0b110;
+    let file = t.s("m.ntc");
+    m.write_to_path(&file).unwrap();
+    let o = ntc(&["decompress", &file, "-o", &t.s("out")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let normal = image::open(t.path("out").join("golden_normal.png"))
+        .unwrap()
+        .into_rgb8();
+    assert!(normal.pixels().all(|p| p[2] == 255), "z is written as 1.0");
+    // The mapped, inverted green is 1 - v: the decode of the unmodified file agrees.
+    let decoded = ntc_train::decode_all(&golden());
+    let y = decoded[0][4]; // texel (0, 0), channel normal.y
+    assert_eq!(normal.get_pixel(0, 0)[1], ((1.0 - y) * 255.0).round() as u8);
+}
+
+#[test]
+fn decompress_refuses_two_sources_that_would_write_one_file() {
+    let t = TempDir::new("collide");
+    let mut m = golden();
+    m.texture_set.sources[0].name = "maps.png".into();
+    m.texture_set.sources[1].name = "maps.tga".into();
+    let file = t.s("m.ntc");
+    m.write_to_path(&file).unwrap();
+    assert_fails(
+        &ntc(&["decompress", &file, "-o", &t.s("out")]),
+        "would both be written",
+    );
+    assert!(!t.path("out").join("maps.png").exists(), "nothing written");
 }
