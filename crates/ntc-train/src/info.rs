@@ -131,8 +131,8 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
         if k == "profile" {
             let _ = writeln!(
                 s,
-                "              (the ntc profile trained with: its name is the rate it gives on \
-                 the paper's sets, not this file's BPPC)"
+                "              (the ntc profile trained with: its latent bits per texel over 9 \
+                 channels, the paper's sets; not this file's BPPC)"
             );
         }
     }
