@@ -264,7 +264,9 @@ impl<'m> ReferenceDecoder<'m> {
 
     /// Runs the network on `input` and writes its raw outputs (before the channel mapping).
     ///
-    /// Each layer computes, in f32, `act(bias[o] + sum over i ascending of w[o][i] * in[i])`.
+    /// Each layer computes, in f32, `act(bias[o] + sum over i ascending of w[o][i] * in[i])`,
+    /// accumulating from the bias with one fused multiply-add per input (`docs/FORMAT.md`
+    /// §6.4).
     ///
     /// # Panics
     /// If `input.len() != self.input_len()` or `out.len() != self.channel_count()`.

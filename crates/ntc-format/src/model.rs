@@ -189,10 +189,19 @@ impl Default for OutputMapping {
 }
 
 impl OutputMapping {
-    /// The stored value for network output `y`: `clamp(y * scale + offset, 0, 1)`.
+    /// The stored value for network output `y`: `clamp(y * scale + offset, 0, 1)`, and 0
+    /// where that is NaN (a valid network can overflow to infinities; `docs/FORMAT.md` §6.5).
+    ///
+    /// ```
+    /// let m = ntc_format::OutputMapping { scale: 0.5, offset: 0.5 };
+    /// assert_eq!(m.apply(3.0), 1.0);
+    /// assert_eq!(m.apply(f32::NAN), 0.0);
+    /// assert_eq!(m.apply(f32::NEG_INFINITY), 0.0);
+    /// ```
     #[inline]
     pub fn apply(self, y: f32) -> f32 {
-        (y * self.scale + self.offset).clamp(0.0, 1.0)
+        // `max` returns its non-NaN operand: NaN becomes 0; otherwise this is the clamp.
+        (y * self.scale + self.offset).max(0.0).min(1.0)
     }
 }
 
