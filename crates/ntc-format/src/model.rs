@@ -200,8 +200,8 @@ impl OutputMapping {
     /// ```
     #[inline]
     pub fn apply(self, y: f32) -> f32 {
-        // `max` returns its non-NaN operand: NaN becomes 0; otherwise this is the clamp.
-        (y * self.scale + self.offset).max(0.0).min(1.0)
+        let v = y * self.scale + self.offset;
+        if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) }
     }
 }
 
