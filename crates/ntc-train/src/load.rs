@@ -532,7 +532,12 @@ pub fn load(specs: &[MapSpec], options: &LoadOptions) -> Result<TextureSetData> 
         for (t, texel) in data.chunks_exact_mut(channel_count).enumerate() {
             let px = &d.rgba[t * 4..t * 4 + 4];
             for c in 0..spec.channels {
-                let mut v = px[c].clamp(0.0, 1.0);
+                // A float file may hold NaN: stored as 0, as a decoder stores a NaN output.
+                let mut v = if px[c].is_nan() {
+                    0.0
+                } else {
+                    px[c].clamp(0.0, 1.0)
+                };
                 if spec.inverted >> c & 1 == 1 {
                     v = 1.0 - v;
                 }

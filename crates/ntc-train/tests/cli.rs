@@ -701,3 +701,57 @@ fn decompress_refuses_two_sources_that_would_write_one_file() {
     );
     assert!(!t.path("out").join("maps.png").exists(), "nothing written");
 }
+
+/// Images found by `fuzz/` (`load_image`): each file is the target's input, one byte that
+/// says how the map is read, then the image. Loading must not panic, and what loads must be
+/// stored values in `[0, 1]`.
+#[test]
+fn image_regressions_load_cleanly() {
+    use ntc_train::load::{LoadOptions, MapKind, MapSpec, load};
+    let dir = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tests/data/regressions/images"
+    );
+    let t = TempDir::new("image-regressions");
+    let (mut count, mut loaded) = (0, 0);
+    for entry in std::fs::read_dir(dir).expect("tests/data/regressions/images") {
+        let input = std::fs::read(entry.unwrap().path()).unwrap();
+        let (&how, image) = input.split_first().expect("a how byte");
+        // As in fuzz/fuzz_targets/load_image.rs.
+        let ext = ["png", "jpg", "tga", "exr"][usize::from(how >> 4 & 3)];
+        let path = t.path(&format!("map{count}.{ext}"));
+        std::fs::write(&path, image).unwrap();
+        let spec = MapSpec {
+            path,
+            kind: if how & 0x40 != 0 {
+                MapKind::Normal
+            } else {
+                MapKind::Roughness
+            },
+            channels: usize::from(how & 3) + 1,
+            color_space: if how & 4 != 0 {
+                ntc_format::ColorSpace::Srgb
+            } else {
+                ntc_format::ColorSpace::Linear
+            },
+            inverted: if how & 8 != 0 { 0b010 } else { 0 },
+        };
+        let options = LoadOptions {
+            normal_y_down: how & 8 != 0,
+            resize: false,
+            max_size: (how & 0x80 != 0).then_some(5),
+        };
+        if let Ok(set) = load(&[spec], &options) {
+            for mip in &set.mips {
+                assert!(mip.data.iter().all(|v| (0.0..=1.0).contains(v)));
+            }
+            loaded += 1;
+        }
+        count += 1;
+    }
+    // nan-in-exr.bin is a valid EXR: it must load (its NaN stored as 0).
+    assert!(
+        count >= 1 && loaded >= 1,
+        "{count} regression images, {loaded} loaded"
+    );
+}
