@@ -367,3 +367,33 @@ impl SpecDecoder {
             .collect()
     }
 }
+
+/// The payload lengths of `docs/FORMAT.md` §3 and §4, on the golden file: LATN is
+/// `4 + 28 L + sum of padded grids`, MLPW `4 + 8 count + (weights + biases) x value size`.
+#[test]
+fn payload_lengths_follow_the_formulas_of_the_page() {
+    let m = golden_material();
+    let (_, _, sections) = split_sections(&std::fs::read(GOLDEN_PATH).unwrap());
+    let len = |tag: &[u8; 4]| {
+        sections
+            .iter()
+            .find(|s| &s.tag == tag)
+            .unwrap()
+            .payload
+            .len()
+    };
+    let padded = |g: &ntc_format::Grid| (g.len() * u64::from(g.bits)).div_ceil(8).div_ceil(4) * 4;
+    let levels = &m.latents.levels;
+    let grids: u64 = levels.iter().map(|l| padded(&l.g0) + padded(&l.g1)).sum();
+    assert_eq!(grids, 28 + 12 + 8 + 4);
+    assert_eq!(len(b"LATN") as u64, 4 + 28 * levels.len() as u64 + grids);
+    let layers = &m.network.layers;
+    let values: u64 = layers
+        .iter()
+        .map(|l| u64::from(l.inputs) * u64::from(l.outputs) + u64::from(l.outputs))
+        .sum();
+    assert_eq!(
+        len(b"MLPW") as u64,
+        4 + 8 * layers.len() as u64 + values * 2
+    );
+}
