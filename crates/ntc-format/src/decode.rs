@@ -264,7 +264,9 @@ impl<'m> ReferenceDecoder<'m> {
 
     /// Runs the network on `input` and writes its raw outputs (before the channel mapping).
     ///
-    /// Each layer computes, in f32, `act(bias[o] + sum over i ascending of w[o][i] * in[i])`.
+    /// Each layer computes, in f32, `act(bias[o] + sum over i ascending of w[o][i] * in[i])`,
+    /// accumulating from the bias with one fused multiply-add per input (`docs/FORMAT.md`
+    /// §6.4).
     ///
     /// # Panics
     /// If `input.len() != self.input_len()` or `out.len() != self.channel_count()`.
@@ -284,9 +286,11 @@ impl<'m> ReferenceDecoder<'m> {
                 .zip(&layer.biases)
                 .enumerate()
             {
+                // docs/FORMAT.md §6.4: from the bias, ascending inputs, one fused
+                // multiply-add (a single rounding) per input.
                 let mut acc = bias;
                 for (w, x) in row.iter().zip(&a[..n_in]) {
-                    acc += w * x;
+                    acc = w.mul_add(*x, acc);
                 }
                 b[o] = layer.activation.apply(acc);
             }

@@ -132,6 +132,18 @@ fn compress_info_decompress_eval_end_to_end() {
         "roughness",
         "height",
         "srgb",
+        // Sources with sample format and inverted mask (the DirectX normal's green).
+        "Test_normal.png",
+        "3 components, u8, inverted g",
+        "Test_height.png",
+        "1 components, u16, inverted -",
+        // Mappings, activations, latents as stored, and what the profile means.
+        "scale ",
+        " offset ",
+        "activations   hardgelu, hardgelu, identity",
+        "bytes as stored",
+        "profile = 2.25",
+        "not this file's BPPC",
     ] {
         assert!(info.contains(needle), "info lacks {needle:?}:\n{info}");
     }
@@ -626,4 +638,120 @@ fn a_closed_stdout_does_not_stop_the_work() {
     );
     assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
     assert!(t.path("dec").join("Test_height_mip4.png").is_file());
+}
+
+const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/golden.ntc");
+
+fn golden() -> ntc_format::Material {
+    ntc_format::Material::read_from_path(GOLDEN, &ntc_format::Limits::default()).unwrap()
+}
+
+#[test]
+fn info_shows_mappings_masks_formats_activations_and_latent_bytes_as_stored() {
+    let o = ntc(&["info", GOLDEN]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info = stdout(&o);
+    for needle in [
+        "13 x 7, 4 mips, 6 channels, Wrap addressing",
+        "golden_normal.png",
+        "3 components, u8, inverted g",
+        "1 components, u16, inverted -",
+        "albedo.r",
+        "scale 0.25 offset 0.5",
+        "activations   hardgelu, hardgelu, identity",
+        // 224 + 96 + 64 + 3 bits; the last grid's 3 bits take a byte and pad to 4.
+        "387 bits: 49 bytes packed, 52 bytes as stored (each grid padded to 4 bytes)",
+    ] {
+        assert!(info.contains(needle), "info lacks {needle:?}:\n{info}");
+    }
+}
+
+#[test]
+fn decompress_writes_an_unmapped_component_as_one_whatever_its_inverted_bit() {
+    let t = TempDir::new("unmapped");
+    let mut m = golden();
+    // golden_normal.png has 3 components; channels map x and y. Mark z inverted too.
+    assert_eq!(m.texture_set.sources[1].inverted, 0b010);
+    m.texture_set.sources[1].inverted = 0b110;
+    let file = t.s("m.ntc");
+    m.write_to_path(&file).unwrap();
+    let o = ntc(&["decompress", &file, "-o", &t.s("out")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let normal = image::open(t.path("out").join("golden_normal.png"))
+        .unwrap()
+        .into_rgb8();
+    assert!(normal.pixels().all(|p| p[2] == 255), "z is written as 1.0");
+    // The mapped, inverted green is 1 - v: the decode of the unmodified file agrees.
+    let decoded = ntc_train::decode_all(&golden());
+    let y = decoded[0][4]; // texel (0, 0), channel normal.y
+    assert_eq!(normal.get_pixel(0, 0)[1], ((1.0 - y) * 255.0).round() as u8);
+}
+
+#[test]
+fn decompress_refuses_two_sources_that_would_write_one_file() {
+    let t = TempDir::new("collide");
+    let mut m = golden();
+    m.texture_set.sources[0].name = "maps.png".into();
+    m.texture_set.sources[1].name = "maps.tga".into();
+    let file = t.s("m.ntc");
+    m.write_to_path(&file).unwrap();
+    assert_fails(
+        &ntc(&["decompress", &file, "-o", &t.s("out")]),
+        "would both be written",
+    );
+    assert!(!t.path("out").join("maps.png").exists(), "nothing written");
+}
+
+/// Images found by `fuzz/` (`load_image`): each file is the target's input, one byte that
+/// says how the map is read, then the image. Loading must not panic, and what loads must be
+/// stored values in `[0, 1]`.
+#[test]
+fn image_regressions_load_cleanly() {
+    use ntc_train::load::{LoadOptions, MapKind, MapSpec, load};
+    let dir = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tests/data/regressions/images"
+    );
+    let t = TempDir::new("image-regressions");
+    let (mut count, mut loaded) = (0, 0);
+    for entry in std::fs::read_dir(dir).expect("tests/data/regressions/images") {
+        let input = std::fs::read(entry.unwrap().path()).unwrap();
+        let (&how, image) = input.split_first().expect("a how byte");
+        // As in fuzz/fuzz_targets/load_image.rs.
+        let ext = ["png", "jpg", "tga", "exr"][usize::from(how >> 4 & 3)];
+        let path = t.path(&format!("map{count}.{ext}"));
+        std::fs::write(&path, image).unwrap();
+        let spec = MapSpec {
+            path,
+            kind: if how & 0x40 != 0 {
+                MapKind::Normal
+            } else {
+                MapKind::Roughness
+            },
+            channels: usize::from(how & 3) + 1,
+            color_space: if how & 4 != 0 {
+                ntc_format::ColorSpace::Srgb
+            } else {
+                ntc_format::ColorSpace::Linear
+            },
+            inverted: if how & 8 != 0 { 0b010 } else { 0 },
+        };
+        let options = LoadOptions {
+            normal_y_down: how & 8 != 0,
+            resize: false,
+            max_size: (how & 0x80 != 0).then_some(5),
+        };
+        if let Ok(set) = load(&[spec], &options) {
+            for mip in &set.mips {
+                assert!(mip.data.iter().all(|v| (0.0..=1.0).contains(v)));
+            }
+            loaded += 1;
+        }
+        count += 1;
+    }
+    // nan-in-exr.bin is a valid EXR: it must load (its NaN stored as 0).
+    assert!(
+        count >= 1 && loaded >= 1,
+        "{count} regression images, {loaded} loaded"
+    );
 }
