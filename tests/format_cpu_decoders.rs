@@ -102,7 +102,9 @@ fn check(name: &str, material: &Material) {
 fn check_kernels(name: &str, material: &Material, not_yet_fused: bool) {
     let want = reference_bits(material);
     let mut kernels = 0;
-    for &kernel in Kernel::ALL.iter() {
+    // Every FP32 kernel: the bf16 ones round the operands of their products and are for
+    // training only (a decoder never runs them: `Model::from_material` picks an FP32 one).
+    for &kernel in Kernel::ALL.iter().filter(|k| !k.is_bf16()) {
         let mut model = Model::from_material(material);
         if !model.set_kernel(kernel) {
             continue; // not supported by this CPU
