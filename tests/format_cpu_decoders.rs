@@ -1,8 +1,8 @@
 //! Every CPU decoder gives the reference decoder's values bit for bit (`docs/FORMAT.md`
 //! §6.6): the trainer's model on every kernel this CPU runs (`Kernel::Scalar` and the SIMD
 //! products accumulate with fused multiply-adds from the bias, inputs ascending) and
-//! `ntc_train::decode_all`, the path of `ntc decompress`. `Kernel::Portable` does not fuse
-//! yet: see [`NOT_YET_FUSED`].
+//! `ntc_train::decode_all`, the path of `ntc decompress`. (`Kernel::Portable` fuses too:
+//! a hardware FMA where the target has one, a correctly rounded library call elsewhere.)
 
 use ntc_format::{
     Addressing, ColorSpace, Limits, Material, ReferenceDecoder, SampleFormat, Semantic, SourceMap,
@@ -87,19 +87,7 @@ fn bits(values: &[f32]) -> Vec<u32> {
     values.iter().map(|v| v.to_bits()).collect()
 }
 
-/// Kernels that do not yet follow §6.4: `Portable` multiplies and adds without fusing (a
-/// fused multiply-add is a slow library call without FMA hardware). It is held to the
-/// GPU tolerance of §6.6 until it fuses; every other kernel must match bit for bit.
-const NOT_YET_FUSED: [Kernel; 1] = [Kernel::Portable];
-const NOT_YET_FUSED_TOLERANCE: f32 = 5e-6;
-
 fn check(name: &str, material: &Material) {
-    check_kernels(name, material, true);
-}
-
-/// As [`check`]; `not_yet_fused` false skips the kernels of [`NOT_YET_FUSED`] (on
-/// materials whose values they do not bound).
-fn check_kernels(name: &str, material: &Material, not_yet_fused: bool) {
     let want = reference_bits(material);
     let mut kernels = 0;
     // Every FP32 kernel: the bf16 ones round the operands of their products and are for
@@ -113,21 +101,6 @@ fn check_kernels(name: &str, material: &Material, not_yet_fused: bool) {
         for (m, want) in want.iter().enumerate() {
             let got = model.decode_mip(m as u32);
             assert_eq!(got.len(), want.len());
-            if NOT_YET_FUSED.contains(&kernel) {
-                if !not_yet_fused {
-                    continue;
-                }
-                let worst = got
-                    .iter()
-                    .zip(want)
-                    .map(|(a, &b)| (a - f32::from_bits(b)).abs())
-                    .fold(0.0, f32::max);
-                assert!(
-                    worst <= NOT_YET_FUSED_TOLERANCE,
-                    "{name}: {kernel:?} kernel, mip {m}: |diff| {worst:e}"
-                );
-                continue;
-            }
             let got = bits(&got);
             let differ = got.iter().zip(want).filter(|(a, b)| a != b).count();
             assert!(
@@ -201,5 +174,5 @@ fn a_network_that_overflows_to_nan_decodes_to_zero_on_every_cpu_decoder() {
     );
     assert!(want[0].contains(&0), "the overflow reaches NaN");
     // `Portable` does not bound this case yet (it decodes some of these texels to 0.5).
-    check_kernels("an overflowing network", &m, false);
+    check("an overflowing network", &m);
 }

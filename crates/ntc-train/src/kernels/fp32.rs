@@ -52,9 +52,11 @@ impl Simd for Portable {
     }
     #[inline(always)]
     unsafe fn fma(a: [f32; 8], b: [f32; 8], c: [f32; 8]) -> [f32; 8] {
+        // Fused, as `docs/FORMAT.md` §6.4 decodes: the FMA instruction where the target has
+        // one (aarch64, x86 with FMA), a correctly rounded library call elsewhere.
         let mut out = c;
         for i in 0..8 {
-            out[i] += a[i] * b[i];
+            out[i] = a[i].mul_add(b[i], out[i]);
         }
         out
     }

@@ -168,9 +168,8 @@ impl Product<'_> {
 /// `Scalar` computes exactly what `ntc_format::ReferenceDecoder` computes (same operations
 /// in the same order, fused multiply-adds from the bias, inputs ascending): it is the
 /// executable check of the others. `Portable`, `Avx2` and `Avx512` run FP32
-/// register-blocked products in the same order (`Avx2` and `Avx512` fused, so bit-exact
-/// with `Scalar`; `Portable` unfused, within 5e-6) and the loops around them compiled for
-/// their instruction set. `Avx512Bf16` and `Amx` round
+/// register-blocked products in the same order, fused, so bit-exact with `Scalar`, and
+/// the loops around them compiled for their instruction set. `Avx512Bf16` and `Amx` round
 /// each product's operands to bf16 and accumulate in f32 (on the vector units, or on the
 /// matrix units), with the AVX-512 loops around them: for training only; a decoder runs
 /// the [`Kernel::exact`] counterpart. Tests bound every kernel's distance to `Scalar`.
