@@ -127,13 +127,10 @@ pub struct Compressed {
 impl Compressed {
     /// The measurement record of this material against `data`, the set it was made from.
     pub fn measurement(&self, set: impl Into<String>, data: &TextureSetData) -> Measurement {
-        let profile = self
-            .material
-            .metadata
-            .iter()
-            .find(|(k, _)| k == "profile")
-            .map_or_else(String::new, |(_, v)| v.clone());
-        let mut m = Measurement::new(set, Codec::Ntc { profile }, data, self.bytes, &self.quality);
+        let codec = Codec::Ntc {
+            profile: eval::profile_of(&self.material),
+        };
+        let mut m = Measurement::new(set, codec, data, self.bytes, &self.quality);
         m.seconds = Some(self.seconds);
         m.steps = Some(self.training.steps);
         m

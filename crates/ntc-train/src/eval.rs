@@ -270,16 +270,22 @@ pub fn measure_material(
 ) -> Result<Measurement> {
     let reference = load::load_reference(material, input)?;
     let decoded = crate::decode_all(material);
-    let profile = material
-        .metadata
-        .iter()
-        .find(|(k, _)| k == "profile")
-        .map_or_else(String::new, |(_, v)| v.clone());
     Ok(Measurement::new(
         name,
-        Codec::Ntc { profile },
+        Codec::Ntc {
+            profile: profile_of(material),
+        },
         &reference,
         bytes,
         &quality(&reference, &decoded),
     ))
+}
+
+/// The profile a material's metadata names (`META` key `profile`), empty when none.
+pub fn profile_of(material: &Material) -> String {
+    material
+        .metadata
+        .iter()
+        .find(|(k, _)| k == "profile")
+        .map_or_else(String::new, |(_, v)| v.clone())
 }
