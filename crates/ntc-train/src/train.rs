@@ -31,6 +31,11 @@ pub struct TrainConfig {
     pub finetune_fraction: f32,
     /// Share of steps whose mip is drawn uniformly instead of by area.
     pub uniform_lod_fraction: f32,
+    /// A level's latents take one Adam step per this many of its training steps, on the
+    /// sum of their gradients (1: every step). The update passes over the level's whole
+    /// grids, so it is the one part of a step whose cost grows with the texture rather than
+    /// the batch; spacing it out amortises it over more texel-samples.
+    pub latent_interval: u32,
     /// Fit the run to about this long: after a few timed steps the step count is set to what
     /// fits (never above `steps`), and corrected once a quarter of the way in.
     pub time_budget: Option<Duration>,
@@ -47,6 +52,7 @@ impl Default for TrainConfig {
             lr_network: 0.005,
             finetune_fraction: 0.05,
             uniform_lod_fraction: 0.05,
+            latent_interval: 1,
             time_budget: None,
         }
     }
@@ -182,6 +188,43 @@ struct Worker {
     texels: Vec<(u32, u32)>,
     targets: Vec<f32>,
     noise: Vec<Rng>,
+    /// This step's draws, `(x, y, noise stream)`, in drawing order.
+    drawn: Vec<(u32, u32, Rng)>,
+    /// The same, sorted by row.
+    sorted: Vec<(u32, u32, Rng)>,
+    /// Counting-sort buckets, one per row.
+    rows: Vec<u32>,
+}
+
+impl Worker {
+    /// Draws texels `range` of `step` (each from its own stream, so the draws do not depend
+    /// on which thread makes them) and sorts them by row: consecutive texels then read
+    /// neighbouring latent cells, targets and gradients, which the caches and the hardware
+    /// prefetchers serve, instead of a cache miss each. The order is a stable counting sort,
+    /// a function of the draws alone.
+    fn draw(&mut self, seed: u64, step: u32, range: std::ops::Range<usize>, (w, h): (u32, u32)) {
+        self.drawn.clear();
+        for j in range {
+            let mut r = Rng::stream(seed, u64::from(step), j as u64);
+            let (x, y) = (r.below(w), r.below(h));
+            self.drawn.push((x, y, r));
+        }
+        self.rows.clear();
+        self.rows.resize(h as usize + 1, 0);
+        for &(_, y, _) in &self.drawn {
+            self.rows[y as usize + 1] += 1;
+        }
+        for y in 1..self.rows.len() {
+            self.rows[y] += self.rows[y - 1];
+        }
+        self.sorted.clear();
+        self.sorted.resize(self.drawn.len(), (0, 0, Rng::new(0)));
+        for d in &self.drawn {
+            let slot = &mut self.rows[d.1 as usize];
+            self.sorted[*slot as usize] = d.clone();
+            *slot += 1;
+        }
+    }
 }
 
 /// Texels per pass of a worker (bounds its scratch memory).
@@ -217,6 +260,10 @@ pub fn train(
     );
     ensure!(config.steps >= 1, "at least one training step is needed");
     ensure!(
+        config.latent_interval >= 1,
+        "the latent update interval must be at least 1 step"
+    );
+    ensure!(
         (1..=1 << 24).contains(&config.batch),
         "the batch must hold 1 to 16777216 texels"
     );
@@ -243,6 +290,9 @@ fn train_in_pool(
             texels: Vec::with_capacity(PASS),
             targets: Vec::with_capacity(PASS * c),
             noise: Vec::with_capacity(PASS),
+            drawn: Vec::new(),
+            sorted: Vec::new(),
+            rows: Vec::new(),
         })
         .collect();
     let mut adam_w: Vec<Adam> = model.layers.iter().map(|l| Adam::new(l.w.len())).collect();
@@ -258,6 +308,8 @@ fn train_in_pool(
         .map(|l| Adam::new(l.g1.values.len()))
         .collect();
 
+    // Steps of each level whose latent gradients await their Adam step.
+    let mut pending = vec![0u32; model.levels.len()];
     let start = Instant::now();
     let mut steps = config.steps;
     let mut finetune_start = finetune_start(steps, config.finetune_fraction);
@@ -297,27 +349,35 @@ fn train_in_pool(
                     .map(|(k, worker)| {
                         let begin = (k * per_worker).min(batch);
                         let end = ((k + 1) * per_worker).min(batch);
+                        worker.draw(config.seed, step, begin..end, (w, h));
                         let mut sse = 0.0;
-                        let mut i = begin;
-                        while i < end {
-                            let n = PASS.min(end - i);
+                        let mut i = 0;
+                        while i < worker.sorted.len() {
+                            let n = PASS.min(worker.sorted.len() - i);
                             worker.texels.clear();
                             worker.targets.clear();
                             worker.noise.clear();
-                            for j in i..i + n {
-                                let mut r = Rng::stream(config.seed, u64::from(step), j as u64);
-                                worker.texels.push((r.below(w), r.below(h)));
+                            for (x, y, r) in &worker.sorted[i..i + n] {
+                                worker.texels.push((*x, *y));
                                 if train_latents {
-                                    worker.noise.push(r);
+                                    worker.noise.push(r.clone());
                                 }
                             }
-                            // A second loop, so that the (cache-missing) target reads of
-                            // many texels are in flight at once.
-                            for &(x, y) in &worker.texels {
-                                let at = (y as usize * w as usize + x as usize) * c;
-                                for &v in &target.data[at..at + c] {
-                                    worker.targets.push(v);
+                            // The targets are mostly cache misses: each is asked for a
+                            // few texels ahead, so that many are in flight at once.
+                            const AHEAD: usize = 8;
+                            let at =
+                                |&(x, y): &(u32, u32)| (y as usize * w as usize + x as usize) * c;
+                            for t in worker.texels.iter().take(AHEAD) {
+                                crate::model::prefetch(&target.data[at(t)..at(t) + c]);
+                            }
+                            for (k, t) in worker.texels.iter().enumerate() {
+                                if let Some(ahead) = worker.texels.get(k + AHEAD) {
+                                    crate::model::prefetch(&target.data[at(ahead)..at(ahead) + c]);
                                 }
+                                worker
+                                    .targets
+                                    .extend_from_slice(&target.data[at(t)..at(t) + c]);
                             }
                             sse += model_ref.train_pass(
                                 mip,
@@ -367,8 +427,12 @@ fn train_in_pool(
         model.sync_transposed();
 
         // Latents of the level this step used: reduce, Adam, clamp to the quantization range.
+        let j = model.level_of(mip);
         if train_latents {
-            let j = model.level_of(mip);
+            pending[j] += 1;
+        }
+        if train_latents && pending[j] >= config.latent_interval {
+            pending[j] = 0;
             let lr = config.lr_latents * anneal;
             let kernel = model.kernel();
             let level = &mut model.levels[j];

@@ -80,7 +80,7 @@ static CONFIG: TileConfig = TileConfig {
 /// [`usable`] returned true.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(super) unsafe fn configure() {
+pub(crate) unsafe fn configure() {
     // SAFETY: the configuration is valid and AMX is usable (the caller's promise).
     unsafe {
         std::arch::asm!("ldtilecfg [{}]", in(reg) &CONFIG, options(nostack, readonly));
@@ -93,7 +93,7 @@ pub(super) unsafe fn configure() {
 /// As [`configure`].
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(super) unsafe fn release() {
+pub(crate) unsafe fn release() {
     // SAFETY: as above.
     unsafe { std::arch::asm!("tilerelease", options(nostack, nomem)) };
 }
@@ -195,6 +195,206 @@ pub(super) unsafe fn tile_product_2x2(
             b = inout(reg) b => _,
             sb = in(reg) sb,
             bstep = in(reg) 16 * sb,
+            k = inout(reg) ksteps => _,
+            out("tmm0") _,
+            out("tmm1") _,
+            out("tmm2") _,
+            out("tmm3") _,
+            out("tmm4") _,
+            out("tmm5") _,
+            out("tmm6") _,
+            out("tmm7") _,
+            options(nostack),
+        );
+    }
+}
+
+/// Where a tile product's accumulators start (see [`gemm`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Start {
+    /// From zero.
+    Zero,
+    /// From a bias row (64-byte aligned, at least the output's columns), in every row.
+    Bias(*const f32),
+    /// From what the output holds.
+    Accumulate,
+}
+
+/// 32 zero floats: the rows `Start::Zero` loads (with stride 0).
+#[repr(C, align(64))]
+struct Zeros([f32; 32]);
+static ZEROS: Zeros = Zeros([0.0; 32]);
+
+/// `C = Cin + A B` over `row_tiles x col_tiles` tiles of 16 x 16 f32: 2 x 2 blocks where
+/// they fit, single tiles at the edges. Strides in bytes: `sc` of C (f32, rows 64-byte
+/// aligned for speed), `sa` of A (bf16 row-major, advancing 64 bytes a step of 32), `sb` of
+/// B (VNNI pair rows, 16 of them a step); `ksteps` steps of 32 along the reduction.
+///
+/// # Safety
+/// [`configure`] ran on this thread; every row read or written lies in its buffer
+/// (`row_tiles * 16` rows of C and A, `ksteps * 16` pair rows of B, `col_tiles * 16`
+/// columns of C and B; a bias row of `col_tiles * 16` floats); `ksteps >= 1`.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) unsafe fn gemm(
+    start: Start,
+    c: *mut f32,
+    sc: usize,
+    a: *const u16,
+    sa: usize,
+    b: *const u16,
+    sb: usize,
+    row_tiles: usize,
+    col_tiles: usize,
+    ksteps: usize,
+) {
+    // SAFETY: every pointer formed lies inside the buffers the caller vouches for.
+    unsafe {
+        for rt in (0..row_tiles).step_by(2) {
+            for ct in (0..col_tiles).step_by(2) {
+                let co = c.byte_add(rt * 16 * sc + ct * 64);
+                let (ci, sci) = match start {
+                    Start::Zero => (ZEROS.0.as_ptr(), 0),
+                    Start::Bias(p) => (p.add(ct * 16), 0),
+                    Start::Accumulate => (co.cast_const(), sc),
+                };
+                let ap = a.byte_add(rt * 16 * sa);
+                let bp = b.add(ct * 32);
+                if rt + 1 < row_tiles && ct + 1 < col_tiles {
+                    tile_mm_2x2(ci, sci, co, sc, ap, sa, bp, sb, ksteps);
+                    continue;
+                }
+                for (dr, dc) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                    if rt + dr < row_tiles && ct + dc < col_tiles {
+                        tile_mm(
+                            ci.byte_add(dr * 16 * sci + dc * 64),
+                            sci,
+                            co.byte_add(dr * 16 * sc + dc * 64),
+                            sc,
+                            ap.byte_add(dr * 16 * sa),
+                            sa,
+                            bp.add(dc * 32),
+                            sb,
+                            ksteps,
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One tile: `C = Cin + sum over ksteps of A[16 x 32] B[32 x 16]`, Cin read with stride
+/// `sci` (0: one row for all) and C written with stride `sco`.
+///
+/// # Safety
+/// As [`gemm`].
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn tile_mm(
+    cin: *const f32,
+    sci: usize,
+    cout: *mut f32,
+    sco: usize,
+    a: *const u16,
+    sa: usize,
+    b: *const u16,
+    sb: usize,
+    ksteps: usize,
+) {
+    // SAFETY: as the caller guarantees; the tiles are clobbers of this one block.
+    unsafe {
+        std::arch::asm!(
+            "tileloadd tmm0, [{ci} + {sci}*1]",
+            "2:",
+            "tileloadd tmm1, [{a} + {sa}*1]",
+            "tileloadd tmm2, [{b} + {sb}*1]",
+            "tdpbf16ps tmm0, tmm1, tmm2",
+            "add {a}, 64",
+            "lea {b}, [{b} + {sb}*8]",
+            "lea {b}, [{b} + {sb}*8]",
+            "dec {k}",
+            "jnz 2b",
+            "tilestored [{co} + {sco}*1], tmm0",
+            ci = in(reg) cin,
+            sci = in(reg) sci,
+            co = in(reg) cout,
+            sco = in(reg) sco,
+            a = inout(reg) a => _,
+            sa = in(reg) sa,
+            b = inout(reg) b => _,
+            sb = in(reg) sb,
+            k = inout(reg) ksteps => _,
+            out("tmm0") _,
+            out("tmm1") _,
+            out("tmm2") _,
+            options(nostack),
+        );
+    }
+}
+
+/// [`tile_mm`] on a 2 x 2 block of tiles (32 x 32 outputs): four accumulators, each A and
+/// B tile loaded serving two.
+///
+/// # Safety
+/// As [`gemm`].
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn tile_mm_2x2(
+    cin: *const f32,
+    sci: usize,
+    cout: *mut f32,
+    sco: usize,
+    a: *const u16,
+    sa: usize,
+    b: *const u16,
+    sb: usize,
+    ksteps: usize,
+) {
+    // SAFETY: as the caller guarantees; the tiles are clobbers of this one block.
+    unsafe {
+        std::arch::asm!(
+            "tileloadd tmm0, [{ci} + {sci}*1]",
+            "tileloadd tmm1, [{ci} + {sci}*1 + 64]",
+            "lea {ci}, [{ci} + {sci}*8]",
+            "lea {ci}, [{ci} + {sci}*8]",
+            "tileloadd tmm2, [{ci} + {sci}*1]",
+            "tileloadd tmm3, [{ci} + {sci}*1 + 64]",
+            "lea {a2}, [{a} + {sa}*8]",
+            "lea {a2}, [{a2} + {sa}*8]",
+            "2:",
+            "tileloadd tmm4, [{a} + {sa}*1]",
+            "tileloadd tmm5, [{a2} + {sa}*1]",
+            "tileloadd tmm6, [{b} + {sb}*1]",
+            "tileloadd tmm7, [{b} + {sb}*1 + 64]",
+            "tdpbf16ps tmm0, tmm4, tmm6",
+            "tdpbf16ps tmm1, tmm4, tmm7",
+            "tdpbf16ps tmm2, tmm5, tmm6",
+            "tdpbf16ps tmm3, tmm5, tmm7",
+            "add {a}, 64",
+            "add {a2}, 64",
+            "lea {b}, [{b} + {sb}*8]",
+            "lea {b}, [{b} + {sb}*8]",
+            "dec {k}",
+            "jnz 2b",
+            "tilestored [{co} + {sco}*1], tmm0",
+            "tilestored [{co} + {sco}*1 + 64], tmm1",
+            "lea {co}, [{co} + {sco}*8]",
+            "lea {co}, [{co} + {sco}*8]",
+            "tilestored [{co} + {sco}*1], tmm2",
+            "tilestored [{co} + {sco}*1 + 64], tmm3",
+            ci = inout(reg) cin => _,
+            sci = in(reg) sci,
+            co = inout(reg) cout => _,
+            sco = in(reg) sco,
+            a = inout(reg) a => _,
+            a2 = out(reg) _,
+            sa = in(reg) sa,
+            b = inout(reg) b => _,
+            sb = in(reg) sb,
             k = inout(reg) ksteps => _,
             out("tmm0") _,
             out("tmm1") _,

@@ -89,8 +89,18 @@ impl PackedW {
         self.pairs * 2 >= depth.div_ceil(32) * 32 && self.row >= 2 * cols
     }
 
-    fn ptr(&self) -> *const u16 {
+    pub(crate) fn ptr(&self) -> *const u16 {
         self.buf.0.as_ptr().cast()
+    }
+
+    /// Bytes between consecutive pair rows.
+    pub(crate) fn row_bytes(&self) -> usize {
+        2 * self.row
+    }
+
+    /// Pair rows (half the padded reduction).
+    pub(crate) fn pairs(&self) -> usize {
+        self.pairs
     }
 }
 

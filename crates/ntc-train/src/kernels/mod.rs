@@ -16,7 +16,7 @@ mod fp32;
 
 pub use bf16::PackedW;
 #[cfg(test)]
-pub(crate) use bf16::round_bf16;
+pub(crate) use bf16::{bf16 as bf16_bits, round_bf16};
 pub(crate) use fp32::{Simd, x86};
 use fp32::{product_avx2, product_avx512, product_portable};
 

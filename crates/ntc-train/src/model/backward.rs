@@ -5,7 +5,7 @@
 use ntc_format::Activation;
 
 use super::gather::prefetch;
-use super::{Grads, Model, TILE, TileWork};
+use super::{Grads, Model, TILE, TexelTaps, TileWork};
 use crate::kernels::{Init, Product, padded, product};
 use crate::rng::Rng;
 
@@ -104,34 +104,69 @@ impl Model {
             }
         }
         if let Some(j) = level {
-            let lv = &self.levels[j];
-            let (c0, c1) = (lv.g0.channels as usize, lv.g1.channels as usize);
-            let (g0, g1) = (&mut grads.g0[j], &mut grads.g1[j]);
-            g0.ensure(&lv.g0);
-            g1.ensure(&lv.g1);
             let kp = padded(self.input_len());
-            for t in 0..n {
-                let d = &work.grads[0][t * kp..(t + 1) * kp];
-                let taps = &work.taps[t];
-                for (corner, &base) in taps.g0.iter().enumerate() {
-                    let dst = &mut g0.values[base..base + c0];
-                    for (g, &v) in dst.iter_mut().zip(&d[corner * c0..(corner + 1) * c0]) {
-                        *g += v;
-                    }
+            self.scatter_latents(j, n, &work.grads[0], kp, work, grads);
+        }
+    }
+
+    /// Adds the input gradient `d` (rows of `stride`, the first `4 C0 + C1` columns the
+    /// latent ones) of the first `n` texels of the tile into level `j`'s latent gradients:
+    /// each G0 cell its slice, each G1 corner its bilinear share.
+    #[inline(always)]
+    pub(super) fn scatter_latents(
+        &self,
+        j: usize,
+        n: usize,
+        d: &[f32],
+        stride: usize,
+        work: &TileWork,
+        grads: &mut Grads,
+    ) {
+        let lv = &self.levels[j];
+        let (c0, c1) = (lv.g0.channels as usize, lv.g1.channels as usize);
+        let (g0, g1) = (&mut grads.g0[j], &mut grads.g1[j]);
+        g0.ensure(&lv.g0);
+        g1.ensure(&lv.g1);
+        for t in 0..n {
+            let d = &d[t * stride..t * stride + 4 * c0 + c1];
+            let taps = &work.taps[t];
+            for (corner, &base) in taps.g0.iter().enumerate() {
+                let dst = &mut g0.values[base..base + c0];
+                for (g, &v) in dst.iter_mut().zip(&d[corner * c0..(corner + 1) * c0]) {
+                    *g += v;
                 }
-                let [fx, fy] = taps.g1_frac;
-                let weights = [
-                    (1.0 - fx) * (1.0 - fy),
-                    fx * (1.0 - fy),
-                    (1.0 - fx) * fy,
-                    fx * fy,
-                ];
-                for (&base, &wgt) in taps.g1.iter().zip(&weights) {
-                    let dst = &mut g1.values[base..base + c1];
-                    for (g, &v) in dst.iter_mut().zip(&d[4 * c0..4 * c0 + c1]) {
-                        *g += wgt * v;
-                    }
+            }
+            let [fx, fy] = taps.g1_frac;
+            let weights = [
+                (1.0 - fx) * (1.0 - fy),
+                fx * (1.0 - fy),
+                (1.0 - fx) * fy,
+                fx * fy,
+            ];
+            for (&base, &wgt) in taps.g1.iter().zip(&weights) {
+                let dst = &mut g1.values[base..base + c1];
+                for (g, &v) in dst.iter_mut().zip(&d[4 * c0..4 * c0 + c1]) {
+                    *g += wgt * v;
                 }
+            }
+        }
+    }
+
+    /// Asks for the latent-gradient lines of `taps` (texels about to scatter), so they
+    /// arrive while the layers run.
+    #[inline(always)]
+    pub(super) fn prefetch_latent_grads(&self, j: usize, taps: &[TexelTaps], grads: &mut Grads) {
+        let lv = &self.levels[j];
+        let (c0, c1) = (lv.g0.channels as usize, lv.g1.channels as usize);
+        let (g0, g1) = (&mut grads.g0[j], &mut grads.g1[j]);
+        g0.ensure(&lv.g0);
+        g1.ensure(&lv.g1);
+        for taps in taps {
+            for &b in &taps.g0 {
+                prefetch(&g0.values[b..b + c0], true);
+            }
+            for &b in &taps.g1 {
+                prefetch(&g1.values[b..b + c1], true);
             }
         }
     }
@@ -160,19 +195,7 @@ impl Model {
             if let Some(j) = level {
                 // The latent gradients this tile will scatter into, fetched while the
                 // layers run.
-                let lv = &self.levels[j];
-                let (c0, c1) = (lv.g0.channels as usize, lv.g1.channels as usize);
-                let (g0, g1) = (&mut grads.g0[j], &mut grads.g1[j]);
-                g0.ensure(&lv.g0);
-                g1.ensure(&lv.g1);
-                for taps in &work.taps[..n] {
-                    for &b in &taps.g0 {
-                        prefetch(&g0.values[b..b + c0], true);
-                    }
-                    for &b in &taps.g1 {
-                        prefetch(&g1.values[b..b + c1], true);
-                    }
-                }
+                self.prefetch_latent_grads(j, &work.taps[..n], grads);
             }
             self.forward_tile(n, work);
             let y = &work.acts[last];

@@ -4,7 +4,7 @@
 
 use ntc_format::{grid_axis, lod_input, positional_encoding};
 
-use super::{Model, TileWork};
+use super::{Model, TexelTaps, TileWork};
 use crate::kernels::padded;
 use crate::rng::Rng;
 
@@ -80,30 +80,36 @@ impl Model {
         work: &mut TileWork,
     ) {
         match noise {
-            Some(n) => self.gather_with::<true>(mip, texels, &n[..texels.len()], work),
-            None => self.gather_with::<false>(mip, texels, &[], work),
+            Some(n) => self.gather_with::<true, false>(mip, texels, &n[..texels.len()], work),
+            None => self.gather_with::<false, false>(mip, texels, &[], work),
         }
     }
 
+    /// [`Model::gather`] with `work.taps` already computed by [`Model::locate`] (and their
+    /// cache lines requested a tile ahead).
     #[inline(always)]
-    fn gather_with<const NOISE: bool>(
+    pub(super) fn gather_located(
         &self,
         mip: u32,
         texels: &[(u32, u32)],
-        rngs: &[Rng],
+        noise: Option<&[Rng]>,
         work: &mut TileWork,
     ) {
+        match noise {
+            Some(n) => self.gather_with::<true, true>(mip, texels, &n[..texels.len()], work),
+            None => self.gather_with::<false, true>(mip, texels, &[], work),
+        }
+    }
+
+    /// Where each of `texels` of `mip` reads its latents (into `taps`), with those cache
+    /// lines requested, so that the (mostly missing) reads overlap.
+    #[inline(always)]
+    pub(super) fn locate(&self, mip: u32, texels: &[(u32, u32)], taps: &mut [TexelTaps]) {
         let (w, h) = self.mip_size(mip);
         let level = &self.levels[self.level_of(mip)];
         let (g0, g1) = (&level.g0, &level.g1);
         let (c0, c1) = (g0.channels as usize, g1.channels as usize);
-        let k = self.input_len();
-        let kp = padded(k);
-        let lod = lod_input(mip, self.mip_count);
-        let (h0, h1) = (0.5 * g0.step(), 0.5 * g1.step());
-        // First where every texel reads, with its cache lines requested, so the (mostly
-        // missing) reads of the whole tile overlap; then the reads.
-        for (taps, &(x, y)) in work.taps.iter_mut().zip(texels) {
+        for (taps, &(x, y)) in taps.iter_mut().zip(texels) {
             let sx = grid_axis(x, w, g0.width, self.addressing);
             let sy = grid_axis(y, h, g0.height, self.addressing);
             let cells = [
@@ -129,6 +135,26 @@ impl Model {
                 prefetch(&g1.values[taps.g1[n]..taps.g1[n] + c1], false);
             }
             taps.g1_frac = [sx.frac, sy.frac];
+        }
+    }
+
+    #[inline(always)]
+    fn gather_with<const NOISE: bool, const LOCATED: bool>(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        rngs: &[Rng],
+        work: &mut TileWork,
+    ) {
+        let level = &self.levels[self.level_of(mip)];
+        let (g0, g1) = (&level.g0, &level.g1);
+        let (c0, c1) = (g0.channels as usize, g1.channels as usize);
+        let k = self.input_len();
+        let kp = padded(k);
+        let lod = lod_input(mip, self.mip_count);
+        let (h0, h1) = (0.5 * g0.step(), 0.5 * g1.step());
+        if !LOCATED {
+            self.locate(mip, texels, &mut work.taps);
         }
         for (t, &(x, y)) in texels.iter().enumerate() {
             let key = if NOISE { noise_key(&rngs[t]) } else { 0 };

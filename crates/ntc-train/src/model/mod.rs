@@ -18,12 +18,20 @@
 mod backward;
 mod convert;
 mod forward;
+#[cfg(target_arch = "x86_64")]
+mod fused;
 mod gather;
 pub mod params;
 
 pub use crate::kernels::Kernel;
 pub use convert::material_from_model;
 pub use params::{Dense, LatentGrid, Model, ModelLevel};
+
+/// Asks for the cache lines of `values` ahead of use (a hint: no effect on results).
+#[inline(always)]
+pub(crate) fn prefetch(values: &[f32]) {
+    gather::prefetch(values, false);
+}
 
 use ntc_format::{Activation, Addressing, OutputMapping, input_len};
 
@@ -53,6 +61,9 @@ pub struct TileWork {
     taps: Vec<TexelTaps>,
     /// One texel's four G1 corners side by side, for the noisy gather.
     g1_corners: Vec<f32>,
+    /// The fused AMX pass's buffers (made on its first use).
+    #[cfg(target_arch = "x86_64")]
+    fused: Option<Box<fused::FusedWork>>,
 }
 
 /// Gradient of one latent grid.
@@ -243,6 +254,8 @@ impl Model {
                     .max()
                     .unwrap_or(0)
             ],
+            #[cfg(target_arch = "x86_64")]
+            fused: None,
         }
     }
 
@@ -282,6 +295,25 @@ impl Model {
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Amx {
+            // SAFETY: a model's kernel is one this CPU supports.
+            let fused = unsafe {
+                self.train_pass_fused(
+                    mip,
+                    texels,
+                    target,
+                    noise,
+                    train_latents,
+                    loss_scale,
+                    work,
+                    grads,
+                )
+            };
+            if let Some(sse) = fused {
+                return sse;
+            }
+        }
         dispatch!(
             self.kernel,
             self.train_pass_impl

@@ -101,6 +101,11 @@ pub struct CompressArgs {
     /// Adam learning rate of the network (cosine-annealed to 0).
     #[arg(long, default_value_t = TrainConfig::default().lr_network)]
     pub lr_network: f32,
+    /// Steps between a level's latent updates (Adam on the gradients summed over them):
+    /// more texel-samples per pass over the grids
+    #[arg(long, default_value_t = TrainConfig::default().latent_interval,
+          value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub latent_interval: u32,
     /// Normal maps use the DirectX convention (green = -Y); they are flipped to OpenGL and
     /// flipped back by `decompress`.
     #[arg(long)]
@@ -159,6 +164,7 @@ impl CompressArgs {
                 threads: self.threads.unwrap_or_else(all_cores),
                 lr_latents: self.lr_latents,
                 lr_network: self.lr_network,
+                latent_interval: self.latent_interval,
                 time_budget: self.time_budget,
                 ..TrainConfig::default()
             },
