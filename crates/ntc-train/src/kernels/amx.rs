@@ -214,8 +214,6 @@ pub(super) unsafe fn tile_product_2x2(
 pub(crate) enum Start {
     /// From zero.
     Zero,
-    /// From a bias row (64-byte aligned, at least the output's columns), in every row.
-    Bias(*const f32),
     /// From what the output holds.
     Accumulate,
 }
@@ -225,7 +223,7 @@ pub(crate) enum Start {
 struct Zeros([f32; 32]);
 static ZEROS: Zeros = Zeros([0.0; 32]);
 
-/// `C = Cin + A B` over `row_tiles x col_tiles` tiles of 16 x 16 f32: 2 x 2 blocks where
+/// `C = A B` or `C += A B` over `row_tiles x col_tiles` tiles of 16 x 16 f32: 2 x 2 blocks where
 /// they fit, single tiles at the edges. Strides in bytes: `sc` of C (f32, rows 64-byte
 /// aligned for speed), `sa` of A (bf16 row-major, advancing 64 bytes a step of 32), `sb` of
 /// B (VNNI pair rows, 16 of them a step); `ksteps` steps of 32 along the reduction.
@@ -233,7 +231,7 @@ static ZEROS: Zeros = Zeros([0.0; 32]);
 /// # Safety
 /// [`configure`] ran on this thread; every row read or written lies in its buffer
 /// (`row_tiles * 16` rows of C and A, `ksteps * 16` pair rows of B, `col_tiles * 16`
-/// columns of C and B; a bias row of `col_tiles * 16` floats); `ksteps >= 1`.
+/// columns of C and B); `ksteps >= 1`.
 #[cfg(target_arch = "x86_64")]
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
@@ -256,13 +254,16 @@ pub(crate) unsafe fn gemm(
                 let co = c.byte_add(rt * 16 * sc + ct * 64);
                 let (ci, sci) = match start {
                     Start::Zero => (ZEROS.0.as_ptr(), 0),
-                    Start::Bias(p) => (p.add(ct * 16), 0),
                     Start::Accumulate => (co.cast_const(), sc),
                 };
                 let ap = a.byte_add(rt * 16 * sa);
                 let bp = b.add(ct * 32);
                 if rt + 1 < row_tiles && ct + 1 < col_tiles {
-                    tile_mm_2x2(ci, sci, co, sc, ap, sa, bp, sb, ksteps);
+                    if matches!(start, Start::Zero) {
+                        tile_mm_2x2_zero(co, sc, ap, sa, bp, sb, ksteps);
+                    } else {
+                        tile_mm_2x2(ci, sci, co, sc, ap, sa, bp, sb, ksteps);
+                    }
                     continue;
                 }
                 for (dr, dc) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
@@ -388,6 +389,73 @@ unsafe fn tile_mm_2x2(
             "tilestored [{co} + {sco}*1 + 64], tmm3",
             ci = inout(reg) cin => _,
             sci = in(reg) sci,
+            co = inout(reg) cout => _,
+            sco = in(reg) sco,
+            a = inout(reg) a => _,
+            a2 = out(reg) _,
+            sa = in(reg) sa,
+            b = inout(reg) b => _,
+            sb = in(reg) sb,
+            k = inout(reg) ksteps => _,
+            out("tmm0") _,
+            out("tmm1") _,
+            out("tmm2") _,
+            out("tmm3") _,
+            out("tmm4") _,
+            out("tmm5") _,
+            out("tmm6") _,
+            out("tmm7") _,
+            options(nostack),
+        );
+    }
+}
+
+/// [`tile_mm_2x2`] starting from zero (`tilezero`, no load).
+///
+/// # Safety
+/// As [`gemm`].
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn tile_mm_2x2_zero(
+    cout: *mut f32,
+    sco: usize,
+    a: *const u16,
+    sa: usize,
+    b: *const u16,
+    sb: usize,
+    ksteps: usize,
+) {
+    // SAFETY: as the caller guarantees; the tiles are clobbers of this one block.
+    unsafe {
+        std::arch::asm!(
+            "tilezero tmm0",
+            "tilezero tmm1",
+            "tilezero tmm2",
+            "tilezero tmm3",
+            "lea {a2}, [{a} + {sa}*8]",
+            "lea {a2}, [{a2} + {sa}*8]",
+            "2:",
+            "tileloadd tmm4, [{a} + {sa}*1]",
+            "tileloadd tmm5, [{a2} + {sa}*1]",
+            "tileloadd tmm6, [{b} + {sb}*1]",
+            "tileloadd tmm7, [{b} + {sb}*1 + 64]",
+            "tdpbf16ps tmm0, tmm4, tmm6",
+            "tdpbf16ps tmm1, tmm4, tmm7",
+            "tdpbf16ps tmm2, tmm5, tmm6",
+            "tdpbf16ps tmm3, tmm5, tmm7",
+            "add {a}, 64",
+            "add {a2}, 64",
+            "lea {b}, [{b} + {sb}*8]",
+            "lea {b}, [{b} + {sb}*8]",
+            "dec {k}",
+            "jnz 2b",
+            "tilestored [{co} + {sco}*1], tmm0",
+            "tilestored [{co} + {sco}*1 + 64], tmm1",
+            "lea {co}, [{co} + {sco}*8]",
+            "lea {co}, [{co} + {sco}*8]",
+            "tilestored [{co} + {sco}*1], tmm2",
+            "tilestored [{co} + {sco}*1 + 64], tmm3",
             co = inout(reg) cout => _,
             sco = in(reg) sco,
             a = inout(reg) a => _,

@@ -4,8 +4,9 @@
 //! packs or copies its operands.
 //!
 //! Per layer `l` (inputs `I`, outputs `O`; `Ip`, `Op` padded to 16, `Ik`, `Ok` to 32):
-//! - forward: `Z = b + X W^T` with `X` as bf16 rows (`TILE x Ik`) and `W^T` the layer's
-//!   packed VNNI weights; the activation writes the next layer's bf16 rows and, for the
+//! - forward: `Z = X W^T` with `X` as bf16 rows (`TILE x Ik`) and `W^T` the layer's
+//!   packed VNNI weights (tiles start at zero); the pass that adds the bias and applies the
+//!   activation writes the next layer's bf16 rows and, for the
 //!   weight gradient, the same values as *texel pairs* (`TILE/2` rows of `(x[2t][i],
 //!   x[2t+1][i])`, the B layout whose reduction runs over texels);
 //! - backward: `dZ = dA * act'(Z)` in f32, its column sums the bias gradient, then `dZ` as
@@ -258,15 +259,18 @@ pub(crate) fn transpose16(r: &mut [__m512; 16]) {
     }
 }
 
-/// `TILE` rows of `16 vecs` floats (stride `stride`), through hardGELU when `GELU`, as bf16
-/// rows (`ik` each, zero padded) and as texel pairs (`32 vecs` u16 each).
+/// `TILE` rows of `16 vecs` floats (stride `stride`) as bf16 rows (`ik` each, zero padded)
+/// and as texel pairs (`32 vecs` u16 each). With `LAYER`, the rows are a layer's products:
+/// `bias` is added first (and the sum written back: the pre-activation the backward pass
+/// reads), then hardGELU.
 ///
 /// # Safety
-/// The buffers hold those shapes; `16 vecs <= ik`.
+/// The buffers hold those shapes (`bias`, with `LAYER`, `16 vecs` floats); `16 vecs <= ik`.
 #[inline]
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx2,fma")]
-unsafe fn to_rows_and_pairs<const GELU: bool>(
-    src: *const f32,
+unsafe fn to_rows_and_pairs<const LAYER: bool>(
+    src: *mut f32,
+    bias: *const f32,
     stride: usize,
     vecs: usize,
     rows: *mut u16,
@@ -278,9 +282,15 @@ unsafe fn to_rows_and_pairs<const GELU: bool>(
         for r in 0..TILE / 2 {
             let (t0, t1) = (2 * r, 2 * r + 1);
             for v in 0..vecs {
-                let mut x0 = _mm512_loadu_ps(src.add(t0 * stride + 16 * v));
-                let mut x1 = _mm512_loadu_ps(src.add(t1 * stride + 16 * v));
-                if GELU {
+                let (p0, p1) = (src.add(t0 * stride + 16 * v), src.add(t1 * stride + 16 * v));
+                let mut x0 = _mm512_loadu_ps(p0);
+                let mut x1 = _mm512_loadu_ps(p1);
+                if LAYER {
+                    let b = _mm512_loadu_ps(bias.add(16 * v));
+                    x0 = _mm512_add_ps(x0, b);
+                    x1 = _mm512_add_ps(x1, b);
+                    _mm512_storeu_ps(p0, x0);
+                    _mm512_storeu_ps(p1, x1);
                     x0 = gelu(x0);
                     x1 = gelu(x1);
                 }
@@ -410,7 +420,8 @@ impl Model {
                 let l0 = &mut fw.layers[0];
                 let d = l0.dims;
                 to_rows_and_pairs::<false>(
-                    work.acts[0].as_ptr(),
+                    work.acts[0].as_ptr().cast_mut(),
+                    std::ptr::null(),
                     d.ip,
                     d.ip / 16,
                     l0.x_rows.u16(),
@@ -426,7 +437,7 @@ impl Model {
                 let d = lb.dims;
                 debug_assert_eq!(packed.pairs() * 2, d.ik);
                 amx::gemm(
-                    Start::Bias(lb.bias.f32()),
+                    Start::Zero,
                     lb.z.f32(),
                     4 * d.op,
                     lb.x_rows.u16(),
@@ -442,6 +453,7 @@ impl Model {
                     debug_assert_eq!(nd.ip, d.op);
                     to_rows_and_pairs::<true>(
                         lb.z.f32(),
+                        lb.bias.f32(),
                         d.op,
                         d.op / 16,
                         next.x_rows.u16(),
@@ -454,6 +466,7 @@ impl Model {
             {
                 let lb = &mut fw.layers[count - 1];
                 let op = lb.dims.op;
+                let bias = std::slice::from_raw_parts(lb.bias.f32(), op);
                 let z = std::slice::from_raw_parts(lb.z.f32(), TILE * op);
                 let dy = std::slice::from_raw_parts_mut(lb.d.f32(), TILE * op);
                 dy.fill(0.0);
@@ -461,9 +474,10 @@ impl Model {
                     let rows = dy[t * op..t * op + c]
                         .iter_mut()
                         .zip(&z[t * op..t * op + c])
+                        .zip(&bias[..c])
                         .zip(&target[t * c..(t + 1) * c]);
-                    for ((d, &y), &tv) in rows {
-                        let e = y - tv;
+                    for (((d, &zv), &b), &tv) in rows {
+                        let e = (zv + b) - tv;
                         sse += f64::from(e * e);
                         *d = 2.0 * e * loss_scale;
                     }
