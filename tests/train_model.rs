@@ -473,3 +473,50 @@ fn bf16_training_is_within_a_tenth_of_a_db_of_fp32() {
         );
     }
 }
+
+/// `latent_interval`: a level's latents take their Adam step once per that many of its
+/// steps (on the summed gradients), the network every step; 0 is refused by name.
+#[test]
+fn latents_update_once_per_interval() {
+    let data = synthetic_set(32, 32, 3);
+    let run = |interval: u32, steps: u32| {
+        let mut model = init_model(&data, &small_shape(), 7);
+        let mut start = model.clone();
+        for l in &mut start.levels {
+            l.g0.quantize_in_place();
+            l.g1.quantize_in_place();
+        }
+        let config = TrainConfig {
+            steps,
+            batch: 256,
+            threads: 1,
+            seed: 7,
+            finetune_fraction: 0.0,
+            uniform_lod_fraction: 0.0,
+            latent_interval: interval,
+            ..Default::default()
+        };
+        train(&mut model, &data, &config, |_| {}).unwrap();
+        let latents_moved = model.levels != start.levels;
+        let network_moved = model
+            .layers
+            .iter()
+            .zip(&start.layers)
+            .any(|(a, b)| a.w != b.w);
+        (latents_moved, network_moved)
+    };
+    // One step: the latents move only when they update every step.
+    assert_eq!(run(1, 1), (true, true));
+    assert_eq!(run(2, 1), (false, true));
+    // Enough steps for every level drawn to reach its interval.
+    assert_eq!(run(2, 40), (true, true));
+    let mut model = init_model(&data, &small_shape(), 7);
+    let config = TrainConfig {
+        latent_interval: 0,
+        ..Default::default()
+    };
+    let err = train(&mut model, &data, &config, |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("latent update interval"), "{err}");
+}

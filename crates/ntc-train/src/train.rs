@@ -34,7 +34,8 @@ pub struct TrainConfig {
     /// A level's latents take one Adam step per this many of its training steps, on the
     /// sum of their gradients (1: every step). The update passes over the level's whole
     /// grids, so it is the one part of a step whose cost grows with the texture rather than
-    /// the batch; spacing it out amortises it over more texel-samples.
+    /// the batch; spacing it out amortises it over more texel-samples. 4 measured best at
+    /// equal wall time (`docs/TRAINING.md`, "The fused training step").
     pub latent_interval: u32,
     /// Fit the run to about this long: after a few timed steps the step count is set to what
     /// fits (never above `steps`), and corrected once a quarter of the way in.
@@ -52,7 +53,7 @@ impl Default for TrainConfig {
             lr_network: 0.005,
             finetune_fraction: 0.05,
             uniform_lod_fraction: 0.05,
-            latent_interval: 1,
+            latent_interval: 4,
             time_budget: None,
         }
     }
