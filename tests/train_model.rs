@@ -520,3 +520,32 @@ fn latents_update_once_per_interval() {
         .to_string();
     assert!(err.contains("latent update interval"), "{err}");
 }
+
+/// The sparse latent update (touched cells, the rest caught up) trains as well as the dense
+/// pass at equal steps: within 0.1 dB, on a set whose batch touches a fraction of G0's cells
+/// each step (64 texels of 128^2, 32^2 cells), so the catch-up is what is tested.
+#[test]
+fn sparse_latent_update_trains_like_the_dense_pass() {
+    let data = synthetic_set(128, 128, 4);
+    let psnr = |sparse: bool| {
+        let mut model = init_model(&data, &small_shape(), 3);
+        let config = TrainConfig {
+            steps: 800,
+            batch: 64,
+            threads: 2,
+            seed: 3,
+            latent_interval: 1,
+            sparse_latents: sparse,
+            ..Default::default()
+        };
+        train(&mut model, &data, &config, |_| {}).unwrap();
+        let material = ntc_train::material_from_model(&model, &data, vec![]);
+        ntc_train::eval::quality(&data, &ntc_train::decode_all(&material)).psnr
+    };
+    let (dense, sparse) = (psnr(false), psnr(true));
+    eprintln!("dense {dense:.3} dB, sparse {sparse:.3} dB");
+    assert!(
+        (sparse - dense).abs() <= 0.1,
+        "sparse {sparse:.3} dB, dense {dense:.3} dB"
+    );
+}

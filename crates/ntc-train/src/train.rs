@@ -12,6 +12,8 @@ use crate::model::{Grads, LatentGrad, LatentGrid, Model, ModelLevel, TileWork};
 use crate::profile::{Shape, level_layout};
 use crate::rng::Rng;
 
+mod sparse;
+
 /// Settings of one training run.
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
@@ -37,6 +39,11 @@ pub struct TrainConfig {
     /// the batch; spacing it out amortises it over more texel-samples. 4 measured best at
     /// equal wall time (`docs/TRAINING.md`, "The fused training step").
     pub latent_interval: u32,
+    /// The latents' Adam step visits only the cells the batch touched, catching the others
+    /// up when next touched (`train/sparse.rs`: the dense result, without the pass over the
+    /// whole grid). Off by default: as it stands (scalar, cells in touch order) it measured
+    /// half the dense pass's speed (`docs/TRAINING.md`).
+    pub sparse_latents: bool,
     /// Fit the run to about this long: after a few timed steps the step count is set to what
     /// fits (never above `steps`), and corrected once a quarter of the way in.
     pub time_budget: Option<Duration>,
@@ -54,6 +61,7 @@ impl Default for TrainConfig {
             finetune_fraction: 0.05,
             uniform_lod_fraction: 0.05,
             latent_interval: 4,
+            sparse_latents: false,
             time_budget: None,
         }
     }
@@ -309,6 +317,9 @@ fn train_in_pool(
         .map(|l| Adam::new(l.g1.values.len()))
         .collect();
 
+    let mut sparse_g0 = vec![sparse::Sparse::default(); model.levels.len()];
+    let mut sparse_g1 = vec![sparse::Sparse::default(); model.levels.len()];
+    let mut powers = sparse::Powers::default();
     // Steps of each level whose latent gradients await their Adam step.
     let mut pending = vec![0u32; model.levels.len()];
     let start = Instant::now();
@@ -321,6 +332,14 @@ fn train_in_pool(
     let mut step = 0;
     while step < steps {
         if !frozen && step >= finetune_start {
+            finish_sparse(
+                model,
+                &mut sparse_g0,
+                &mut sparse_g1,
+                &mut adam_g0,
+                &mut adam_g1,
+                &mut powers,
+            );
             model.quantize_latents();
             frozen = true;
         }
@@ -437,24 +456,43 @@ fn train_in_pool(
             let lr = config.lr_latents * anneal;
             let kernel = model.kernel();
             let level = &mut model.levels[j];
-            pool.install(|| {
-                update_grid(
-                    &mut level.g0,
-                    &mut workers,
-                    |g| &mut g.g0[j],
-                    &mut adam_g0[j],
-                    lr,
-                    kernel,
-                );
-                update_grid(
-                    &mut level.g1,
-                    &mut workers,
-                    |g| &mut g.g1[j],
-                    &mut adam_g1[j],
-                    lr,
-                    kernel,
-                );
-            });
+            if config.sparse_latents {
+                pool.install(|| {
+                    sparse_g0[j].update(
+                        &mut level.g0,
+                        workers.iter_mut().map(|w| &mut w.grads.g0[j]).collect(),
+                        &mut adam_g0[j],
+                        &mut powers,
+                        lr,
+                    );
+                    sparse_g1[j].update(
+                        &mut level.g1,
+                        workers.iter_mut().map(|w| &mut w.grads.g1[j]).collect(),
+                        &mut adam_g1[j],
+                        &mut powers,
+                        lr,
+                    );
+                });
+            } else {
+                pool.install(|| {
+                    update_grid(
+                        &mut level.g0,
+                        &mut workers,
+                        |g| &mut g.g0[j],
+                        &mut adam_g0[j],
+                        lr,
+                        kernel,
+                    );
+                    update_grid(
+                        &mut level.g1,
+                        &mut workers,
+                        |g| &mut g.g1[j],
+                        &mut adam_g1[j],
+                        lr,
+                        kernel,
+                    );
+                });
+            }
         }
 
         let mse = sse / (batch * c) as f64;
@@ -495,6 +533,14 @@ fn train_in_pool(
         });
     }
     if !frozen {
+        finish_sparse(
+            model,
+            &mut sparse_g0,
+            &mut sparse_g1,
+            &mut adam_g0,
+            &mut adam_g1,
+            &mut powers,
+        );
         model.quantize_latents();
     }
     Ok(TrainReport {
@@ -503,6 +549,21 @@ fn train_in_pool(
         elapsed: start.elapsed(),
         loss: smoothed,
     })
+}
+
+/// Catches every cell of the sparse updates up to its grid's latest update.
+fn finish_sparse(
+    model: &mut Model,
+    sparse_g0: &mut [sparse::Sparse],
+    sparse_g1: &mut [sparse::Sparse],
+    adam_g0: &mut [Adam],
+    adam_g1: &mut [Adam],
+    powers: &mut sparse::Powers,
+) {
+    for (j, level) in model.levels.iter_mut().enumerate() {
+        sparse_g0[j].finish(&mut level.g0, &mut adam_g0[j], powers);
+        sparse_g1[j].finish(&mut level.g1, &mut adam_g1[j], powers);
+    }
 }
 
 fn finetune_start(steps: u32, fraction: f32) -> u32 {
@@ -529,6 +590,7 @@ fn update_grid(
         .map(|w| {
             let g = select(&mut w.grads);
             g.ensure(grid);
+            g.touched.clear();
             g.values.chunks_mut(CHUNK)
         })
         .collect();

@@ -71,6 +71,8 @@ pub struct TileWork {
 pub struct LatentGrad {
     /// Gradient per value (allocated on first use).
     pub values: Vec<f32>,
+    /// Cells scattered into since the last update (with repeats), for the sparse update.
+    pub touched: Vec<u32>,
 }
 
 impl LatentGrad {

@@ -106,6 +106,10 @@ pub struct CompressArgs {
     #[arg(long, default_value_t = TrainConfig::default().latent_interval,
           value_parser = clap::value_parser!(u32).range(1..=64))]
     pub latent_interval: u32,
+    /// Experimental: update only the latent cells the batch touched, catching the others up
+    /// later (the dense result; today slower than the dense pass)
+    #[arg(long)]
+    pub sparse_latents: bool,
     /// Normal maps use the DirectX convention (green = -Y); they are flipped to OpenGL and
     /// flipped back by `decompress`.
     #[arg(long)]
@@ -165,6 +169,7 @@ impl CompressArgs {
                 lr_latents: self.lr_latents,
                 lr_network: self.lr_network,
                 latent_interval: self.latent_interval,
+                sparse_latents: self.sparse_latents,
                 time_budget: self.time_budget,
                 ..TrainConfig::default()
             },
