@@ -309,7 +309,8 @@ unsafe fn to_rows_and_pairs<const LAYER: bool>(
 
 impl Model {
     /// [`Model::train_pass`] on the matrix units, fused (see the module documentation).
-    /// `None` if the layers are not packed for it (then the caller takes the product path).
+    /// `None` if the layers are not packed for it or wider than 256 (then the caller takes
+    /// the product path).
     ///
     /// # Safety
     /// The `Amx` kernel is supported (AVX-512 F/BW/VL and the matrix units).
@@ -326,7 +327,13 @@ impl Model {
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> Option<f64> {
-        if self.layers.iter().any(|l| l.packed.is_none()) {
+        // The column sums of `dZ` keep 16 vectors in registers: layers up to 256 wide (the
+        // format's GPU limit, which every profile and checked shape respects).
+        if self
+            .layers
+            .iter()
+            .any(|l| l.packed.is_none() || l.out_stride() > 256)
+        {
             return None;
         }
         let mut fw = match work.fused.take() {

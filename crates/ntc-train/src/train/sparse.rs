@@ -129,7 +129,7 @@ impl Sparse {
             .collect();
         let pw = &*powers;
         cellsets.par_chunks(512).for_each(|chunk| {
-            let mut sum = [0.0f32; 64];
+            let mut sum = vec![0.0f32; c];
             for &(cell, last) in chunk {
                 let base = cell as usize * c;
                 let s = (t - 1 - last) as usize;
