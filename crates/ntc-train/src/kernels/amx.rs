@@ -259,11 +259,7 @@ pub(crate) unsafe fn gemm(
                 let ap = a.byte_add(rt * 16 * sa);
                 let bp = b.add(ct * 32);
                 if rt + 1 < row_tiles && ct + 1 < col_tiles {
-                    if matches!(start, Start::Zero) {
-                        tile_mm_2x2_zero(co, sc, ap, sa, bp, sb, ksteps);
-                    } else {
-                        tile_mm_2x2(ci, sci, co, sc, ap, sa, bp, sb, ksteps);
-                    }
+                    tile_mm_2x2(ci, sci, co, sc, ap, sa, bp, sb, ksteps);
                     continue;
                 }
                 for (dr, dc) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
@@ -389,73 +385,6 @@ unsafe fn tile_mm_2x2(
             "tilestored [{co} + {sco}*1 + 64], tmm3",
             ci = inout(reg) cin => _,
             sci = in(reg) sci,
-            co = inout(reg) cout => _,
-            sco = in(reg) sco,
-            a = inout(reg) a => _,
-            a2 = out(reg) _,
-            sa = in(reg) sa,
-            b = inout(reg) b => _,
-            sb = in(reg) sb,
-            k = inout(reg) ksteps => _,
-            out("tmm0") _,
-            out("tmm1") _,
-            out("tmm2") _,
-            out("tmm3") _,
-            out("tmm4") _,
-            out("tmm5") _,
-            out("tmm6") _,
-            out("tmm7") _,
-            options(nostack),
-        );
-    }
-}
-
-/// [`tile_mm_2x2`] starting from zero (`tilezero`, no load).
-///
-/// # Safety
-/// As [`gemm`].
-#[cfg(target_arch = "x86_64")]
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-unsafe fn tile_mm_2x2_zero(
-    cout: *mut f32,
-    sco: usize,
-    a: *const u16,
-    sa: usize,
-    b: *const u16,
-    sb: usize,
-    ksteps: usize,
-) {
-    // SAFETY: as the caller guarantees; the tiles are clobbers of this one block.
-    unsafe {
-        std::arch::asm!(
-            "tilezero tmm0",
-            "tilezero tmm1",
-            "tilezero tmm2",
-            "tilezero tmm3",
-            "lea {a2}, [{a} + {sa}*8]",
-            "lea {a2}, [{a2} + {sa}*8]",
-            "2:",
-            "tileloadd tmm4, [{a} + {sa}*1]",
-            "tileloadd tmm5, [{a2} + {sa}*1]",
-            "tileloadd tmm6, [{b} + {sb}*1]",
-            "tileloadd tmm7, [{b} + {sb}*1 + 64]",
-            "tdpbf16ps tmm0, tmm4, tmm6",
-            "tdpbf16ps tmm1, tmm4, tmm7",
-            "tdpbf16ps tmm2, tmm5, tmm6",
-            "tdpbf16ps tmm3, tmm5, tmm7",
-            "add {a}, 64",
-            "add {a2}, 64",
-            "lea {b}, [{b} + {sb}*8]",
-            "lea {b}, [{b} + {sb}*8]",
-            "dec {k}",
-            "jnz 2b",
-            "tilestored [{co} + {sco}*1], tmm0",
-            "tilestored [{co} + {sco}*1 + 64], tmm1",
-            "lea {co}, [{co} + {sco}*8]",
-            "lea {co}, [{co} + {sco}*8]",
-            "tilestored [{co} + {sco}*1], tmm2",
-            "tilestored [{co} + {sco}*1 + 64], tmm3",
             co = inout(reg) cout => _,
             sco = in(reg) sco,
             a = inout(reg) a => _,

@@ -354,16 +354,16 @@ impl Model {
             amx::configure();
             // Software pipelined by one tile: while tile `i` runs, the latent cells and
             // gradients of tile `i + 1` are located and requested.
-            let chunks: Vec<&[(u32, u32)]> = texels.chunks(TILE).collect();
-            if let Some(first) = chunks.first() {
+            let block = |i: usize| texels.get(i * TILE..texels.len().min((i + 1) * TILE));
+            if let Some(first) = block(0).filter(|b| !b.is_empty()) {
                 self.locate(mip, first, &mut work.taps);
                 if let Some(j) = level {
                     self.prefetch_latent_grads(j, &work.taps[..first.len()], grads);
                 }
             }
-            for (i, chunk) in chunks.iter().enumerate() {
+            for (i, chunk) in texels.chunks(TILE).enumerate() {
                 let n = chunk.len();
-                if let Some(next) = chunks.get(i + 1) {
+                if let Some(next) = block(i + 1).filter(|b| !b.is_empty()) {
                     self.locate(mip, next, &mut fw.taps_next);
                     if let Some(j) = level {
                         self.prefetch_latent_grads(j, &fw.taps_next[..next.len()], grads);
