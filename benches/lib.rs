@@ -59,6 +59,7 @@ pub fn synthetic_material(width: u32, height: u32, channels: u32, c0: u32, c1: u
                 .map(|_| (next() - 0.5) * 0.3)
                 .collect(),
             biases: (0..outputs).map(|_| next() - 0.5).collect(),
+            int8: None,
         })
         .collect();
     let channels = (0..channels)

@@ -8,9 +8,14 @@
 //   const NTC_C0, NTC_C1, NTC_CHANNELS, NTC_CHANNELS4, NTC_MAX4, NTC_LAYERS: u32;
 //   const NTC_LAYER_IN4, NTC_LAYER_OUT4, NTC_LAYER_WEIGHTS, NTC_LAYER_BIASES,
 //         NTC_LAYER_ACTIVATION: array<u32, NTC_LAYERS>;
+//         (int8: NTC_LAYER_IN16, NTC_LAYER_SCALES and NTC_MAX16 in place of IN4 and BIASES)
 //   @group(G) @binding(0) var<uniform> ntc_material: NtcMaterial;
 //   @group(G) @binding(1) var<storage, read> ntc_latents: array<u32>;
 //   @group(G) @binding(2) var<storage, read> ntc_weights: array<vec4<NtcFloat>>;
+//                                      (array<vec4<u32>> for int8 weights)
+//
+// and after it the network, `ntc_mlp`, for the material's weight precision:
+// shaders/ntc_mlp_float.wgsl (f32, f16) or shaders/ntc_mlp_int8.wgsl.
 //
 // Every step follows the "Decoding" section of docs/FORMAT.md and the scalar reference
 // decoder in crates/ntc-format/src/decode.rs, which is the specification; the tests in
@@ -131,36 +136,6 @@ fn ntc_hard_gelu4(x: vec4<NtcFloat>) -> vec4<NtcFloat> {
 
 fn ntc_set_input(x: ptr<function, array<vec4<NtcFloat>, NTC_MAX4>>, i: u32, v: f32) {
     (*x)[i / 4u][i % 4u] = NtcFloat(v);
-}
-
-// Runs the network in place: `x` holds the input vector (zero-padded to a multiple of 4)
-// and receives the outputs. Each layer is act(bias + sum of 4-wide dot products).
-fn ntc_mlp(x: ptr<function, array<vec4<NtcFloat>, NTC_MAX4>>) {
-    var y: array<vec4<NtcFloat>, NTC_MAX4>;
-    for (var l = 0u; l < NTC_LAYERS; l++) {
-        let in4 = NTC_LAYER_IN4[l];
-        let out4 = NTC_LAYER_OUT4[l];
-        let w = NTC_LAYER_WEIGHTS[l];
-        let b = NTC_LAYER_BIASES[l];
-        for (var o = 0u; o < out4; o++) {
-            var acc = ntc_weights[b + o];
-            for (var r = 0u; r < 4u; r++) {
-                let row = w + (o * 4u + r) * in4;
-                var s = NtcFloat(0.0);
-                for (var i = 0u; i < in4; i++) {
-                    s += dot(ntc_weights[row + i], (*x)[i]);
-                }
-                acc[r] += s;
-            }
-            if NTC_LAYER_ACTIVATION[l] == 1u {
-                acc = ntc_hard_gelu4(acc);
-            }
-            y[o] = acc;
-        }
-        for (var o = 0u; o < out4; o++) {
-            (*x)[o] = y[o];
-        }
-    }
 }
 
 // Decodes texel `xy` of mip `mip`: every channel's stored value. `mip` must be below the mip

@@ -24,8 +24,9 @@ fn read(path: &str) -> Material {
     Material::from_bytes(&bytes, &Limits::default()).expect("reads")
 }
 
-/// A small material trained here: 19x11 (odd sizes), 3 channels, a few steps, clamp.
-fn trained() -> Material {
+/// A small material trained here: 19x11 (odd sizes), 3 channels, a few steps, clamp; with
+/// `int8`, trained for and stored with int8 weights.
+fn trained(int8: bool) -> Material {
     let (w, h, c) = (19u32, 11u32, 3usize);
     let data: Vec<f32> = (0..w * h)
         .flat_map(|i| {
@@ -65,6 +66,7 @@ fn trained() -> Material {
         steps: 20,
         batch: 128,
         threads: 1,
+        int8,
         ..Default::default()
     };
     train(&mut model, &set, &config, |_| {}).unwrap();
@@ -127,7 +129,19 @@ fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_the_golden_files() {
 #[test]
 fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_trained_materials() {
     check("demo.ntc", &read(DEMO_PATH));
-    check("a small trained material", &trained());
+    check("a small trained material", &trained(false));
+}
+
+/// int8 networks (§6.4): the integer sums are exact on every kernel (integers below 2^24
+/// in f32), and the rest is the same f32 arithmetic, so every decoder agrees bit for bit.
+#[test]
+fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_int8_materials() {
+    check("golden.ntc as int8", &ntc_tests::to_int8(&read(GOLDEN_PATH)));
+    check("golden_clamp.ntc as int8", &ntc_tests::to_int8(&read(GOLDEN_CLAMP_PATH)));
+    check("demo.ntc as int8", &ntc_tests::to_int8(&read(DEMO_PATH)));
+    let m = trained(true);
+    assert_eq!(m.network.precision, ntc_format::WeightPrecision::Int8);
+    check("a small material trained for int8", &m);
 }
 
 /// A valid network that overflows: 6 layers of 64 with f16 weights of magnitude 65504 reach
@@ -160,6 +174,7 @@ fn a_network_that_overflows_to_nan_decodes_to_zero_on_every_cpu_decoder() {
                 })
                 .collect(),
             biases: vec![1.0; outputs as usize],
+            int8: None,
         });
         prev = outputs;
     }

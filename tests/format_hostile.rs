@@ -295,10 +295,10 @@ fn missing_and_duplicate_sections_are_errors() {
 
 #[test]
 fn unsupported_values_are_named() {
-    // int8 weights are reserved in 1.0.
-    let bytes = with_payload(|p| p[1] = 3, b"MLPW");
-    let err = expect_err(&bytes, "int8 weights");
-    assert!(matches!(err, Error::Unsupported { value: 3, .. }), "{err}");
+    // A weight precision from the future; the message lists the known ones.
+    let bytes = with_payload(|p| p[1] = 4, b"MLPW");
+    let err = expect_err(&bytes, "precision 4");
+    assert!(matches!(err, Error::Unsupported { value: 4, .. }), "{err}");
     assert!(err.to_string().contains("int8"), "{err}");
     // A latent layout from the future.
     let bytes = with_payload(|p| p[0] = 2, b"LATN");
@@ -478,4 +478,61 @@ fn nonzero_padding_and_invalid_utf8_metadata_are_refused() {
     );
     let err = expect_err(&bytes, "invalid UTF-8 in META");
     assert!(matches!(err, Error::BadString { .. }), "{err}");
+}
+
+/// The golden material with int8 weights, as bytes, and the offset of its `MLPW` payload's
+/// first layer (after the 4-byte header and 3 layer descriptors).
+fn int8_golden() -> (Vec<u8>, usize) {
+    let m = ntc_tests::to_int8(&golden_material());
+    (m.to_bytes().unwrap(), 4 + 8 * 3)
+}
+
+/// `bytes` (a valid file) with its `MLPW` payload edited and checksums fixed.
+fn edit_mlpw(bytes: &[u8], edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
+    let (major, minor, mut sections) = split_sections(bytes);
+    let s = sections.iter_mut().find(|s| &s.tag == b"MLPW").unwrap();
+    edit(&mut s.payload);
+    build_container(major, minor, &sections)
+}
+
+#[test]
+fn int8_networks_with_bad_values_are_refused() {
+    let (bytes, layer0) = int8_golden();
+    read_bounded(&bytes).expect("the int8 golden material reads");
+    let l0 = &golden_material().network.layers[0];
+    let weights = (l0.inputs * l0.outputs) as usize;
+    // Layer 0: input scale (4), offset (1) + reserved (3), then its weights.
+    let cases: Vec<(&str, Box<dyn Fn(&mut Vec<u8>)>, &str)> = vec![
+        ("input scale 0", Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&0f32.to_le_bytes())), "input scale"),
+        ("input scale -1", Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&(-1f32).to_le_bytes())), "input scale"),
+        ("input scale NaN", Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&f32::NAN.to_le_bytes())), "input scale"),
+        ("input offset -128", Box::new(|p| p[layer0 + 4] = 0x80), "input offset"),
+        ("a reserved byte", Box::new(|p| p[layer0 + 5] = 1), "reserved"),
+        ("weight -128", Box::new(|p| p[layer0 + 8] = 0x80), "weight"),
+        ("an infinite row scale", Box::new(move |p| {
+            let at = layer0 + 8 + weights; // the first row scale follows the weights
+            p[at..at + 4].copy_from_slice(&f32::INFINITY.to_le_bytes())
+        }), "row scale"),
+        ("a missing byte", Box::new(|p| { p.pop(); }), "declare"),
+    ];
+    for (what, edit, names) in cases {
+        let err = expect_err(&edit_mlpw(&bytes, edit), what);
+        assert!(err.to_string().contains(names), "{what}: {err}");
+    }
+}
+
+#[test]
+fn int8_layers_wider_than_512_inputs_are_refused() {
+    // Layer 0 widened to 513 outputs, so layer 1 takes 513 inputs: valid in f16, not in int8.
+    let mut m = golden_material();
+    let (l0, l1) = m.network.layers.split_at_mut(1);
+    let (a, b) = (&mut l0[0], &mut l1[0]);
+    a.outputs = 513;
+    a.weights = vec![0.01; a.inputs as usize * 513];
+    a.biases = vec![0.0; 513];
+    b.inputs = 513;
+    b.weights = vec![0.01; 513 * b.outputs as usize];
+    assert!(m.to_bytes().is_ok(), "valid with float weights");
+    let err = ntc_tests::to_int8(&m).to_bytes().unwrap_err();
+    assert!(err.to_string().contains("inputs of int8 layer 1"), "{err}");
 }

@@ -27,6 +27,63 @@ fn f32_weights_and_unknown_codes_round_trip() {
 }
 
 #[test]
+fn int8_weights_round_trip_as_format_1_1() {
+    let f16 = golden_material();
+    let m = ntc_tests::to_int8(&f16);
+    let bytes = m.to_bytes().unwrap();
+    let back = Material::from_bytes(&bytes, &Limits::default()).unwrap();
+    assert_eq!(back, m);
+    assert_eq!(back.to_bytes().unwrap(), bytes);
+    // The minor version says what the file needs: 1.1 for int8, 1.0 otherwise.
+    assert_eq!(u16::from_le_bytes([bytes[10], bytes[11]]), 1);
+    let f16_bytes = f16.to_bytes().unwrap();
+    assert_eq!(u16::from_le_bytes([f16_bytes[10], f16_bytes[11]]), 0);
+    // Integers in -127..=127, one scale per output, and the payload the layers declare.
+    for (f, q) in f16.network.layers.iter().zip(&back.network.layers) {
+        let scales = q.int8.as_ref().unwrap();
+        assert_eq!(scales.row_scales.len(), q.outputs as usize);
+        assert!(q.weights.iter().all(|w| w.fract() == 0.0 && w.abs() <= 127.0));
+        assert!(q.weights.iter().any(|w| w.abs() == 127.0), "each row's largest is 127");
+        // Dequantized, each weight is within half a step of the float one.
+        for ((frow, qrow), &rs) in f
+            .weights
+            .chunks(f.inputs as usize)
+            .zip(q.weights.chunks(q.inputs as usize))
+            .zip(&scales.row_scales)
+        {
+            let step = rs * scales.input_scale;
+            for (&a, &b) in frow.iter().zip(qrow) {
+                assert!((a - b * step).abs() <= 0.5 * step * (1.0 + 1e-5), "{a} vs {b} x {step}");
+            }
+        }
+    }
+    let mlpw: u64 = back
+        .network
+        .layers
+        .iter()
+        .map(|l| WeightPrecision::Int8.layer_bytes(l.inputs, l.outputs))
+        .sum();
+    assert!(mlpw < f16.network.layers.iter().map(|l| WeightPrecision::F16.layer_bytes(l.inputs, l.outputs)).sum());
+}
+
+#[test]
+fn the_writer_refuses_int8_values_it_cannot_store() {
+    let m = ntc_tests::to_int8(&golden_material());
+    let mut bad = m.clone();
+    bad.network.layers[0].weights[0] = 0.5;
+    assert!(bad.to_bytes().unwrap_err().to_string().contains("not an integer"));
+    let mut bad = m.clone();
+    bad.network.layers[0].weights[0] = -128.0;
+    assert!(bad.to_bytes().unwrap_err().to_string().contains("-127..=127"));
+    let mut bad = m.clone();
+    bad.network.layers[1].int8 = None;
+    assert!(bad.to_bytes().unwrap_err().to_string().contains("no int8 scales"));
+    let mut bad = golden_material();
+    bad.network.layers[0].int8 = m.network.layers[0].int8.clone();
+    assert!(bad.to_bytes().unwrap_err().to_string().contains("int8 scales"));
+}
+
+#[test]
 fn f16_storage_rounds_to_nearest() {
     let mut m = golden_material();
     m.network.layers[0].weights[0] = 0.1;

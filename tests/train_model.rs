@@ -549,3 +549,34 @@ fn sparse_latent_update_trains_like_the_dense_pass() {
         "sparse {sparse:.3} dB, dense {dense:.3} dB"
     );
 }
+
+/// Training for int8 (`TrainConfig::int8`): the material stores int8 weights, and the
+/// quantization-aware steps keep it close to the f16 material of the same run. Every kernel
+/// family takes part: the fused AMX pass where the CPU has it, the product path elsewhere.
+#[test]
+fn int8_training_stays_close_to_f16() {
+    let data = synthetic_set(64, 64, 4);
+    let run = |int8: bool| {
+        let mut model = init_model(&data, &small_shape(), 5);
+        let config = TrainConfig {
+            steps: 600,
+            batch: 256,
+            threads: 2,
+            seed: 5,
+            int8,
+            ..Default::default()
+        };
+        train(&mut model, &data, &config, |_| {}).unwrap();
+        let material = ntc_train::material_from_model(&model, &data, vec![]);
+        let back = Material::from_bytes(&material.to_bytes().unwrap(), &Limits::default()).unwrap();
+        let psnr = ntc_train::eval::quality(&data, &ntc_train::decode_all(&back)).psnr;
+        (back, psnr)
+    };
+    let (_, f16_psnr) = run(false);
+    let (int8, int8_psnr) = run(true);
+    assert_eq!(int8.network.precision, ntc_format::WeightPrecision::Int8);
+    let hidden = int8.network.layers[1].int8.as_ref().unwrap();
+    assert!(hidden.input_offset < 0, "hardGELU's outputs are mostly positive: {hidden:?}");
+    eprintln!("f16 {f16_psnr:.3} dB, int8 {int8_psnr:.3} dB");
+    assert!(int8_psnr > f16_psnr - 0.2, "int8 {int8_psnr:.3} dB, f16 {f16_psnr:.3} dB");
+}

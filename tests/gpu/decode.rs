@@ -11,6 +11,7 @@ use crate::{gpu, materials};
 pub const TESTS: &[(&str, crate::Test)] = &[
     ("decode_f32_matches_the_reference_on_every_mip", decode_f32),
     ("decode_f16_matches_the_reference_on_every_mip", decode_f16),
+    ("decode_int8_matches_the_reference_on_every_mip", decode_int8),
     (
         "decode_on_load_textures_match_the_reference",
         decode_on_load,
@@ -26,6 +27,13 @@ const F32_MEAN: f64 = 5e-7;
 /// on lavapipe: max 9.6e-4, mean 1.6e-4.
 const F16_MAX: f32 = 4e-3;
 const F16_MEAN: f64 = 5e-4;
+
+/// int8: the integer sums are exact on the GPU as on the CPU; what differs is the f32
+/// arithmetic around them (the G1 bilinear blend, `sum * scale + bias` possibly fused,
+/// hardGELU), and a difference that moves an input across a rounding boundary of the next
+X
+const INT8_MAX: f32 = 4e-3;
+const INT8_MEAN: f64 = 5e-5;
 
 fn runtime(precision: Precision) -> Runtime {
     let g = gpu();
@@ -47,9 +55,22 @@ fn reference_mips(m: &ntc_format::Material) -> Vec<MipImage> {
 }
 
 fn compare(precision: Precision, max_bound: f32, mean_bound: f64) -> Result<(), Failed> {
-    let rt = runtime(precision);
-    for (name, m) in materials::all() {
+    compare_on(&runtime(precision), materials::all(), max_bound, mean_bound)
+}
+
+fn compare_on(
+    rt: &Runtime,
+    materials: Vec<(&'static str, ntc_format::Material)>,
+    max_bound: f32,
+    mean_bound: f64,
+) -> Result<(), Failed> {
+    for (name, m) in materials {
+        let precision = match m.network.precision {
+            ntc_format::WeightPrecision::Int8 => Precision::Int8,
+            _ => rt.precision(),
+        };
         let gpu_material = block_on(rt.upload(&m))?;
+        assert_eq!(gpu_material.precision(), precision);
         let mut worst = 0f32;
         let (mut sum, mut n) = (0f64, 0usize);
         for (mip, want) in reference_mips(&m).iter().enumerate() {
@@ -88,6 +109,16 @@ fn decode_f16() -> Result<(), Failed> {
         return Err(format!("{} has no SHADER_F16", gpu().name).into());
     }
     compare(Precision::F16, F16_MAX, F16_MEAN)
+}
+
+/// int8 materials decode at `Precision::Int8` on a runtime of either float precision.
+fn decode_int8() -> Result<(), Failed> {
+    let materials = materials::all()
+        .into_iter()
+        .map(|(name, m)| (name, ntc_tests::to_int8(&m)))
+        .chain([("trained 40x24 profile 0.5 for int8, 7 channels", materials::trained_int8())])
+        .collect();
+    compare_on(&runtime(Precision::F32), materials, INT8_MAX, INT8_MEAN)
 }
 
 /// Reads back mip `mip` of a decoded texture as f32 RGBA.

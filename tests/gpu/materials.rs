@@ -8,12 +8,22 @@ use ntc_train::train::{TrainConfig, init_model, train};
 
 /// A material trained for `steps` on a `w x h` synthetic set of `c` channels.
 pub fn trained(w: u32, h: u32, c: usize, profile: &str, steps: u32) -> Material {
+    trained_with(w, h, c, profile, steps, false)
+}
+
+/// A material trained for int8 weights (`TrainConfig::int8`), labelled as a PBR set.
+pub fn trained_int8() -> Material {
+    label_pbr(trained_with(40, 24, 7, "0.5", 60, true))
+}
+
+fn trained_with(w: u32, h: u32, c: usize, profile: &str, steps: u32, int8: bool) -> Material {
     let data = synthetic_set(w, h, c);
     let mut model = init_model(&data, &Shape::profile(profile).unwrap(), 3);
     let config = TrainConfig {
         steps,
         batch: 1024,
         threads: 2,
+        int8,
         ..Default::default()
     };
     train(&mut model, &data, &config, |_| {}).unwrap();

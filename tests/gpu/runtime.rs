@@ -60,6 +60,7 @@ fn features_and_arguments() -> Result<(), Failed> {
         activation: Activation::HardGelu,
         weights: vec![0.0; 64 * 300],
         biases: vec![0.0; 300],
+        int8: None,
     });
     m.network.layers.push(Layer {
         inputs: 300,

@@ -264,9 +264,11 @@ impl<'m> ReferenceDecoder<'m> {
 
     /// Runs the network on `input` and writes its raw outputs (before the channel mapping).
     ///
-    /// Each layer computes, in f32, `act(bias[o] + sum over i ascending of w[o][i] * in[i])`,
-    /// accumulating from the bias with one fused multiply-add per input (`docs/FORMAT.md`
-    /// §6.4).
+    /// A float layer (f16, f32) computes, in f32, `act(bias[o] + sum over i ascending of
+    /// w[o][i] * in[i])`, accumulating from the bias with one fused multiply-add per input.
+    /// An int8 layer quantizes its inputs ([`crate::quantize_input`]), sums the products
+    /// of its integer weights and `q - offset` exactly, and computes `act(f32(sum) * row_scale[o] +
+    /// bias[o])`, a product then a sum (`docs/FORMAT.md` §6.4).
     ///
     /// # Panics
     /// If `input.len() != self.input_len()` or `out.len() != self.channel_count()`.
@@ -275,24 +277,36 @@ impl<'m> ReferenceDecoder<'m> {
         assert_eq!(out.len(), self.channel_count());
         let mut a = [0.0f32; MAX_LAYER_WIDTH as usize];
         let mut b = [0.0f32; MAX_LAYER_WIDTH as usize];
+        let mut q = [0i32; MAX_LAYER_WIDTH as usize];
         a[..input.len()].copy_from_slice(input);
         let mut width = input.len();
         for layer in &self.material.network.layers {
             let n_in = layer.inputs as usize;
             debug_assert_eq!(n_in, width);
-            for (o, (row, &bias)) in layer
-                .weights
-                .chunks_exact(n_in)
-                .zip(&layer.biases)
-                .enumerate()
-            {
-                // docs/FORMAT.md §6.4: from the bias, ascending inputs, one fused
-                // multiply-add (a single rounding) per input.
-                let mut acc = bias;
-                for (w, x) in row.iter().zip(&a[..n_in]) {
-                    acc = w.mul_add(*x, acc);
+            let rows = layer.weights.chunks_exact(n_in).zip(&layer.biases);
+            match &layer.int8 {
+                None => {
+                    for (o, (row, &bias)) in rows.enumerate() {
+                        // docs/FORMAT.md §6.4: from the bias, ascending inputs, one fused
+                        // multiply-add (a single rounding) per input.
+                        let mut acc = bias;
+                        for (w, x) in row.iter().zip(&a[..n_in]) {
+                            acc = w.mul_add(*x, acc);
+                        }
+                        b[o] = layer.activation.apply(acc);
+                    }
                 }
-                b[o] = layer.activation.apply(acc);
+                Some(scales) => {
+                    let (scale, offset) = (scales.input_scale, scales.input_offset);
+                    for (qi, &x) in q.iter_mut().zip(&a[..n_in]) {
+                        *qi = crate::quantize_input(x, scale, offset) - offset;
+                    }
+                    for (o, ((row, &bias), &scale)) in rows.zip(&scales.row_scales).enumerate() {
+                        // Exact: |sum| <= 512 * 127 * 254 < 2^24, so the f32 is exact too.
+                        let sum: i32 = row.iter().zip(&q[..n_in]).map(|(&w, &q)| w as i32 * q).sum();
+                        b[o] = layer.activation.apply(sum as f32 * scale + bias);
+                    }
+                }
             }
             width = layer.outputs as usize;
             std::mem::swap(&mut a, &mut b);

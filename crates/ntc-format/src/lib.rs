@@ -41,6 +41,7 @@
 //!         layers: vec![Layer {
 //!             inputs: input_len(2, 2), outputs: 1, activation: Activation::Identity,
 //!             weights: vec![0.0; input_len(2, 2) as usize], biases: vec![0.25],
+//!             int8: None,
 //!         }],
 //!     },
 //!     metadata: vec![],

@@ -389,6 +389,10 @@ pub enum WeightPrecision {
     F16,
     /// Code 2: IEEE binary32.
     F32,
+    /// Code 3 (format 1.1): symmetric 8-bit integer weights with an f32 scale per output and
+    /// f32 biases; each layer quantizes its inputs to 8 bits and sums the products in
+    /// integers (see [`Int8Scales`] and `docs/FORMAT.md` §4.1, §6.4).
+    Int8,
 }
 
 impl WeightPrecision {
@@ -396,24 +400,101 @@ impl WeightPrecision {
         match self {
             WeightPrecision::F16 => 1,
             WeightPrecision::F32 => 2,
+            WeightPrecision::Int8 => 3,
         }
     }
 
-    /// Bytes per stored value.
+    /// Bytes per stored weight (an int8 layer's biases and scales are f32).
     pub fn size(self) -> usize {
         match self {
             WeightPrecision::F16 => 2,
             WeightPrecision::F32 => 4,
+            WeightPrecision::Int8 => 1,
         }
     }
 
-    /// `value` as it reads back after being stored at this precision.
+    /// Bytes a layer of `inputs` x `outputs` takes in the file at this precision: weights
+    /// and biases, and for int8 the input scale and the per-output scales.
+    pub fn layer_bytes(self, inputs: u32, outputs: u32) -> u64 {
+        let (i, o) = (u64::from(inputs), u64::from(outputs));
+        match self {
+            WeightPrecision::F16 | WeightPrecision::F32 => (i * o + o) * self.size() as u64,
+            WeightPrecision::Int8 => 8 + i * o + 8 * o,
+        }
+    }
+
+    /// `value` as it reads back after being stored at this precision. Int8 keeps it (its
+    /// biases are f32; its weights are integers made by [`Layer::to_int8`]).
     pub fn round(self, value: f32) -> f32 {
         match self {
             WeightPrecision::F16 => half::f16::from_f32(value).to_f32(),
-            WeightPrecision::F32 => value,
+            WeightPrecision::F32 | WeightPrecision::Int8 => value,
         }
     }
+}
+
+/// The largest magnitude of an int8 weight and of a quantized layer input: the range is
+/// symmetric, `-127..=127` (-128 is not used, so negation never overflows).
+pub const INT8_MAX: i32 = 127;
+
+/// The most inputs an int8 layer may have: with weights and offset inputs of at most 127
+/// and 254 in magnitude, every partial sum stays below 2^24, so it is exact in f32 too.
+pub const INT8_MAX_INPUTS: u32 = 512;
+
+/// What an int8 layer adds to its integer weights (`docs/FORMAT.md` §6.4).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Int8Scales {
+    /// Multiplies the layer's inputs before rounding (see [`quantize_input`]). Finite and
+    /// positive.
+    pub input_scale: f32,
+    /// Added to the rounded input (the zero point), `-127..=127`: input `x` is stored as
+    /// `q = `[`quantize_input`]`(x, input_scale, input_offset)` and enters the sum as
+    /// `q - input_offset`, which stands for `x * input_scale`. It lets an input range that
+    /// is not centred on 0 (after hardGELU, `[-0.19, max]`) use all 255 levels.
+    pub input_offset: i32,
+    /// Per output `o`, the f32 that turns the integer sum into the layer's units:
+    /// `out[o] = act(f32(sum) * row_scales[o] + bias[o])`. Finite.
+    pub row_scales: Vec<f32>,
+}
+
+/// Input `x` of an int8 layer as its 8-bit value: `clamp(round(x * input_scale) +
+/// input_offset, -127, 127)`, the product in f32, `round` taking ties to even (WGSL's
+/// `round`), and `input_offset` for a NaN product. It enters the integer sum as
+/// `q - input_offset`.
+///
+/// ```
+/// use ntc_format::quantize_input;
+/// assert_eq!(quantize_input(0.25, 128.0, 0), 32);
+/// assert_eq!(quantize_input(1.0, 128.0, 0), 127);      // clamped
+/// assert_eq!(quantize_input(2.5 / 128.0, 128.0, 0), 2); // a tie goes to the even integer
+/// assert_eq!(quantize_input(0.0, 100.0, -120), -120);
+/// assert_eq!(quantize_input(f32::NAN, 128.0, 5), 5);
+/// ```
+#[inline]
+pub fn quantize_input(x: f32, input_scale: f32, input_offset: i32) -> i32 {
+    let v = (x * input_scale).round_ties_even();
+    if v.is_nan() {
+        input_offset
+    } else {
+        (v + input_offset as f32).clamp(-(INT8_MAX as f32), INT8_MAX as f32) as i32
+    }
+}
+
+/// The int8 step of one row of weights: `max |w| / 127` (0 for a row of zeros), and each
+/// weight's integer `round(w / step)` (ties away from zero), in `-127..=127`. This is how
+/// `ntc` quantizes (informative: a decoder only reads the integers and scales).
+pub fn quantize_row_int8(row: &[f32]) -> (f32, impl Iterator<Item = f32> + '_) {
+    let max = row.iter().fold(0.0f32, |m, w| m.max(w.abs()));
+    let step = max / INT8_MAX as f32;
+    let ints = row.iter().map(move |&w| {
+        if step > 0.0 {
+            // `+ 0.0` makes a rounded -0 a plain 0.
+            (w / step).round().clamp(-(INT8_MAX as f32), INT8_MAX as f32) + 0.0
+        } else {
+            0.0
+        }
+    });
+    (step, ints)
 }
 
 /// An activation function applied to a layer's outputs.
@@ -484,4 +565,36 @@ pub struct Layer {
     pub weights: Vec<f32>,
     /// `outputs` biases.
     pub biases: Vec<f32>,
+    /// Set exactly when the network's precision is [`WeightPrecision::Int8`]: then
+    /// `weights` hold the integers `-127..=127` (as f32, exactly) and this their scales.
+    pub int8: Option<Int8Scales>,
+}
+
+impl Layer {
+    /// This layer with its weights quantized to int8 ([`quantize_row_int8`], one step per
+    /// output) and inputs quantized at `input_scale` and `input_offset`: the row scale is
+    /// `step / input_scale`, so that `f32(sum of w_int * (q - offset)) * row_scale`
+    /// approximates `sum of w * x`. Biases stay.
+    pub fn to_int8(&self, input_scale: f32, input_offset: i32) -> Layer {
+        let inputs = self.inputs.max(1) as usize;
+        let mut weights = Vec::with_capacity(self.weights.len());
+        let mut row_scales = Vec::with_capacity(self.outputs as usize);
+        for row in self.weights.chunks(inputs) {
+            let (step, ints) = quantize_row_int8(row);
+            weights.extend(ints);
+            row_scales.push(step / input_scale);
+        }
+        Layer {
+            inputs: self.inputs,
+            outputs: self.outputs,
+            activation: self.activation,
+            weights,
+            biases: self.biases.clone(),
+            int8: Some(Int8Scales {
+                input_scale,
+                input_offset,
+                row_scales,
+            }),
+        }
+    }
 }

@@ -228,6 +228,10 @@ pub fn compress_set(
         ("batch".to_string(), config.batch.to_string()),
         ("seed".to_string(), config.seed.to_string()),
         ("threads".to_string(), config.threads.to_string()),
+        (
+            "weights".to_string(),
+            if config.int8 { "int8" } else { "f16" }.to_string(),
+        ),
     ];
     let mut material = crate::material_from_model(&model, data, metadata);
     // The shape was checked before training; this also covers the level count.

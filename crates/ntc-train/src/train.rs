@@ -47,6 +47,10 @@ pub struct TrainConfig {
     /// Fit the run to about this long: after a few timed steps the step count is set to what
     /// fits (never above `steps`), and corrected once a quarter of the way in.
     pub time_budget: Option<Duration>,
+    /// Train for int8 weights: the finetune (frozen latents) becomes quantization-aware,
+    /// with every layer's inputs and weights rounded to int8 in the forward pass
+    /// ([`crate::model::Quant::Simulated`]), and the model exports as an int8 network.
+    pub int8: bool,
 }
 
 impl Default for TrainConfig {
@@ -63,6 +67,7 @@ impl Default for TrainConfig {
             latent_interval: 4,
             sparse_latents: false,
             time_budget: None,
+            int8: false,
         }
     }
 }
@@ -326,6 +331,7 @@ fn train_in_pool(
     let mut steps = config.steps;
     let mut finetune_start = finetune_start(steps, config.finetune_fraction);
     let mut frozen = false;
+    let mut simulating = false;
     let mut smoothed = f64::NAN;
     let mut texel_samples = 0u64;
     let mut warm: Option<Duration> = None;
@@ -342,6 +348,11 @@ fn train_in_pool(
             );
             model.quantize_latents();
             frozen = true;
+        }
+        if config.int8 && !simulating && step >= int8_start(steps) {
+            let scales = int8_input_scales(model, config.seed);
+            model.simulate_int8(&scales);
+            simulating = true;
         }
         let progress_fraction = step as f32 / steps as f32;
         let anneal = 0.5 * (1.0 + (std::f32::consts::PI * progress_fraction).cos());
@@ -543,12 +554,69 @@ fn train_in_pool(
         );
         model.quantize_latents();
     }
+    if config.int8 && !simulating {
+        // No step trained for int8 (a run too short): int8 after training, unadapted.
+        let scales = int8_input_scales(model, config.seed);
+        model.simulate_int8(&scales);
+    }
     Ok(TrainReport {
         steps,
         texel_samples,
         elapsed: start.elapsed(),
         loss: smoothed,
     })
+}
+
+/// Share of steps, at the end, that train for int8 (`TrainConfig::int8`): the network
+/// adapts to its rounded inputs and weights while the latents still train, then through the
+/// finetune.
+const INT8_FRACTION: f32 = 0.2;
+
+fn int8_start(steps: u32) -> u32 {
+    steps - ((steps as f32 * INT8_FRACTION).ceil() as u32).min(steps)
+}
+
+/// Texels per mip (at most) that int8 input scales are measured on.
+const CALIBRATION_TEXELS: u32 = 4096;
+
+/// The int8 input scale and offset of every layer (`docs/TRAINING.md`, "int8 weights"):
+/// for the network's input, whose values lie in `[-1, 1]`, scale 128 and offset 0 (so latent
+/// codes of up to 7 bits enter exactly: `k / 2^B * 128` is an integer); for a hidden layer,
+/// its inputs' range `[lo, hi]` over up to [`CALIBRATION_TEXELS`] random texels of every
+/// mip, mapped onto `-127..=127`: scale `254 / (hi - lo)`, offset `-127 - round(lo *
+/// scale)`.
+fn int8_input_scales(model: &Model, seed: u64) -> Vec<(f32, i32)> {
+    let mut ranges = vec![(f32::INFINITY, f32::NEG_INFINITY); model.layers.len()];
+    let mut work = model.tile_work();
+    let mut rng = Rng::stream(seed, u64::MAX, 0x1D8);
+    for mip in 0..model.mip_count {
+        let (w, h) = model.mip_size(mip);
+        let texels: Vec<(u32, u32)> = if w * h <= CALIBRATION_TEXELS {
+            (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).collect()
+        } else {
+            (0..CALIBRATION_TEXELS)
+                .map(|_| (rng.below(w), rng.below(h)))
+                .collect()
+        };
+        model.input_ranges(mip, &texels, &mut work, &mut ranges);
+    }
+    let max = ntc_format::INT8_MAX as f32;
+    ranges
+        .iter()
+        .enumerate()
+        .map(|(l, &(lo, hi))| {
+            if l == 0 {
+                return (128.0, 0);
+            }
+            let span = hi - lo;
+            if !(span > 0.0 && span.is_finite()) {
+                return (1.0, 0);
+            }
+            let scale = 2.0 * max / span;
+            let offset = (-max - (lo * scale).round()).clamp(-max, max) as i32;
+            (scale, offset)
+        })
+        .collect()
 }
 
 /// Catches every cell of the sparse updates up to its grid's latest update.

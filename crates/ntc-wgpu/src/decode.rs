@@ -9,6 +9,7 @@ use crate::error::{Error, Result, scoped};
 use crate::material::GpuMaterial;
 use crate::readback::read_buffer;
 use crate::runtime::Runtime;
+use crate::shader::Precision;
 
 /// How a decoded texture stores its four components.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -272,8 +273,9 @@ impl Runtime {
             })
     }
 
+    /// A float material decodes at the runtime's precision (an int8 one at its own).
     fn check_same_precision(&self, material: &GpuMaterial) -> Result<()> {
-        if material.precision != self.precision {
+        if material.precision != Precision::Int8 && material.precision != self.precision {
             return Err(Error::InvalidArgument(format!(
                 "material uploaded at {:?}, runtime decodes at {:?}",
                 material.precision, self.precision

@@ -125,15 +125,44 @@ pub(crate) fn weight_values(material: &Material, shape: &NetworkShape) -> Vec<f3
     out
 }
 
-/// Encodes weight values at `precision`, little-endian.
+/// Encodes weight values at a float `precision`, little-endian.
 pub(crate) fn weight_bytes(values: &[f32], precision: Precision) -> Vec<u8> {
     match precision {
-        Precision::F32 => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
         Precision::F16 => values
             .iter()
             .flat_map(|&v| half::f16::from_f32(v).to_le_bytes())
             .collect(),
+        Precision::F32 | Precision::Int8 => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
     }
+}
+
+/// The weight buffer of an int8 material (`shaders/ntc_mlp_int8.wgsl`,
+/// [`NetworkShape::int8_placements`]), as little-endian bytes.
+pub(crate) fn int8_weight_bytes(material: &Material, shape: &NetworkShape) -> Vec<u8> {
+    let (placements, len) = shape.int8_placements();
+    let mut words = vec![0u32; 4 * len as usize];
+    for (layer, p) in material.network.layers.iter().zip(&placements) {
+        let Some(q) = &layer.int8 else { continue };
+        let n_in = layer.inputs as usize;
+        let row_words = 4 * p.in16 as usize;
+        let scales = 4 * p.scales as usize;
+        let out4 = 4 * p.out4 as usize;
+        for (o, row) in layer.weights.chunks_exact(n_in).enumerate() {
+            let at = 4 * p.weights as usize + o * row_words;
+            for (i, &w) in row.iter().enumerate() {
+                // Input 4k + j in byte j of word k; validation made every weight an integer
+                // in -127..=127.
+                words[at + i / 4] |= u32::from((w as i8) as u8) << (8 * (i % 4));
+            }
+            let row_sum: i32 = row.iter().map(|&w| w as i32).sum();
+            words[scales + o] = q.row_scales[o].to_bits();
+            words[scales + out4 + o] = layer.biases[o].to_bits();
+            words[scales + 2 * out4 + o] = (-q.input_offset * row_sum) as u32;
+        }
+        words[scales + 3 * out4] = q.input_scale.to_bits();
+        words[scales + 3 * out4 + 1] = q.input_offset as u32;
+    }
+    bytemuck::cast_slice(&words).to_vec()
 }
 
 /// A material resident on the GPU, compressed: its latents at their stored bit depth, its

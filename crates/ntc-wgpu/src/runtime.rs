@@ -7,7 +7,9 @@ use ntc_format::Material;
 use wgpu::util::DeviceExt as _;
 
 use crate::error::{Error, Result, scoped};
-use crate::material::{GpuMaterial, MaterialUniform, pack_latents, weight_bytes, weight_values};
+use crate::material::{
+    GpuMaterial, MaterialUniform, int8_weight_bytes, pack_latents, weight_bytes, weight_values,
+};
 use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, binding};
 use crate::shape::NetworkShape;
 
@@ -17,8 +19,9 @@ type PipelineCache = Arc<Mutex<Pipelines>>;
 /// How to create a [`Runtime`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RuntimeOptions {
-    /// The decoder's precision; `None` picks [`Precision::F16`] where the device has
-    /// [`wgpu::Features::SHADER_F16`] and [`Precision::F32`] otherwise.
+    /// The decoder's precision for float (f16, f32) materials; `None` picks
+    /// [`Precision::F16`] where the device has [`wgpu::Features::SHADER_F16`] and
+    /// [`Precision::F32`] otherwise. Int8 materials always decode at [`Precision::Int8`].
     pub precision: Option<Precision>,
 }
 
@@ -90,6 +93,14 @@ impl Runtime {
                     needed_for: "Precision::F16",
                 });
             }
+            Some(Precision::Int8) => {
+                return Err(Error::Unsupported(
+                    "Precision::Int8 as a runtime's precision: it is the precision of int8 \
+                     materials (chosen for them whatever the runtime's), not one a float \
+                     material can be uploaded at"
+                        .into(),
+                ));
+            }
             Some(p) => p,
             None if has_f16 => Precision::F16,
             None => Precision::F32,
@@ -98,7 +109,7 @@ impl Runtime {
         let layout = scoped(device, "creating the material bind group layout", || {
             device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("ntc material"),
-                entries: &bind_group_layout_entries(precision),
+                entries: &bind_group_layout_entries(),
             })
         })
         .await?;
@@ -121,7 +132,8 @@ impl Runtime {
         &self.queue
     }
 
-    /// The precision every material is uploaded and decoded at.
+    /// The precision float materials are uploaded and decoded at (int8 materials decode at
+    /// [`Precision::Int8`]).
     pub fn precision(&self) -> Precision {
         self.precision
     }
@@ -134,7 +146,8 @@ impl Runtime {
     }
 
     /// Uploads `material` for decoding: latents at their stored bit depth, weights at the
-    /// runtime's precision. The copies are queued on the runtime's queue.
+    /// runtime's precision (an int8 material's at [`Precision::Int8`]). The copies are
+    /// queued on the runtime's queue.
     ///
     /// # Errors
     /// [`Error::Unsupported`] for a network the GPU decoder does not run (see
@@ -145,7 +158,14 @@ impl Runtime {
         ntc_format::validate(material, &ntc_format::Limits::none())?;
         let shape = NetworkShape::of(material)?;
         let (latents, starts) = pack_latents(material)?;
-        let weights = weight_bytes(&weight_values(material, &shape), self.precision);
+        let precision = match material.network.precision {
+            ntc_format::WeightPrecision::Int8 => Precision::Int8,
+            _ => self.precision,
+        };
+        let weights = match precision {
+            Precision::Int8 => int8_weight_bytes(material, &shape),
+            p => weight_bytes(&weight_values(material, &shape), p),
+        };
         for (what, bytes) in [
             ("the latent grids", latents.len() as u64 * 4),
             ("the network weights", weights.len() as u64),
@@ -199,7 +219,7 @@ impl Runtime {
         .await?;
         Ok(GpuMaterial {
             shape,
-            precision: self.precision,
+            precision,
             bind_group,
             buffers,
             width: t.width,

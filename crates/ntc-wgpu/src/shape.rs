@@ -40,6 +40,16 @@ pub(crate) struct LayerPlacement {
     pub biases: u32,
 }
 
+/// Where one int8 layer sits in the weight buffer, in `vec4<u32>` units
+/// (`shaders/ntc_mlp_int8.wgsl`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Int8Placement {
+    pub in16: u32,
+    pub out4: u32,
+    pub weights: u32,
+    pub scales: u32,
+}
+
 impl NetworkShape {
     /// The shape of `material`'s network.
     ///
@@ -120,6 +130,28 @@ impl NetworkShape {
                 out4,
                 weights,
                 biases,
+            });
+        }
+        (out, at)
+    }
+
+    /// Placement of every int8 layer in the weight buffer, and its length in `vec4<u32>`s:
+    /// `4 * out4` rows of `in16` vec4s (16 weights each), then `3 * out4 + 1` vec4s of row
+    /// scales, biases, corrections and the input scale and offset.
+    pub(crate) fn int8_placements(&self) -> (Vec<Int8Placement>, u32) {
+        let mut at = 0;
+        let mut out = Vec::with_capacity(self.layers.len());
+        for l in &self.layers {
+            let in16 = l.inputs.div_ceil(16);
+            let out4 = l.outputs.div_ceil(4);
+            let weights = at;
+            let scales = weights + 4 * out4 * in16;
+            at = scales + 3 * out4 + 1;
+            out.push(Int8Placement {
+                in16,
+                out4,
+                weights,
+                scales,
             });
         }
         (out, at)

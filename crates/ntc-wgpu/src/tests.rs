@@ -55,7 +55,7 @@ fn validate(source: &str, precision: Precision) -> naga::Module {
         Err(e) => panic!("{}", e.emit_to_string(source)),
     };
     let caps = match precision {
-        Precision::F32 => Capabilities::empty(),
+        Precision::F32 | Precision::Int8 => Capabilities::empty(),
         Precision::F16 => Capabilities::SHADER_FLOAT16,
     };
     if let Err(e) = Validator::new(ValidationFlags::all(), caps).validate(&module) {
@@ -67,7 +67,7 @@ fn validate(source: &str, precision: Precision) -> naga::Module {
 #[test]
 fn every_library_variant_and_kernel_validates() {
     for s in shapes() {
-        for precision in [Precision::F32, Precision::F16] {
+        for precision in [Precision::F32, Precision::F16, Precision::Int8] {
             for group in [0, 1, 3] {
                 let lib = shader_library(&s, group, precision);
                 validate(&lib, precision);
@@ -93,8 +93,8 @@ enum Kind {
 
 #[test]
 fn library_bindings_read_back_by_naga_equal_the_rust_layout() {
-    for precision in [Precision::F32, Precision::F16] {
-        let entries = bind_group_layout_entries(precision);
+    for precision in [Precision::F32, Precision::F16, Precision::Int8] {
+        let entries = bind_group_layout_entries();
         for group in [0, 2] {
             let s = &shapes()[1];
             let module = validate(&shader_library(s, group, precision), precision);
@@ -136,9 +136,23 @@ fn library_bindings_read_back_by_naga_equal_the_rust_layout() {
                     let min = min_binding_size.map_or(0, |m| m.get());
                     let kind = match ty {
                         wgpu::BufferBindingType::Uniform => Kind::Uniform { size: min },
+                        // The layout's minimum is a whole number of the shader's elements
+                        // (of every precision's): compare it as that element.
                         wgpu::BufferBindingType::Storage { read_only: true } => {
+                            let stride = found
+                                .iter()
+                                .find_map(|f| match f {
+                                    (_, b, Kind::ReadOnlyStorage { element_stride })
+                                        if *b == e.binding =>
+                                    {
+                                        Some(*element_stride)
+                                    }
+                                    _ => None,
+                                })
+                                .expect("bound in the shader");
+                            assert_eq!(min % stride, 0, "{precision:?} binding {}", e.binding);
                             Kind::ReadOnlyStorage {
-                                element_stride: min,
+                                element_stride: stride,
                             }
                         }
                         other => panic!("unexpected {other:?}"),
@@ -195,7 +209,7 @@ macro_rules! rust_layout {
 
 #[test]
 fn uniform_structs_match_their_wgsl_twins() {
-    for precision in [Precision::F32, Precision::F16] {
+    for precision in [Precision::F32, Precision::F16, Precision::Int8] {
         let library = shader_library(&shapes()[0], 0, precision);
         let module = validate(&library, precision);
         assert_eq!(

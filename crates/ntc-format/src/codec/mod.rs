@@ -24,8 +24,10 @@ use crate::error::Tag;
 pub const MAGIC: [u8; 8] = [0x89, b'N', b'T', b'C', b'\r', b'\n', 0x1a, b'\n'];
 /// The major version this crate reads and writes. Files with another major are refused.
 pub const VERSION_MAJOR: u16 = 1;
-/// The minor version this crate writes. Readers accept any minor of their major.
-pub const VERSION_MINOR: u16 = 0;
+/// The newest minor version this crate reads and writes (1.1 adds int8 weights). A file is
+/// written with the oldest minor that holds it ([`crate::Material::minor_version`]), so
+/// files without int8 stay 1.0. Readers accept any minor of their major.
+pub const VERSION_MINOR: u16 = 1;
 
 /// Bytes of the file header: magic, major, minor, section count, header CRC.
 const HEADER_LEN: usize = 20;

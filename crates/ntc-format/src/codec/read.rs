@@ -431,9 +431,10 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
     let precision = match precision_code {
         1 => WeightPrecision::F16,
         2 => WeightPrecision::F32,
+        3 => WeightPrecision::Int8,
         other => {
             return Err(Error::Unsupported {
-                feature: "weight precision (1 = f16, 2 = f32; 3 = int8 is reserved)",
+                feature: "weight precision (1 = f16, 2 = f32, 3 = int8)",
                 value: other.into(),
             });
         }
@@ -442,7 +443,7 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
     c.reserved(1, "network reserved byte")?;
     check_layer_count(layer_count)?;
     let mut shapes = Vec::with_capacity(layer_count);
-    let mut total_values: u64 = 0;
+    let mut declared: u64 = 0;
     for i in 0..layer_count {
         let inputs = u32::from(c.u16("layer inputs")?);
         let outputs = u32::from(c.u16("layer outputs")?);
@@ -454,43 +455,75 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
             feature: "activation function",
             value: act_code.into(),
         })?;
-        total_values += u64::from(inputs) * u64::from(outputs) + u64::from(outputs);
+        declared += precision.layer_bytes(inputs, outputs);
         shapes.push((inputs, outputs, activation));
     }
     let remaining = c.remaining();
-    let declared = total_values * precision.size() as u64;
     if declared != remaining {
         return Err(Error::Inconsistent(format!(
             "the layers declare {declared} bytes of weights and biases, section {} holds {remaining}",
             c.section
         )));
     }
-    let mut read_values = |c: &mut Cursor<'_>, n: u32, what: &str| -> Result<Vec<f32>> {
+    // Every value becomes an f32 in memory: 4 bytes of the budget each, whatever its size
+    // in the file.
+    fn read_f32s(c: &mut Cursor<'_>, budget: &mut Budget, n: u32, what: &str) -> Result<Vec<f32>> {
         let n = budget.take(what, n.into(), 4)?;
-        let raw = c.bytes(n * precision.size(), what)?;
-        let values: Vec<f32> = match precision {
-            WeightPrecision::F16 => raw
-                .chunks_exact(2)
-                .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
-                .collect(),
-            WeightPrecision::F32 => raw
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect(),
-        };
-        Ok(values)
-    };
+        Ok(c.bytes(n * 4, what)?
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
+    }
+    fn read_f16s(c: &mut Cursor<'_>, budget: &mut Budget, n: u32, what: &str) -> Result<Vec<f32>> {
+        let n = budget.take(what, n.into(), 4)?;
+        Ok(c.bytes(n * 2, what)?
+            .chunks_exact(2)
+            .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+            .collect())
+    }
     let mut layers = Vec::with_capacity(layer_count);
     for (i, (inputs, outputs, activation)) in shapes.into_iter().enumerate() {
-        let weights = read_values(c, inputs * outputs, &format!("weights of layer {i}"))?;
-        let biases = read_values(c, outputs, &format!("biases of layer {i}"))?;
-        layers.push(Layer {
-            inputs,
-            outputs,
-            activation,
-            weights,
-            biases,
-        });
+        let weights_what = format!("weights of layer {i}");
+        let biases_what = format!("biases of layer {i}");
+        let layer = match precision {
+            WeightPrecision::F16 => {
+                let weights = read_f16s(c, budget, inputs * outputs, &weights_what)?;
+                let biases = read_f16s(c, budget, outputs, &biases_what)?;
+                Layer { inputs, outputs, activation, weights, biases, int8: None }
+            }
+            WeightPrecision::F32 => {
+                let weights = read_f32s(c, budget, inputs * outputs, &weights_what)?;
+                let biases = read_f32s(c, budget, outputs, &biases_what)?;
+                Layer { inputs, outputs, activation, weights, biases, int8: None }
+            }
+            WeightPrecision::Int8 => {
+                let input_scale = f32::from_le_bytes(
+                    c.bytes(4, &format!("input scale of layer {i}"))?
+                        .try_into()
+                        .expect("4 bytes"),
+                );
+                let input_offset = i32::from(c.bytes(1, &format!("input offset of layer {i}"))?[0] as i8);
+                c.reserved(3, "int8 layer reserved bytes")?;
+                let n = budget.take(&weights_what, u64::from(inputs * outputs), 4)?;
+                let weights = c
+                    .bytes(n, &weights_what)?
+                    .iter()
+                    .map(|&b| f32::from(b as i8))
+                    .collect();
+                let row_scales =
+                    read_f32s(c, budget, outputs, &format!("row scales of layer {i}"))?;
+                let biases = read_f32s(c, budget, outputs, &biases_what)?;
+                Layer {
+                    inputs,
+                    outputs,
+                    activation,
+                    weights,
+                    biases,
+                    int8: Some(Int8Scales { input_scale, input_offset, row_scales }),
+                }
+            }
+        };
+        layers.push(layer);
     }
     c.finish()?;
     Ok(Network {

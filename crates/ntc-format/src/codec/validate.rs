@@ -196,19 +196,78 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
         // this check to store every weight finite.
         let max = match n.precision {
             WeightPrecision::F16 => f32::from(half::f16::MAX),
-            WeightPrecision::F32 => f32::MAX,
+            _ => f32::MAX,
         };
-        for (what, values) in [("weight", &l.weights), ("bias", &l.biases)] {
-            if let Some((j, &v)) = values
-                .iter()
-                .enumerate()
-                .find(|(_, v)| v.is_nan() || v.abs() > max)
-            {
-                return Err(Error::NonFinite {
-                    field: format!("layer {i} {what} {j} at {:?} precision", n.precision),
-                    value: v,
-                });
+        let weight_ok = |w: f32| match n.precision {
+            WeightPrecision::Int8 => w.abs() <= crate::INT8_MAX as f32 && w == w.trunc(),
+            _ => !w.is_nan() && w.abs() <= max,
+        };
+        if let Some((j, &v)) = l.weights.iter().enumerate().find(|(_, w)| !weight_ok(**w)) {
+            let field = format!("layer {i} weight {j} at {:?} precision", n.precision);
+            return Err(match n.precision {
+                WeightPrecision::Int8 if v.is_finite() && v == v.trunc() => {
+                    Error::invalid(field, v as i64, "an integer in -127..=127")
+                }
+                WeightPrecision::Int8 => {
+                    Error::Inconsistent(format!("{field} is {v}: not an integer in -127..=127"))
+                }
+                _ => Error::NonFinite { field, value: v },
+            });
+        }
+        if let Some((j, &v)) = l.biases.iter().enumerate().find(|(_, v)| v.is_nan() || v.abs() > max) {
+            return Err(Error::NonFinite {
+                field: format!("layer {i} bias {j} at {:?} precision", n.precision),
+                value: v,
+            });
+        }
+        match (n.precision, &l.int8) {
+            (WeightPrecision::Int8, Some(q)) => {
+                if !(q.input_scale.is_finite() && q.input_scale > 0.0) {
+                    return Err(Error::Inconsistent(format!(
+                        "layer {i} input scale is {}: it must be finite and positive",
+                        q.input_scale
+                    )));
+                }
+                if !(-crate::INT8_MAX..=crate::INT8_MAX).contains(&q.input_offset) {
+                    return Err(Error::invalid(
+                        format!("layer {i} input offset"),
+                        q.input_offset,
+                        "-127..=127",
+                    ));
+                }
+                if l.inputs > crate::INT8_MAX_INPUTS {
+                    return Err(Error::invalid(
+                        format!("inputs of int8 layer {i}"),
+                        l.inputs,
+                        format!("1..={}", crate::INT8_MAX_INPUTS),
+                    ));
+                }
+                if q.row_scales.len() != l.outputs as usize {
+                    return Err(Error::Inconsistent(format!(
+                        "layer {i} has {} outputs but {} row scales",
+                        l.outputs,
+                        q.row_scales.len()
+                    )));
+                }
+                if let Some((j, &v)) = q.row_scales.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                    return Err(Error::NonFinite {
+                        field: format!("layer {i} row scale {j}"),
+                        value: v,
+                    });
+                }
             }
+            (WeightPrecision::Int8, None) => {
+                return Err(Error::Inconsistent(format!(
+                    "layer {i} of an int8 network has no int8 scales"
+                )));
+            }
+            (_, Some(_)) => {
+                return Err(Error::Inconsistent(format!(
+                    "layer {i} has int8 scales but the network's precision is {:?}",
+                    n.precision
+                )));
+            }
+            (_, None) => {}
         }
         expected_inputs = l.outputs;
     }

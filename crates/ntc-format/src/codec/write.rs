@@ -5,7 +5,7 @@
 //! count and length fitting its field.
 
 use super::validate::validate;
-use super::{HEADER_LEN, MAGIC, SECTION_CRC_LEN, SECTION_HEADER_LEN, VERSION_MAJOR, VERSION_MINOR};
+use super::{HEADER_LEN, MAGIC, SECTION_CRC_LEN, SECTION_HEADER_LEN, VERSION_MAJOR};
 use crate::error::{Error, Result, Tag};
 use crate::limits::Limits;
 use crate::model::*;
@@ -73,15 +73,27 @@ fn write_network(n: &Network) -> Vec<u8> {
         out.extend_from_slice(&(l.outputs as u16).to_le_bytes());
         out.extend_from_slice(&[l.activation.code(), 0, 0, 0]);
     }
-    // validate() refused any value the precision cannot store finite, so these cannot
-    // overflow to infinity.
+    // validate() refused any value the precision cannot store finite (and, for int8, any
+    // weight that is not an integer in -127..=127), so these store what they hold.
     for l in &n.layers {
-        for &v in l.weights.iter().chain(&l.biases) {
-            match n.precision {
-                WeightPrecision::F16 => {
-                    out.extend_from_slice(&half::f16::from_f32(v).to_le_bytes())
+        match (n.precision, &l.int8) {
+            (WeightPrecision::Int8, Some(q)) => {
+                out.extend_from_slice(&q.input_scale.to_le_bytes());
+                out.extend_from_slice(&[(q.input_offset as i8) as u8, 0, 0, 0]);
+                out.extend(l.weights.iter().map(|&w| (w as i8) as u8));
+                for &v in q.row_scales.iter().chain(&l.biases) {
+                    out.extend_from_slice(&v.to_le_bytes());
                 }
-                WeightPrecision::F32 => out.extend_from_slice(&v.to_le_bytes()),
+            }
+            (WeightPrecision::F16, _) => {
+                for &v in l.weights.iter().chain(&l.biases) {
+                    out.extend_from_slice(&half::f16::from_f32(v).to_le_bytes());
+                }
+            }
+            _ => {
+                for &v in l.weights.iter().chain(&l.biases) {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
             }
         }
     }
@@ -98,6 +110,15 @@ fn write_metadata(entries: &[(String, String)]) -> Vec<u8> {
 }
 
 impl Material {
+    /// The oldest minor version of format 1 that holds this material: 1 if its weights are
+    /// int8 (added in 1.1), else 0. [`Material::to_bytes`] writes it.
+    pub fn minor_version(&self) -> u16 {
+        match self.network.precision {
+            WeightPrecision::Int8 => 1,
+            _ => 0,
+        }
+    }
+
     /// Serialises the material as a `.ntc` version 1 file.
     ///
     /// Weights are stored at [`Network::precision`], rounding to nearest.
@@ -125,7 +146,7 @@ impl Material {
         );
         out.extend_from_slice(&MAGIC);
         out.extend_from_slice(&VERSION_MAJOR.to_le_bytes());
-        out.extend_from_slice(&VERSION_MINOR.to_le_bytes());
+        out.extend_from_slice(&self.minor_version().to_le_bytes());
         out.extend_from_slice(&(sections.len() as u32).to_le_bytes());
         let crc = crc32fast::hash(&out);
         out.extend_from_slice(&crc.to_le_bytes());

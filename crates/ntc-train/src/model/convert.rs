@@ -6,7 +6,7 @@ use ntc_format::{
     Network, OutputMapping, TextureSet, WeightPrecision, dequantize, quantize,
 };
 
-use super::{Dense, Kernel, LatentGrid, Model, ModelLevel};
+use super::{Dense, Kernel, LatentGrid, Model, ModelLevel, Quant};
 use crate::load::TextureSetData;
 
 impl Model {
@@ -18,7 +18,8 @@ impl Model {
         }
     }
 
-    /// The model as a `.ntc` material's latents and network (weights stored in f16).
+    /// The model as a `.ntc` material's latents and network: weights stored in f16, or in
+    /// int8 when its layers were trained for it ([`Model::simulate_int8`]).
     pub fn to_parts(&self) -> (Latents, Network) {
         let grid = |g: &LatentGrid| FileGrid {
             width: g.width,
@@ -40,25 +41,38 @@ impl Model {
                 })
                 .collect(),
         };
+        let int8 = self.layers.iter().all(|l| matches!(l.quant, Some(Quant::Simulated { .. })));
+        let precision = if int8 {
+            WeightPrecision::Int8
+        } else {
+            WeightPrecision::F16
+        };
         let network = Network {
             architecture: Architecture::Mlp,
-            precision: WeightPrecision::F16,
+            precision,
             layers: self
                 .layers
                 .iter()
-                .map(|l| Layer {
-                    inputs: l.inputs as u32,
-                    outputs: l.outputs as u32,
-                    activation: l.activation,
-                    weights: l
-                        .weights_unpadded()
-                        .iter()
-                        .map(|&v| WeightPrecision::F16.round(v))
-                        .collect(),
-                    biases: l.b[..l.outputs]
-                        .iter()
-                        .map(|&v| WeightPrecision::F16.round(v))
-                        .collect(),
+                .map(|l| {
+                    let layer = Layer {
+                        inputs: l.inputs as u32,
+                        outputs: l.outputs as u32,
+                        activation: l.activation,
+                        weights: l
+                            .weights_unpadded()
+                            .iter()
+                            .map(|&v| precision.round(v))
+                            .collect(),
+                        biases: l.b[..l.outputs].iter().map(|&v| precision.round(v)).collect(),
+                        int8: None,
+                    };
+                    match l.quant {
+                        Some(Quant::Simulated {
+                            input_scale,
+                            input_offset,
+                        }) if int8 => layer.to_int8(input_scale, input_offset),
+                        _ => layer,
+                    }
                 })
                 .collect(),
         };
@@ -97,13 +111,23 @@ impl Model {
                 .layers
                 .iter()
                 .map(|l| {
-                    Dense::from_rows(
+                    let mut dense = Dense::from_rows(
                         l.inputs as usize,
                         l.outputs as usize,
                         l.activation,
                         &l.weights,
                         &l.biases,
-                    )
+                    );
+                    dense.quant = l.int8.as_ref().map(|q| {
+                        let mut row_scales = vec![0.0; dense.out_stride()];
+                        row_scales[..q.row_scales.len()].copy_from_slice(&q.row_scales);
+                        Quant::Int8 {
+                            input_scale: q.input_scale,
+                            input_offset: q.input_offset,
+                            row_scales,
+                        }
+                    });
+                    dense
                 })
                 .collect(),
             mapping: t.channels.iter().map(|c| c.mapping).collect(),

@@ -3,7 +3,7 @@
 
 use ntc_format::Activation;
 
-use super::{Model, TILE, TileWork};
+use super::{Model, Quant, TILE, TileWork};
 use crate::kernels::{Init, Product, padded, product};
 
 /// hardGELU, written with selects so loops over it vectorise; the same value as
@@ -15,17 +15,59 @@ fn hard_gelu_select(x: f32) -> f32 {
     if x < -1.5 { 0.0 } else { y }
 }
 
+/// `ntc_format::quantize_input(x, scale, offset) - offset` as an f32, the value an int8
+/// layer's input enters its integer sum with; written with selects so loops over it
+/// vectorise (the same value: a NaN gives 0).
+#[inline(always)]
+fn quantize_input_select(x: f32, input_scale: f32, input_offset: f32) -> f32 {
+    let v = (x * input_scale).round_ties_even() + input_offset;
+    let max = ntc_format::INT8_MAX as f32;
+    let v = if v > max { max } else { v };
+    let v = if v < -max { -max } else { v };
+    if v.is_nan() { 0.0 } else { v - input_offset }
+}
+
 impl Model {
     /// Runs the layers on the first `n` rows of the tile.
     #[inline(always)]
     pub(super) fn forward_tile(&self, n: usize, work: &mut TileWork) {
         for (l, layer) in self.layers.iter().enumerate() {
             let (before, after) = work.acts.split_at_mut(l + 1);
-            let input = &before[l];
+            let input = &mut before[l];
             let output = &mut after[0];
             let z = &mut work.zs[l];
             let ni = layer.inputs;
             let (ip, op) = (layer.in_stride(), layer.out_stride());
+            // int8: the inputs on the layer's integer grid, in place (padding stays 0).
+            let mut init = Init::Bias(&layer.b);
+            match &layer.quant {
+                Some(Quant::Int8 {
+                    input_scale,
+                    input_offset,
+                    ..
+                }) => {
+                    let (s, z) = (*input_scale, *input_offset as f32);
+                    for row in input[..n * ip].chunks_exact_mut(ip) {
+                        for x in &mut row[..ni] {
+                            *x = quantize_input_select(*x, s, z);
+                        }
+                    }
+                    init = Init::Zero;
+                }
+                Some(Quant::Simulated {
+                    input_scale,
+                    input_offset,
+                }) => {
+                    let (s, z) = (*input_scale, *input_offset as f32);
+                    for row in input[..n * ip].chunks_exact_mut(ip) {
+                        for x in &mut row[..ni] {
+                            *x = quantize_input_select(*x, s, z) / s;
+                        }
+                    }
+                }
+                None => {}
+            }
+            let input = &*input;
             product(
                 self.kernel,
                 &mut Product {
@@ -39,10 +81,19 @@ impl Model {
                     rows: n,
                     cols: op,
                     depth: ni,
-                    init: Init::Bias(&layer.b),
+                    init,
                     packed_w: layer.packed.as_deref().map(|p| &p.0),
                 },
             );
+            if let Some(Quant::Int8 { row_scales, .. }) = &layer.quant {
+                // docs/FORMAT.md §6.4: the exact integer sum times the row's scale, then the
+                // bias (a product, then a sum).
+                for row in z[..n * op].chunks_exact_mut(op) {
+                    for ((v, &s), &b) in row.iter_mut().zip(row_scales).zip(&layer.b) {
+                        *v = *v * s + b;
+                    }
+                }
+            }
             match layer.activation {
                 Activation::HardGelu => {
                     for (o, &zv) in output[..n * op].iter_mut().zip(&z[..n * op]) {
@@ -76,6 +127,41 @@ impl Model {
                 o.copy_from_slice(&y[t * op..t * op + c]);
             }
         }
+    }
+
+    /// The least and largest value each layer's inputs take over `texels` of `mip`, folded
+    /// into `ranges` (one per layer): what int8 input scales are chosen from.
+    pub fn input_ranges(
+        &self,
+        mip: u32,
+        texels: &[(u32, u32)],
+        work: &mut TileWork,
+        ranges: &mut [(f32, f32)],
+    ) {
+        for chunk in texels.chunks(TILE) {
+            self.gather(mip, chunk, None, work);
+            self.forward_tile(chunk.len(), work);
+            for ((range, layer), acts) in ranges.iter_mut().zip(&self.layers).zip(&work.acts) {
+                let ip = layer.in_stride();
+                for row in acts[..chunk.len() * ip].chunks_exact(ip) {
+                    for &x in &row[..layer.inputs] {
+                        *range = (range.0.min(x), range.1.max(x));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Trains for int8 from now on: each layer's forward pass sees its inputs quantized at
+    /// `inputs[l]` (scale, offset) and its weights rounded per row ([`Quant::Simulated`]).
+    pub fn simulate_int8(&mut self, inputs: &[(f32, i32)]) {
+        for (l, &(input_scale, input_offset)) in self.layers.iter_mut().zip(inputs) {
+            l.quant = Some(Quant::Simulated {
+                input_scale,
+                input_offset,
+            });
+        }
+        self.sync_transposed();
     }
 
     /// Decodes every texel of `mip` (stored values, mapped and clamped), on all threads of

@@ -262,7 +262,8 @@ pub(crate) fn transpose16(r: &mut [__m512; 16]) {
 /// `TILE` rows of `16 vecs` floats (stride `stride`) as bf16 rows (`ik` each, zero padded)
 /// and as texel pairs (`32 vecs` u16 each). With `LAYER`, the rows are a layer's products:
 /// `bias` is added first (and the sum written back: the pre-activation the backward pass
-/// reads), then hardGELU.
+/// reads), then hardGELU. With `quant` (scale, offset), the values are rounded to that int8
+/// grid first, `(clamp(round(x * scale) + offset) - offset) / scale` (training for int8).
 ///
 /// # Safety
 /// The buffers hold those shapes (`bias`, with `LAYER`, `16 vecs` floats); `16 vecs <= ik`.
@@ -276,9 +277,22 @@ unsafe fn to_rows_and_pairs<const LAYER: bool>(
     rows: *mut u16,
     ik: usize,
     pairs: *mut u16,
+    quant: Option<(f32, f32)>,
 ) {
     // SAFETY: inside the shapes the caller vouches for.
     unsafe {
+        let round_to_grid = |x: __m512, (s, z): (__m512, __m512)| {
+            let max = _mm512_set1_ps(ntc_format::INT8_MAX as f32);
+            let q = _mm512_add_ps(
+                _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
+                    _mm512_mul_ps(x, s),
+                ),
+                z,
+            );
+            let q = _mm512_max_ps(_mm512_min_ps(q, max), _mm512_sub_ps(_mm512_setzero_ps(), max));
+            _mm512_div_ps(_mm512_sub_ps(q, z), s)
+        };
+        let quant = quant.map(|(s, z)| (_mm512_set1_ps(s), _mm512_set1_ps(z)));
         for r in 0..TILE / 2 {
             let (t0, t1) = (2 * r, 2 * r + 1);
             for v in 0..vecs {
@@ -293,6 +307,10 @@ unsafe fn to_rows_and_pairs<const LAYER: bool>(
                     _mm512_storeu_ps(p1, x1);
                     x0 = gelu(x0);
                     x1 = gelu(x1);
+                }
+                if let Some(q) = quant {
+                    x0 = round_to_grid(x0, q);
+                    x1 = round_to_grid(x1, q);
                 }
                 _mm256_store_si256(rows.add(t0 * ik + 16 * v).cast(), bf16x16(x0));
                 _mm256_store_si256(rows.add(t1 * ik + 16 * v).cast(), bf16x16(x1));
@@ -328,11 +346,16 @@ impl Model {
         grads: &mut Grads,
     ) -> Option<f64> {
         // The column sums of `dZ` keep 16 vectors in registers: layers up to 256 wide (the
-        // format's GPU limit, which every profile and checked shape respects).
+        // format's GPU limit, which every profile and checked shape respects). A decoding model
+        // (int8 weights) never trains.
         if self
             .layers
             .iter()
-            .any(|l| l.packed.is_none() || l.out_stride() > 256)
+            .any(|l| {
+                l.packed.is_none()
+                    || l.out_stride() > 256
+                    || matches!(l.quant, Some(super::Quant::Int8 { .. }))
+            })
         {
             return None;
         }
@@ -434,6 +457,7 @@ impl Model {
                     l0.x_rows.u16(),
                     d.ik,
                     l0.x_pairs.u16(),
+                    self.layers[0].simulated_int8(),
                 );
             }
             // Forward.
@@ -466,6 +490,7 @@ impl Model {
                         next.x_rows.u16(),
                         nd.ik,
                         next.x_pairs.u16(),
+                        self.layers[l + 1].simulated_int8(),
                     );
                 }
             }

@@ -25,7 +25,7 @@ pub mod params;
 
 pub use crate::kernels::Kernel;
 pub use convert::material_from_model;
-pub use params::{Dense, LatentGrid, Model, ModelLevel};
+pub use params::{Dense, LatentGrid, Model, ModelLevel, Quant};
 
 /// Asks for the cache lines of `values` ahead of use (a hint: no effect on results).
 #[inline(always)]
@@ -211,15 +211,29 @@ impl Model {
         let bf16 = self.kernel.is_bf16();
         for l in &mut self.layers {
             let (ip, op) = (l.in_stride(), l.out_stride());
+            // Quantization-aware training: the forward pass sees each row rounded to int8.
+            let simulated = matches!(l.quant, Some(Quant::Simulated { .. }));
+            let rows: std::borrow::Cow<'_, [f32]> = if simulated {
+                let mut rounded = vec![0.0; l.w.len()];
+                for (o, row) in l.w.chunks_exact(ip).take(l.outputs).enumerate() {
+                    let (step, ints) = ntc_format::quantize_row_int8(&row[..l.inputs]);
+                    for (r, q) in rounded[o * ip..].iter_mut().zip(ints) {
+                        *r = q * step;
+                    }
+                }
+                rounded.into()
+            } else {
+                (&l.w[..]).into()
+            };
             for o in 0..l.outputs {
                 for i in 0..l.inputs {
-                    l.wt[i * op + o] = l.w[o * ip + i];
+                    l.wt[i * op + o] = rows[o * ip + i];
                 }
             }
             l.packed = bf16.then(|| {
                 Box::new((
                     PackedW::new(&l.wt, op, l.inputs, op),
-                    PackedW::new(&l.w, ip, l.outputs, ip),
+                    PackedW::new(&rows, ip, l.outputs, ip),
                 ))
             });
         }

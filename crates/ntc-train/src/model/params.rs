@@ -74,6 +74,35 @@ pub struct Dense {
     /// `wt` and `w` packed for the bf16 kernels (empty for the others); rebuilt by
     /// [`Model::sync_transposed`].
     pub packed: Option<Box<(PackedW, PackedW)>>,
+    /// int8 quantization of the layer, if any.
+    pub quant: Option<Quant>,
+}
+
+/// How a layer is quantized to int8 (`docs/FORMAT.md` §6.4).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Quant {
+    /// Decoding an int8 material, exactly as the reference decoder does: `w` holds the
+    /// integer weights, the inputs are quantized to integers ([`ntc_format::quantize_input`], less
+    /// the offset) in place, the product starts from zero (exact: every partial sum is an integer below
+    /// 2^24) and `out = act(sum * row_scales[o] + b[o])`.
+    Int8 {
+        /// The layer's input scale.
+        input_scale: f32,
+        /// The layer's input offset (zero point).
+        input_offset: i32,
+        /// Per output (padded), the scale of the integer sum.
+        row_scales: Vec<f32>,
+    },
+    /// Training for int8 (quantization-aware finetuning): the forward pass sees the inputs
+    /// on the int8 grid (`(q - offset) / input_scale`) and the weights rounded per row
+    /// ([`ntc_format::quantize_row_int8`], in `wt` and `packed`); `w` stays float and takes
+    /// the gradients as they come (straight through the rounding).
+    Simulated {
+        /// The layer's input scale.
+        input_scale: f32,
+        /// The layer's input offset (zero point).
+        input_offset: i32,
+    },
 }
 
 impl Dense {
@@ -109,6 +138,18 @@ impl Dense {
             b: bp,
             wt: vec![0.0; inputs * op],
             packed: None,
+            quant: None,
+        }
+    }
+
+    /// The input scale and offset (as f32) while training for int8 ([`Quant::Simulated`]).
+    pub(crate) fn simulated_int8(&self) -> Option<(f32, f32)> {
+        match self.quant {
+            Some(Quant::Simulated {
+                input_scale,
+                input_offset,
+            }) => Some((input_scale, input_offset as f32)),
+            _ => None,
         }
     }
 

@@ -110,6 +110,10 @@ pub struct CompressArgs {
     /// later (the dense result; today slower than the dense pass)
     #[arg(long)]
     pub sparse_latents: bool,
+    /// Precision of the network's weights: f16 (every decoder), or int8 (the finetune trains
+    /// for it; GPUs run it as packed 8-bit integer dot products)
+    #[arg(long, value_enum, default_value_t = WeightsArg::F16)]
+    pub weights: WeightsArg,
     /// Normal maps use the DirectX convention (green = -Y); they are flipped to OpenGL and
     /// flipped back by `decompress`.
     #[arg(long)]
@@ -171,6 +175,7 @@ impl CompressArgs {
                 latent_interval: self.latent_interval,
                 sparse_latents: self.sparse_latents,
                 time_budget: self.time_budget,
+                int8: self.weights == WeightsArg::Int8,
                 ..TrainConfig::default()
             },
             addressing: self.addressing.into(),
@@ -181,6 +186,13 @@ impl CompressArgs {
 /// The default thread count: every core.
 pub fn all_cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// `--weights`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum WeightsArg {
+    F16,
+    Int8,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
