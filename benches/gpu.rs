@@ -1,15 +1,19 @@
 //! GPU decode benchmarks, on whichever adapter wgpu picks (`WGPU_ADAPTER_NAME`,
 //! `WGPU_BACKEND` choose one):
 //!
-//! - decode on load: every mip of a 1024^2 and a 2048^2 material into textures;
-//! - decode on sample: a full-screen 1920x1080 pass whose fragment shader calls
-//!   `ntc_sample_stochastic` once per pixel, against the same pass sampling the decoded
-//!   textures with a hardware trilinear sampler. The ratio of the two, measured in
-//!   alternation in one run, is the figure (printed with the adapter's name).
+//! - decode on load: every mip of a 1024^2 (f16/f32 and int8 weights) and a 2048^2
+//!   material into textures;
+//! - decode on sample: a full-screen pass (3840x2160; `NTC_BENCH_SCREEN=WxH` changes it,
+//!   and on llvmpipe it defaults to 960x540) whose fragment shader calls
+//!   `ntc_sample_stochastic` once per pixel, for profiles 0.2, 0.5 and 1.0, each with the
+//!   runtime's float precision and with int8 weights, against the same pass sampling the
+//!   decoded RGBA8 textures with a hardware trilinear sampler. The ratio of the two,
+//!   measured in alternation in one run, is the figure (printed as a table with the
+//!   adapter's name).
 //!
-//! `cargo bench -p ntc-benches --bench gpu`. The material is synthetic (random latents and
-//! weights, values do not change the cost) with the shape of profile 0.5 on 9 channels:
-//! 3 sRGB albedo channels and 6 linear 8-bit ones (three decoded textures).
+//! `cargo bench -p ntc-benches --bench gpu`. The materials are synthetic (random latents and
+//! weights, values do not change the cost) with a profile's shape on 9 channels: 3 sRGB
+//! albedo channels and 6 linear 8-bit ones (three decoded textures).
 
 use std::time::{Duration, Instant};
 
@@ -18,11 +22,41 @@ use ntc_format::{ColorSpace, Material, SampleFormat, Semantic, SourceMap};
 use ntc_wgpu::{GpuMaterial, Runtime, RuntimeOptions};
 use pollster::block_on;
 
-const SCREEN: (u32, u32) = (1920, 1080);
 const TARGET: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
+/// The profiles measured: name, G0 and G1 channels (`ntc_train::profile`).
+const PROFILES: [(&str, u32, u32); 3] = [("0.2", 8, 12), ("0.5", 12, 20), ("1.0", 12, 10)];
+
+/// The full-screen pass's size: `NTC_BENCH_SCREEN=WxH`, else 3840x2160 (960x540 on a CPU
+/// rasterizer, where a 4K frame of decodes takes minutes).
+fn screen(software: bool) -> (u32, u32) {
+    if let Ok(s) = std::env::var("NTC_BENCH_SCREEN") {
+        let parsed = s
+            .split_once('x')
+            .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)));
+        match parsed {
+            Some((w, h)) if w > 0 && h > 0 => return (w, h),
+            _ => panic!("NTC_BENCH_SCREEN={s:?}: expected WIDTHxHEIGHT, e.g. 3840x2160"),
+        }
+    }
+    if software { (960, 540) } else { (3840, 2160) }
+}
+
+/// A synthetic 9-channel material of `size`^2 with profile 0.5's shape.
 fn material(size: u32) -> Material {
-    let mut m = ntc_benches::synthetic_material(size, size, 9, 12, 20);
+    material_of(size, 12, 20, false)
+}
+
+/// A synthetic 9-channel material of `size`^2 with `c0` and `c1` grid channels, its weights
+/// quantized to int8 (at input scales of the trainer's kind) when `int8`.
+fn material_of(size: u32, c0: u32, c1: u32, int8: bool) -> Material {
+    let mut m = ntc_benches::synthetic_material(size, size, 9, c0, c1);
+    if int8 {
+        m.network.precision = ntc_format::WeightPrecision::Int8;
+        for (i, l) in m.network.layers.iter_mut().enumerate() {
+            *l = if i == 0 { l.to_int8(128.0, 0) } else { l.to_int8(40.0, -100) };
+        }
+    }
     let t = &mut m.texture_set;
     t.sources = (0..3)
         .map(|i| SourceMap {
@@ -98,8 +132,9 @@ fn decode_on_load(c: &mut Criterion) {
     let mut group = c.benchmark_group("gpu_decode_on_load");
     group.sample_size(10);
     group.measurement_time(Duration::from_secs(10));
-    for size in [1024u32, 2048] {
-        let m = material(size);
+    for (size, int8) in [(1024u32, false), (1024, true), (2048, false)] {
+        let m = material_of(size, 12, 20, int8);
+        let label = format!("{size}x{size}_profile0.5_9ch_{:?}_all_mips", if int8 { ntc_wgpu::Precision::Int8 } else { runtime.precision() });
         let gm = block_on(runtime.upload(&m)).unwrap();
         let texels: u64 = (0..m.texture_set.mip_count)
             .map(|i| {
@@ -111,11 +146,11 @@ fn decode_on_load(c: &mut Criterion) {
         let decoded = block_on(runtime.decode_to_textures(&gm)).unwrap();
         wait(&gpu);
         eprintln!(
-            "{size}^2: {} bytes compressed in GPU memory, {} decoded",
+            "{label}: {} bytes compressed in GPU memory, {} decoded",
             gm.memory_bytes(),
             decoded.memory_bytes()
         );
-        if gpu.name.contains("llvmpipe") && size > 1024 {
+        if gpu.name.contains("llvmpipe") {
             // About a minute per decode on a CPU rasterizer: time one instead of criterion's
             // minimum of ten.
             let start = Instant::now();
@@ -123,14 +158,14 @@ fn decode_on_load(c: &mut Criterion) {
             wait(&gpu);
             let t = start.elapsed();
             eprintln!(
-                "{size}^2 decode on load on {}: {:.2} s for {texels} texels ({:.3} Mtexel/s), one run",
+                "{label} decode on load on {}: {:.2} s for {texels} texels ({:.3} Mtexel/s), one run",
                 gpu.name,
                 t.as_secs_f64(),
                 texels as f64 / t.as_secs_f64() / 1e6
             );
             continue;
         }
-        group.bench_function(format!("{size}x{size}_profile0.5_9ch_all_mips"), |b| {
+        group.bench_function(label, |b| {
             b.iter_custom(|iters| {
                 let start = Instant::now();
                 for _ in 0..iters {
@@ -339,17 +374,15 @@ fn decode_on_sample(c: &mut Criterion) {
         &RuntimeOptions::default(),
     ))
     .unwrap();
-    let m = material(1024);
-    let gm = block_on(runtime.upload(&m)).unwrap();
-    let ntc = ntc_pass(&gpu, &runtime, &gm);
-    let textured = texture_pass(&gpu, &runtime, &gm);
+    let software = gpu.name.contains("llvmpipe");
+    let screen = screen(software);
     let target = gpu
         .device
         .create_texture(&wgpu::TextureDescriptor {
             label: None,
             size: wgpu::Extent3d {
-                width: SCREEN.0,
-                height: SCREEN.1,
+                width: screen.0,
+                height: screen.1,
                 depth_or_array_layers: 1,
             },
             mip_level_count: 1,
@@ -360,44 +393,68 @@ fn decode_on_sample(c: &mut Criterion) {
             view_formats: &[],
         })
         .create_view(&Default::default());
-    // Warm up both, then the paired measurement: alternate so that both see the same load.
-    for pass in [&ntc, &textured] {
-        frame_time(&gpu, pass, &target, 1);
-    }
-    let software = gpu.name.contains("llvmpipe");
     let (rounds, frames) = if software { (3, 1) } else { (7, 20) };
-    let mut ratios = Vec::new();
-    let (mut t_ntc, mut t_tex) = (Duration::ZERO, Duration::ZERO);
-    for _ in 0..rounds {
-        let a = frame_time(&gpu, &ntc, &target, frames);
-        let b = frame_time(&gpu, &textured, &target, frames);
-        ratios.push(a.as_secs_f64() / b.as_secs_f64());
-        t_ntc += a;
-        t_tex += b;
+    let mut table = Vec::new();
+    let mut passes = Vec::new();
+    for (profile, c0, c1) in PROFILES {
+        // The baseline samples the decoded textures of the float material: the same three
+        // RGBA8 textures whatever the weights.
+        let float = block_on(runtime.upload(&material_of(1024, c0, c1, false))).unwrap();
+        let textured = texture_pass(&gpu, &runtime, &float);
+        for int8 in [false, true] {
+            let gm = if int8 {
+                block_on(runtime.upload(&material_of(1024, c0, c1, true))).unwrap()
+            } else {
+                block_on(runtime.upload(&material_of(1024, c0, c1, false))).unwrap()
+            };
+            let ntc = ntc_pass(&gpu, &runtime, &gm);
+            // Warm up both, then the paired measurement: alternate so both see the same load.
+            for pass in [&ntc, &textured] {
+                frame_time(&gpu, pass, &target, 1);
+            }
+            let mut ratios = Vec::new();
+            let (mut t_ntc, mut t_tex) = (Duration::ZERO, Duration::ZERO);
+            for _ in 0..rounds {
+                let a = frame_time(&gpu, &ntc, &target, frames);
+                let b = frame_time(&gpu, &textured, &target, frames);
+                ratios.push(a.as_secs_f64() / b.as_secs_f64());
+                t_ntc += a;
+                t_tex += b;
+            }
+            ratios.sort_by(f64::total_cmp);
+            let ms = |t: Duration| t.as_secs_f64() * 1e3 / f64::from(rounds);
+            table.push(format!(
+                "| {profile} | {:?} | {} | {:.3} | {:.3} | {:.1} |",
+                gm.precision(),
+                gm.shape().macs_per_texel(),
+                ms(t_ntc),
+                ms(t_tex),
+                ratios[ratios.len() / 2]
+            ));
+            passes.push((format!("profile{profile}_{:?}", gm.precision()), ntc));
+        }
+        passes.push((format!("profile{profile}_texture_trilinear"), textured));
     }
-    ratios.sort_by(f64::total_cmp);
     eprintln!(
-        "decode on sample, {}x{} full screen on {}, precision {:?}: {:.3} ms per frame vs {:.3} ms \
-         sampling decoded textures (trilinear): ratio {:.1} (median of {rounds} alternating rounds; \
-         {} multiply-adds per pixel)",
-        SCREEN.0,
-        SCREEN.1,
+        "decode on sample, {}x{} full screen on {}: ntc_sample_stochastic once per pixel vs the \
+         same pass sampling the decoded RGBA8 textures (trilinear); ratio = median of {rounds} \
+         alternating rounds\n\
+         | profile | weights | multiply-adds per pixel | ms per frame | ms sampling textures | ratio |\n\
+         |---|---|---|---|---|---|\n{}",
+        screen.0,
+        screen.1,
         gpu.name,
-        runtime.precision(),
-        t_ntc.as_secs_f64() * 1e3 / f64::from(rounds),
-        t_tex.as_secs_f64() * 1e3 / f64::from(rounds),
-        ratios[ratios.len() / 2],
-        gm.shape().macs_per_texel()
+        table.join("\n")
     );
-    let mut group = c.benchmark_group("gpu_fullscreen_1920x1080");
+    if software {
+        return; // criterion's ten samples of each would take most of an hour here
+    }
+    let mut group = c.benchmark_group(format!("gpu_fullscreen_{}x{}", screen.0, screen.1));
     group.sample_size(10);
-    group.measurement_time(Duration::from_secs(if software { 20 } else { 5 }));
-    group.throughput(Throughput::Elements(u64::from(SCREEN.0 * SCREEN.1)));
-    for (name, pass) in [
-        ("ntc_sample_stochastic", &ntc),
-        ("texture_trilinear", &textured),
-    ] {
-        group.bench_function(name, |b| {
+    group.measurement_time(Duration::from_secs(5));
+    group.throughput(Throughput::Elements(u64::from(screen.0 * screen.1)));
+    for (name, pass) in &passes {
+        group.bench_function(name.as_str(), |b| {
             b.iter_custom(|iters| {
                 let start = Instant::now();
                 for _ in 0..iters {

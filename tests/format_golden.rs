@@ -4,8 +4,8 @@
 
 use ntc_format::{Limits, Material, ReferenceDecoder};
 use ntc_tests::{
-    GOLDEN_CLAMP_PATH, GOLDEN_PATH, RawSection, build_container, golden_clamp_material,
-    golden_material, split_sections,
+    GOLDEN_CLAMP_PATH, GOLDEN_INT8_PATH, GOLDEN_PATH, RawSection, build_container,
+    golden_clamp_material, golden_int8_material, golden_material, split_sections,
 };
 
 /// Largest difference allowed between the f32 reference decoder and the f64 decoder below,
@@ -24,6 +24,18 @@ fn golden_clamp_file_is_reproducible() {
 
 /// `material` serialises to the file at `path` (rewritten first under `UPDATE_GOLDEN`), and
 /// the file reads back as `material`.
+#[test]
+fn golden_int8_file_is_reproducible() {
+    check_reproducible(GOLDEN_INT8_PATH, &golden_int8_material());
+}
+
+#[test]
+fn golden_int8_file_decodes_as_the_spec_says() {
+    let bytes = std::fs::read(GOLDEN_INT8_PATH).expect("golden int8 file");
+    assert_eq!(u16::from_le_bytes([bytes[10], bytes[11]]), 1, "format 1.1");
+    compare_all_texels(&bytes);
+}
+
 fn check_reproducible(path: &str, material: &Material) {
     let bytes = material.to_bytes().expect("golden material is valid");
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
@@ -133,8 +145,15 @@ struct SpecDecoder {
     layers: Vec<SpecLayer>,
 }
 
-/// (inputs, outputs, hardGELU?, weights, biases).
-type SpecLayer = (usize, usize, bool, Vec<f64>, Vec<f64>);
+/// (inputs, outputs, hardGELU?, weights, biases, int8 quantization).
+type SpecLayer = (usize, usize, bool, Vec<f64>, Vec<f64>, Option<SpecInt8>);
+
+/// An int8 layer's input scale and offset and its row scales (§4, §6.4).
+struct SpecInt8 {
+    scale: f64,
+    offset: f64,
+    row_scales: Vec<f64>,
+}
 
 struct SpecGrid {
     w: u32,
@@ -264,14 +283,32 @@ impl SpecDecoder {
             2 => n.f32(),
             p => panic!("precision {p}"),
         };
+        assert!((1..=3).contains(&precision), "precision {precision}");
         let layers = shapes
             .into_iter()
             .map(|(i, o, gelu)| {
+                if precision == 3 {
+                    // int8: input scale (f32), input offset (i8) and 3 reserved bytes, the
+                    // i8 weights, then f32 row scales and f32 biases.
+                    let scale = n.f32();
+                    let offset = f64::from(n.u8() as i8);
+                    assert_eq!(n.take(3), [0, 0, 0]);
+                    let w = (0..i * o).map(|_| f64::from(n.u8() as i8)).collect();
+                    let row_scales = (0..o).map(|_| n.f32()).collect();
+                    let b = (0..o).map(|_| n.f32()).collect();
+                    let q = SpecInt8 {
+                        scale,
+                        offset,
+                        row_scales,
+                    };
+                    return (i, o, gelu, w, b, Some(q));
+                }
                 let w = (0..i * o).map(|_| value(&mut n)).collect();
                 let b = (0..o).map(|_| value(&mut n)).collect();
-                (i, o, gelu, w, b)
+                (i, o, gelu, w, b, None)
             })
             .collect();
+        assert!(n.0.is_empty());
         SpecDecoder {
             width,
             height,
@@ -341,14 +378,25 @@ impl SpecDecoder {
         });
 
         let mut a = input;
-        for (inputs, outputs, gelu, weights, biases) in &self.layers {
+        for (inputs, outputs, gelu, weights, biases, int8) in &self.layers {
             assert_eq!(a.len(), *inputs);
+            // int8: each input becomes clamp(round(x * scale) + offset, -127, 127) (ties to
+            // even), entering the integer sum as that less the offset.
+            if let Some(q) = int8 {
+                for x in &mut a {
+                    *x = ((*x * q.scale).round_ties_even() + q.offset).clamp(-127.0, 127.0)
+                        - q.offset;
+                }
+            }
             a = (0..*outputs)
                 .map(|o| {
-                    let z = biases[o]
-                        + (0..*inputs)
-                            .map(|i| weights[o * inputs + i] * a[i])
-                            .sum::<f64>();
+                    let sum = (0..*inputs)
+                        .map(|i| weights[o * inputs + i] * a[i])
+                        .sum::<f64>();
+                    let z = match int8 {
+                        Some(q) => sum * q.row_scales[o] + biases[o],
+                        None => biases[o] + sum,
+                    };
                     if !gelu {
                         z
                     } else if z < -1.5 {

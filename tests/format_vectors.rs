@@ -2,7 +2,7 @@
 //! and code cannot drift) and checked bit for bit against `ReferenceDecoder`.
 
 use ntc_format::{Limits, Material, ReferenceDecoder};
-use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_PATH};
+use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_INT8_PATH, GOLDEN_PATH};
 
 const FORMAT_MD: &str = include_str!("../docs/FORMAT.md");
 
@@ -22,9 +22,10 @@ const TEXELS: [(u32, u32, u32); 11] = [
     (0, 1, 5),
 ];
 
-const FILES: [(&str, &str); 2] = [
+const FILES: [(&str, &str); 3] = [
     ("golden.ntc", GOLDEN_PATH),
     ("golden_clamp.ntc", GOLDEN_CLAMP_PATH),
+    ("golden_int8.ntc", GOLDEN_INT8_PATH),
 ];
 
 /// One row of the page's table: file, mip, x, y and the decoded values as f32 bit patterns.
@@ -135,7 +136,8 @@ fn the_test_vectors_in_format_md_are_what_the_reference_decoder_gives() {
 #[test]
 fn wrap_and_clamp_differ_at_the_edges_and_agree_inside() {
     let d = decoded_vectors();
-    let (wrap, clamp) = d.split_at(TEXELS.len());
+    let (wrap, rest) = d.split_at(TEXELS.len());
+    let clamp = &rest[..TEXELS.len()];
     let at = |(mip, x, y): (u32, u32, u32)| TEXELS.iter().position(|&t| t == (mip, x, y)).unwrap();
     // Mip 0 texel (0, 0): the G0 cells at -1 wrap to the far edge or clamp to 0.
     assert_ne!(wrap[at((0, 0, 0))].bits, clamp[at((0, 0, 0))].bits);

@@ -14,6 +14,9 @@ pub const GOLDEN_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/golden.
 /// Path of the checked-in clamp-addressed twin of the golden file.
 pub const GOLDEN_CLAMP_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/golden_clamp.ntc");
 
+/// Path of the checked-in int8 twin of the golden file (format 1.1).
+pub const GOLDEN_INT8_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/golden_int8.ntc");
+
 /// SplitMix64: a tiny, fully specified PRNG (Steele, Lea, Flood 2014), so the golden file
 /// can be regenerated bit for bit by anyone.
 #[derive(Debug, Clone)]
@@ -176,6 +179,12 @@ pub fn golden_clamp_material() -> Material {
     let mut m = golden_material();
     m.texture_set.addressing = Addressing::Clamp;
     m
+}
+
+/// The int8 twin of [`golden_material`] (`golden_int8.ntc`, format 1.1): its network
+/// quantized by [`to_int8`], everything else the same.
+pub fn golden_int8_material() -> Material {
+    to_int8(&golden_material())
 }
 
 /// One section as laid out in a file.

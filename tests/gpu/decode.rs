@@ -31,7 +31,8 @@ const F16_MEAN: f64 = 5e-4;
 /// int8: the integer sums are exact on the GPU as on the CPU; what differs is the f32
 /// arithmetic around them (the G1 bilinear blend, `sum * scale + bias` possibly fused,
 /// hardGELU), and a difference that moves an input across a rounding boundary of the next
-X
+/// layer's quantization changes that integer by one; measured on lavapipe: bit-exact (max
+/// 0, mean 0: llvmpipe neither fuses nor reorders these).
 const INT8_MAX: f32 = 4e-3;
 const INT8_MEAN: f64 = 5e-5;
 

@@ -256,9 +256,47 @@ fn split_view_shows_the_reference() -> Result<(), Failed> {
     Ok(())
 }
 
+/// The demo with its network quantized to int8 (post-training, at the trainer's layer-0
+/// scale and a fixed hidden-layer range), written to a file and opened as a user would: it
+/// renders at `Precision::Int8` and close to the float picture.
+fn int8_material_renders_like_its_float_twin() -> Result<(), Failed> {
+    let (demo, _) = ntc_viewer::read_material(None)?;
+    let mut int8 = demo.clone();
+    int8.network.precision = ntc_wgpu::format::WeightPrecision::Int8;
+    for (i, l) in int8.network.layers.iter_mut().enumerate() {
+        *l = if i == 0 { l.to_int8(128.0, 0) } else { l.to_int8(40.0, -100) };
+    }
+    let dir = std::env::temp_dir().join(format!("ntc-viewer-int8-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let path = dir.join("demo_int8.ntc");
+    int8.write_to_path(&path)?;
+    let shot_of = |material: Option<std::path::PathBuf>| {
+        ntc_viewer::screenshot(&Shot {
+            material,
+            reference: None,
+            scene: Scene::default(),
+            size: (128, 72),
+            frames: 4,
+        })
+    };
+    let float = shot_of(None)?.0;
+    let quantized = shot_of(Some(path))?.0;
+    let d = distance(&float, &quantized);
+    let (mean, _) = luma_stats(&quantized);
+    eprintln!("demo as int8 vs f16: mean |difference| {d:.2} steps, mean luma {mean:.1}");
+    assert!(mean > 20.0, "too dark: mean luma {mean}");
+    assert!(d < 4.0, "the int8 picture is {d} steps from the float one");
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
 fn main() {
     let args = Arguments::from_args();
-    let tests: [(&str, Test); 5] = [
+    let tests: [(&str, Test); 6] = [
+        (
+            "int8_material_renders_like_its_float_twin",
+            int8_material_renders_like_its_float_twin,
+        ),
         (
             "split_view_shows_the_reference",
             split_view_shows_the_reference,
