@@ -1,5 +1,6 @@
 //! CPU decode benchmarks: the scalar reference decoder, and the fast batched SIMD path
-//! (`ntc decompress`, `ntc eval`) against the FMA peak, in texels per second.
+//! (`ntc decompress`, `ntc eval`) with f16 and int8 weights against the FMA peak, in texels
+//! per second.
 //!
 //! `cargo bench -p ntc-benches --bench decode`. The material is synthetic (random latents
 //! and weights) with the shape of profile 0.5 on a 9-channel 256x256 set: decode cost does
@@ -39,19 +40,23 @@ fn reference_decoder(c: &mut Criterion) {
 fn fast_decoder(c: &mut Criterion) {
     use ntc_train::bench::peak_for;
     use ntc_train::model::{Kernel, Model};
-    let material = ntc_benches::synthetic_material(256, 256, 9, 12, 20);
-    let macs = ntc_benches::multiply_adds_per_texel(&material);
-    let texels = u64::from(material.texture_set.width * material.texture_set.height);
+    let float = ntc_benches::synthetic_material(256, 256, 9, 12, 20);
+    let mut int8 = float.clone();
+    int8.network = ntc_benches::int8_network(&float.network);
+    let macs = ntc_benches::multiply_adds_per_texel(&float);
+    let texels = u64::from(float.texture_set.width * float.texture_set.height);
     let threads = rayon::current_num_threads();
     let mut group = c.benchmark_group("fast_decoder");
     group.throughput(Throughput::Elements(texels));
     group.sample_size(10);
-    // Decoding runs FP32 kernels only (the bf16 ones are for training).
-    for kernel in Kernel::ALL
+    // Decoding runs FP32 kernels only (the bf16 ones are for training); int8 networks run
+    // their exact integer sums on the same FP32 products.
+    let kernels = Kernel::ALL
         .into_iter()
-        .filter(|k| k.is_supported() && !k.is_bf16())
-    {
-        let mut model = Model::from_material(&material);
+        .filter(|k| k.is_supported() && !k.is_bf16());
+    for (kernel, material) in kernels.flat_map(|k| [(k, &float), (k, &int8)]) {
+        let weights = material.network.precision;
+        let mut model = Model::from_material(material);
         if !model.set_kernel(kernel) {
             continue;
         }
@@ -67,14 +72,14 @@ fn fast_decoder(c: &mut Criterion) {
         let gflops = texels as f64 * 2.0 * macs as f64 / seconds / 1e9;
         match peak_for(kernel, threads) {
             Some(peak) => eprintln!(
-                "fast decoder {kernel:?}, {threads} threads: {:.2} M texels/s, {gflops:.1} GFLOP/s = {:.1}% of the {peak:.0} GFLOP/s FMA peak measured now (cpu: {})",
+                "fast decoder {kernel:?}, {weights:?} weights, {threads} threads: {:.2} M texels/s, {gflops:.1} GFLOP/s = {:.1}% of the {peak:.0} GFLOP/s FMA peak measured now (cpu: {})",
                 texels as f64 / seconds / 1e6,
                 100.0 * gflops / peak,
                 ntc_benches::cpu_name()
             ),
-            None => eprintln!("fast decoder {kernel:?}: {gflops:.1} GFLOP/s"),
+            None => eprintln!("fast decoder {kernel:?}, {weights:?} weights: {gflops:.1} GFLOP/s"),
         }
-        group.bench_function(format!("{kernel:?}_mip0_256x256_profile0.5_9ch"), |b| {
+        group.bench_function(format!("{kernel:?}_{weights:?}_mip0_256x256_profile0.5_9ch"), |b| {
             b.iter(|| black_box(model.decode_mip(black_box(0))))
         });
     }

@@ -7,9 +7,9 @@
 //!   and on llvmpipe it defaults to 960x540) whose fragment shader calls
 //!   `ntc_sample_stochastic` once per pixel, for profiles 0.2, 0.5 and 1.0, each with the
 //!   runtime's float precision and with int8 weights, against the same pass sampling the
-//!   decoded RGBA8 textures with a hardware trilinear sampler. The ratio of the two,
-//!   measured in alternation in one run, is the figure (printed as a table with the
-//!   adapter's name).
+//!   decoded RGBA8 textures and, where the device has `texture-compression-bc`, BC7 textures
+//!   of the same sizes, with a hardware trilinear sampler. The ratios, measured in
+//!   alternation in one run, are the figures (printed as a table with the adapter's name).
 //!
 //! `cargo bench -p ntc-benches --bench gpu`. The materials are synthetic (random latents and
 //! weights, values do not change the cost) with a profile's shape on 9 channels: 3 sRGB
@@ -42,20 +42,12 @@ fn screen(software: bool) -> (u32, u32) {
     if software { (960, 540) } else { (3840, 2160) }
 }
 
-/// A synthetic 9-channel material of `size`^2 with profile 0.5's shape.
-fn material(size: u32) -> Material {
-    material_of(size, 12, 20, false)
-}
-
 /// A synthetic 9-channel material of `size`^2 with `c0` and `c1` grid channels, its weights
 /// quantized to int8 (at input scales of the trainer's kind) when `int8`.
 fn material_of(size: u32, c0: u32, c1: u32, int8: bool) -> Material {
     let mut m = ntc_benches::synthetic_material(size, size, 9, c0, c1);
     if int8 {
-        m.network.precision = ntc_format::WeightPrecision::Int8;
-        for (i, l) in m.network.layers.iter_mut().enumerate() {
-            *l = if i == 0 { l.to_int8(128.0, 0) } else { l.to_int8(40.0, -100) };
-        }
+        m.network = ntc_benches::int8_network(&m.network);
     }
     let t = &mut m.texture_set;
     t.sources = (0..3)
@@ -97,7 +89,8 @@ fn open() -> Option<Gpu> {
     };
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("ntc benches"),
-        required_features: adapter.features() & wgpu::Features::SHADER_F16,
+        required_features: adapter.features()
+            & (wgpu::Features::SHADER_F16 | wgpu::Features::TEXTURE_COMPRESSION_BC),
         required_limits: wgpu::Limits::default().using_resolution(adapter.limits()),
         ..Default::default()
     }))
@@ -253,11 +246,66 @@ fn fs(@builtin(position) p: vec4<f32>) -> @location(0) vec4<f32> {{
     }
 }
 
-fn texture_pass(gpu: &Gpu, runtime: &Runtime, gm: &GpuMaterial) -> Pass {
-    let device = &gpu.device;
+/// The plain-texture baseline's textures: the material's three decoded RGBA8 textures.
+fn rgba8_textures(runtime: &Runtime, gm: &GpuMaterial) -> Vec<wgpu::TextureView> {
     let decoded = block_on(runtime.decode_to_textures(gm)).unwrap();
     assert_eq!(decoded.textures.len(), 3);
-    let (w, _) = gm.size();
+    decoded.textures.iter().map(|t| t.view.clone()).collect()
+}
+
+/// Three BC7 textures of `size`^2 with full mip chains, as an engine ships the same maps
+/// today (the paper's baseline). Their blocks are random mode-6 blocks: a GPU decodes BC7 at
+/// a fixed rate, so what they hold does not change the cost.
+fn bc7_textures(gpu: &Gpu, size: u32) -> Vec<wgpu::TextureView> {
+    use wgpu::util::DeviceExt;
+    let mips = size.ilog2() + 1;
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    (0..3)
+        .map(|_| {
+            let mut data = Vec::new();
+            for mip in 0..mips {
+                let blocks = (size >> mip).max(1).div_ceil(4).pow(2);
+                for _ in 0..blocks {
+                    let mut block = [0u8; 16];
+                    for chunk in block.chunks_exact_mut(8) {
+                        state ^= state << 13;
+                        state ^= state >> 7;
+                        state ^= state << 17;
+                        chunk.copy_from_slice(&state.to_le_bytes());
+                    }
+                    block[0] = 0x40 | (block[0] & 0x80); // mode 6
+                    data.extend_from_slice(&block);
+                }
+            }
+            gpu.device
+                .create_texture_with_data(
+                    &gpu.queue,
+                    &wgpu::TextureDescriptor {
+                        label: Some("bc7 baseline"),
+                        size: wgpu::Extent3d {
+                            width: size,
+                            height: size,
+                            depth_or_array_layers: 1,
+                        },
+                        mip_level_count: mips,
+                        sample_count: 1,
+                        dimension: wgpu::TextureDimension::D2,
+                        format: wgpu::TextureFormat::Bc7RgbaUnormSrgb,
+                        usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                        view_formats: &[],
+                    },
+                    wgpu::util::TextureDataOrder::MipMajor,
+                    &data,
+                )
+                .create_view(&Default::default())
+        })
+        .collect()
+}
+
+/// The same full-screen pass as [`ntc_pass`], sampling three ordinary textures (`views`) of
+/// `size`^2 with a trilinear sampler instead of decoding.
+fn texture_pass(gpu: &Gpu, views: &[wgpu::TextureView], w: u32) -> Pass {
+    let device = &gpu.device;
     let mut entries: Vec<wgpu::BindGroupLayoutEntry> = (0..3)
         .map(|i| wgpu::BindGroupLayoutEntry {
             binding: i,
@@ -288,13 +336,12 @@ fn texture_pass(gpu: &Gpu, runtime: &Runtime, gm: &GpuMaterial) -> Pass {
         mipmap_filter: wgpu::MipmapFilterMode::Linear,
         ..Default::default()
     });
-    let mut group_entries: Vec<wgpu::BindGroupEntry<'_>> = decoded
-        .textures
+    let mut group_entries: Vec<wgpu::BindGroupEntry<'_>> = views
         .iter()
         .enumerate()
-        .map(|(i, t)| wgpu::BindGroupEntry {
+        .map(|(i, view)| wgpu::BindGroupEntry {
             binding: i as u32,
-            resource: wgpu::BindingResource::TextureView(&t.view),
+            resource: wgpu::BindingResource::TextureView(view),
         })
         .collect();
     group_entries.push(wgpu::BindGroupEntry {
@@ -363,7 +410,7 @@ fn frame_time(gpu: &Gpu, pass: &Pass, target: &wgpu::TextureView, frames: u32) -
         draw(gpu, pass, target);
         wait(gpu);
     }
-    start.elapsed() / frames
+    start.elapsed() / frames.max(1)
 }
 
 fn decode_on_sample(c: &mut Criterion) {
@@ -376,71 +423,110 @@ fn decode_on_sample(c: &mut Criterion) {
     .unwrap();
     let software = gpu.name.contains("llvmpipe");
     let screen = screen(software);
-    let target = gpu
-        .device
-        .create_texture(&wgpu::TextureDescriptor {
-            label: None,
-            size: wgpu::Extent3d {
-                width: screen.0,
-                height: screen.1,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: TARGET,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        })
-        .create_view(&Default::default());
-    let (rounds, frames) = if software { (3, 1) } else { (7, 20) };
+    let make_target = |(width, height): (u32, u32)| {
+        gpu.device
+            .create_texture(&wgpu::TextureDescriptor {
+                label: None,
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: TARGET,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                view_formats: &[],
+            })
+            .create_view(&Default::default())
+    };
+    let target = make_target(screen);
+    // Warm-up frames (pipeline compilation, first use) go to a small target.
+    let small = make_target((64, 64));
+    // A CPU rasterizer takes minutes per 4K frame of decodes: one round of one frame there.
+    let pixels = u64::from(screen.0) * u64::from(screen.1);
+    let (rounds, frames) = match (software, pixels > 1 << 20) {
+        (true, true) => (1, 1),
+        (true, false) => (3, 1),
+        (false, _) => (7, 20),
+    };
     let mut table = Vec::new();
     let mut passes = Vec::new();
+    // The BC7 baseline, where the device samples BC textures: the same pass for every profile.
+    let bc7 = gpu
+        .device
+        .features()
+        .contains(wgpu::Features::TEXTURE_COMPRESSION_BC)
+        .then(|| texture_pass(&gpu, &bc7_textures(&gpu, 1024), 1024));
+    if let Some(bc7) = &bc7 {
+        frame_time(&gpu, bc7, &small, 1);
+    } else {
+        eprintln!("{}: no texture-compression-bc, the BC7 baseline is not run", gpu.name);
+    }
     for (profile, c0, c1) in PROFILES {
-        // The baseline samples the decoded textures of the float material: the same three
-        // RGBA8 textures whatever the weights.
+        // The RGBA8 baseline samples the decoded textures of the float material: the same
+        // three textures whatever the weights.
         let float = block_on(runtime.upload(&material_of(1024, c0, c1, false))).unwrap();
-        let textured = texture_pass(&gpu, &runtime, &float);
+        let textured = texture_pass(&gpu, &rgba8_textures(&runtime, &float), 1024);
         for int8 in [false, true] {
+            let uploaded;
             let gm = if int8 {
-                block_on(runtime.upload(&material_of(1024, c0, c1, true))).unwrap()
+                uploaded = block_on(runtime.upload(&material_of(1024, c0, c1, true))).unwrap();
+                &uploaded
             } else {
-                block_on(runtime.upload(&material_of(1024, c0, c1, false))).unwrap()
+                &float
             };
-            let ntc = ntc_pass(&gpu, &runtime, &gm);
-            // Warm up both, then the paired measurement: alternate so both see the same load.
-            for pass in [&ntc, &textured] {
-                frame_time(&gpu, pass, &target, 1);
+            let ntc = ntc_pass(&gpu, &runtime, gm);
+            // Warm up every pass, then the paired measurement: alternate so all see the
+            // same load.
+            let baselines: Vec<&Pass> = std::iter::once(&textured).chain(bc7.as_ref()).collect();
+            for pass in std::iter::once(&ntc).chain(baselines.iter().copied()) {
+                frame_time(&gpu, pass, &small, 1);
+                frame_time(&gpu, pass, &target, u32::from(!software));
             }
-            let mut ratios = Vec::new();
-            let (mut t_ntc, mut t_tex) = (Duration::ZERO, Duration::ZERO);
+            let mut ratios = vec![Vec::new(); baselines.len()];
+            let mut t_ntc = Duration::ZERO;
+            let mut t_base = vec![Duration::ZERO; baselines.len()];
             for _ in 0..rounds {
                 let a = frame_time(&gpu, &ntc, &target, frames);
-                let b = frame_time(&gpu, &textured, &target, frames);
-                ratios.push(a.as_secs_f64() / b.as_secs_f64());
                 t_ntc += a;
-                t_tex += b;
+                for (k, base) in baselines.iter().enumerate() {
+                    let b = frame_time(&gpu, base, &target, frames);
+                    ratios[k].push(a.as_secs_f64() / b.as_secs_f64());
+                    t_base[k] += b;
+                }
             }
-            ratios.sort_by(f64::total_cmp);
             let ms = |t: Duration| t.as_secs_f64() * 1e3 / f64::from(rounds);
-            table.push(format!(
-                "| {profile} | {:?} | {} | {:.3} | {:.3} | {:.1} |",
+            let mut row = format!(
+                "| {profile} | {:?} | {} | {:.3} |",
                 gm.precision(),
                 gm.shape().macs_per_texel(),
                 ms(t_ntc),
-                ms(t_tex),
-                ratios[ratios.len() / 2]
-            ));
+            );
+            for k in 0..2 {
+                match ratios.get_mut(k) {
+                    Some(r) => {
+                        r.sort_by(f64::total_cmp);
+                        row += &format!(" {:.3} | {:.1} |", ms(t_base[k]), r[r.len() / 2]);
+                    }
+                    None => row += " - | - |",
+                }
+            }
+            table.push(row);
             passes.push((format!("profile{profile}_{:?}", gm.precision()), ntc));
         }
-        passes.push((format!("profile{profile}_texture_trilinear"), textured));
+        passes.push((format!("profile{profile}_rgba8_trilinear"), textured));
+    }
+    if let Some(bc7) = bc7 {
+        passes.push(("bc7_trilinear".to_string(), bc7));
     }
     eprintln!(
         "decode on sample, {}x{} full screen on {}: ntc_sample_stochastic once per pixel vs the \
-         same pass sampling the decoded RGBA8 textures (trilinear); ratio = median of {rounds} \
-         alternating rounds\n\
-         | profile | weights | multiply-adds per pixel | ms per frame | ms sampling textures | ratio |\n\
-         |---|---|---|---|---|---|\n{}",
+         same pass sampling three 1024^2 textures with mips (trilinear), the decoded RGBA8 ones \
+         and BC7 ones; ratio = median of {rounds} alternating rounds\n\
+         | profile | weights | multiply-adds per pixel | ms per frame | ms sampling RGBA8 | ratio to RGBA8 | ms sampling BC7 | ratio to BC7 |\n\
+         |---|---|---|---|---|---|---|---|\n{}",
         screen.0,
         screen.1,
         gpu.name,

@@ -94,6 +94,12 @@ pub fn synthetic_material(width: u32, height: u32, channels: u32, c0: u32, c1: u
     }
 }
 
+/// `network` with int8 weights at input scales of the trainer's kind (layer 0 at 128, the
+/// hidden layers over `[-0.7, 5.7]`): the cost of an int8 decode does not depend on them.
+pub fn int8_network(network: &ntc_format::Network) -> ntc_format::Network {
+    network.to_int8(&[(128.0, 0), (40.0, -100)])
+}
+
 /// Multiply-adds the network does per decoded texel.
 pub fn multiply_adds_per_texel(m: &Material) -> u64 {
     m.network

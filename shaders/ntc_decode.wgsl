@@ -111,17 +111,37 @@ fn ntc_grid_axis(x: u32, mip_extent: u32, grid_extent: u32, clamps: bool) -> Ntc
     return a;
 }
 
-// The feature value of value `index` of a grid (see ntc_format::dequantize). Codes are
-// packed LSB first, 32 / bits to a word; bits is 1, 2, 4 or 8 so no code straddles words.
-fn ntc_grid_value(grid: vec4<u32>, index: u32) -> f32 {
+// The feature value of value `index` of a grid (see ntc_format::dequantize), taken from
+// `word`, the u32 of the latent buffer that holds it. Codes are packed LSB first, 32 / bits
+// to a word; bits is 1, 2, 4 or 8 so no code straddles words.
+fn ntc_code_value(grid: vec4<u32>, index: u32, word: u32) -> f32 {
     let log_bits = grid.z;
     let per_word_log = 5u - log_bits;
-    let word = ntc_latents[grid.w + (index >> per_word_log)];
     let shift = (index & ((1u << per_word_log) - 1u)) << log_bits;
     let bits = 1u << log_bits;
     let code = (word >> shift) & ((1u << bits) - 1u);
     let n = 1u << bits;
     return f32(i32(code) - i32(n / 2u) + 1) / f32(n);
+}
+
+// Reads consecutive values of one grid, loading each u32 word of the latent buffer once
+// (a cell's values share words: 12 values of 2 bits are one or two words, not twelve).
+struct NtcReader {
+    word_index: u32,
+    word: u32,
+}
+
+fn ntc_reader() -> NtcReader {
+    return NtcReader(0xffffffffu, 0u);
+}
+
+fn ntc_read(grid: vec4<u32>, index: u32, r: ptr<function, NtcReader>) -> f32 {
+    let w = grid.w + (index >> (5u - grid.z));
+    if w != (*r).word_index {
+        (*r).word = ntc_latents[w];
+        (*r).word_index = w;
+    }
+    return ntc_code_value(grid, index, (*r).word);
 }
 
 fn ntc_triangle_wave(s: f32) -> f32 {
@@ -155,8 +175,9 @@ fn ntc_decode_texel(mip_in: u32, xy_in: vec2<u32>) -> NtcTexel {
     let w0 = level.g0.x;
     let cells = array<u32, 4>(ay.i0 * w0 + ax.i0, ay.i0 * w0 + ax.i1, ay.i1 * w0 + ax.i0, ay.i1 * w0 + ax.i1);
     for (var k = 0u; k < 4u; k++) {
+        var r = ntc_reader();
         for (var c = 0u; c < NTC_C0; c++) {
-            ntc_set_input(&x, o, ntc_grid_value(level.g0, cells[k] * NTC_C0 + c));
+            ntc_set_input(&x, o, ntc_read(level.g0, cells[k] * NTC_C0 + c, &r));
             o++;
         }
     }
@@ -169,9 +190,13 @@ fn ntc_decode_texel(mip_in: u32, xy_in: vec2<u32>) -> NtcTexel {
     let c10 = (by.i0 * w1 + bx.i1) * NTC_C1;
     let c01 = (by.i1 * w1 + bx.i0) * NTC_C1;
     let c11 = (by.i1 * w1 + bx.i1) * NTC_C1;
+    var r00 = ntc_reader();
+    var r10 = ntc_reader();
+    var r01 = ntc_reader();
+    var r11 = ntc_reader();
     for (var c = 0u; c < NTC_C1; c++) {
-        let top = ntc_grid_value(level.g1, c00 + c) * (1.0 - bx.frac) + ntc_grid_value(level.g1, c10 + c) * bx.frac;
-        let bottom = ntc_grid_value(level.g1, c01 + c) * (1.0 - bx.frac) + ntc_grid_value(level.g1, c11 + c) * bx.frac;
+        let top = ntc_read(level.g1, c00 + c, &r00) * (1.0 - bx.frac) + ntc_read(level.g1, c10 + c, &r10) * bx.frac;
+        let bottom = ntc_read(level.g1, c01 + c, &r01) * (1.0 - bx.frac) + ntc_read(level.g1, c11 + c, &r11) * bx.frac;
         ntc_set_input(&x, o, top * (1.0 - by.frac) + bottom * by.frac);
         o++;
     }

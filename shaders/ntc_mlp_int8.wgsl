@@ -7,11 +7,13 @@
 //   4 * out4 rows of in16 vec4s: the int8 weights, 4 to a u32 (input 4k + j in byte j of
 //     word k), inputs and rows zero-padded (to 16 and to 4);
 //   at NTC_LAYER_SCALES[l]: out4 vec4s of row scales (f32 bits), out4 of biases (f32 bits),
-//     out4 of corrections (i32: -offset * the sum of the row's weights), then one vec4
-//     (input scale as f32 bits, input offset as i32, 0, 0).
+//     out4 of corrections (i32: -offset * the sum of the row's weights), one vec4
+//     (input scale as f32 bits, input offset as i32, 0, 0), then out4 x NTC_LAYER_FLOATS[l]
+//     vec4s: the weights of the last inputs, which stay f32 (four outputs each).
 //
 // With q = clamp(round(x * scale) + offset, -127, 127) packed four to a u32, a row's exact
-// integer sum of w * (q - offset) is the sum of dot4I8Packed(w, q) plus the correction.
+// integer sum of w * (q - offset) is the sum of dot4I8Packed(w, q) plus the correction (the
+// float inputs' columns hold zero weights there, so their q does not count).
 
 fn ntc_mlp(x: ptr<function, array<vec4<NtcFloat>, NTC_MAX4>>) {
     var y: array<vec4<f32>, NTC_MAX4>;
@@ -46,8 +48,15 @@ fn ntc_mlp(x: ptr<function, array<vec4<NtcFloat>, NTC_MAX4>>) {
                 acc[r] += sum;
             }
             let row_scale = bitcast<vec4<f32>>(ntc_weights[s + o]);
-            let bias = bitcast<vec4<f32>>(ntc_weights[s + out4 + o]);
-            var v = vec4<f32>(acc) * row_scale + bias;
+            // The float inputs onto the bias, fused, inputs ascending (docs/FORMAT.md §6.4).
+            var t = bitcast<vec4<f32>>(ntc_weights[s + out4 + o]);
+            let floats = NTC_LAYER_FLOATS[l];
+            for (var j = 0u; j < floats; j++) {
+                let i = NTC_LAYER_INTS[l] + j;
+                let w = bitcast<vec4<f32>>(ntc_weights[s + 3u * out4 + 1u + o * floats + j]);
+                t = fma(w, vec4<f32>((*x)[i / 4u][i % 4u]), t);
+            }
+            var v = vec4<f32>(acc) * row_scale + t;
             if NTC_LAYER_ACTIVATION[l] == 1u {
                 v = ntc_hard_gelu4(v);
             }

@@ -148,11 +148,13 @@ struct SpecDecoder {
 /// (inputs, outputs, hardGELU?, weights, biases, int8 quantization).
 type SpecLayer = (usize, usize, bool, Vec<f64>, Vec<f64>, Option<SpecInt8>);
 
-/// An int8 layer's input scale and offset and its row scales (§4, §6.4).
+/// An int8 layer's input scale and offset, its row scales and how many of its last inputs
+/// stay f32 (§4.1, §6.4).
 struct SpecInt8 {
     scale: f64,
     offset: f64,
     row_scales: Vec<f64>,
+    floats: usize,
 }
 
 struct SpecGrid {
@@ -274,8 +276,10 @@ impl SpecDecoder {
         let shapes: Vec<_> = (0..count)
             .map(|_| {
                 let (i, o, act) = (n.u16() as usize, n.u16() as usize, n.u8());
-                n.take(3);
-                (i, o, act == 1)
+                // int8 (1.1): the number of last inputs that stay f32; reserved (0) otherwise.
+                let floats = n.u8() as usize;
+                n.take(2);
+                (i, o, act == 1, floats)
             })
             .collect();
         let value = |n: &mut Bytes<'_>| match precision {
@@ -286,20 +290,29 @@ impl SpecDecoder {
         assert!((1..=3).contains(&precision), "precision {precision}");
         let layers = shapes
             .into_iter()
-            .map(|(i, o, gelu)| {
+            .map(|(i, o, gelu, floats)| {
                 if precision == 3 {
                     // int8: input scale (f32), input offset (i8) and 3 reserved bytes, the
-                    // i8 weights, then f32 row scales and f32 biases.
+                    // i8 weights of the integer inputs (row-major), the f32 weights of the
+                    // float inputs (row-major), then f32 row scales and f32 biases.
                     let scale = n.f32();
                     let offset = f64::from(n.u8() as i8);
                     assert_eq!(n.take(3), [0, 0, 0]);
-                    let w = (0..i * o).map(|_| f64::from(n.u8() as i8)).collect();
+                    let ints: Vec<f64> = (0..(i - floats) * o).map(|_| f64::from(n.u8() as i8)).collect();
+                    let fl: Vec<f64> = (0..floats * o).map(|_| n.f32()).collect();
+                    let w = (0..o)
+                        .flat_map(|r| {
+                            let a = &ints[r * (i - floats)..(r + 1) * (i - floats)];
+                            a.iter().chain(&fl[r * floats..(r + 1) * floats]).copied().collect::<Vec<_>>()
+                        })
+                        .collect();
                     let row_scales = (0..o).map(|_| n.f32()).collect();
                     let b = (0..o).map(|_| n.f32()).collect();
                     let q = SpecInt8 {
                         scale,
                         offset,
                         row_scales,
+                        floats,
                     };
                     return (i, o, gelu, w, b, Some(q));
                 }
@@ -382,20 +395,24 @@ impl SpecDecoder {
             assert_eq!(a.len(), *inputs);
             // int8: each input becomes clamp(round(x * scale) + offset, -127, 127) (ties to
             // even), entering the integer sum as that less the offset.
+            // The float inputs keep their values.
+            let n_int = inputs - int8.as_ref().map_or(0, |q| q.floats);
             if let Some(q) = int8 {
-                for x in &mut a {
+                for x in &mut a[..n_int] {
                     *x = ((*x * q.scale).round_ties_even() + q.offset).clamp(-127.0, 127.0)
                         - q.offset;
                 }
             }
             a = (0..*outputs)
                 .map(|o| {
-                    let sum = (0..*inputs)
-                        .map(|i| weights[o * inputs + i] * a[i])
-                        .sum::<f64>();
+                    let dot = |range: std::ops::Range<usize>| {
+                        range.map(|i| weights[o * inputs + i] * a[i]).sum::<f64>()
+                    };
                     let z = match int8 {
-                        Some(q) => sum * q.row_scales[o] + biases[o],
-                        None => biases[o] + sum,
+                        Some(q) => {
+                            dot(0..n_int) * q.row_scales[o] + (biases[o] + dot(n_int..*inputs))
+                        }
+                        None => biases[o] + dot(0..*inputs),
                     };
                     if !gelu {
                         z

@@ -500,7 +500,9 @@ fn int8_networks_with_bad_values_are_refused() {
     let (bytes, layer0) = int8_golden();
     read_bounded(&bytes).expect("the int8 golden material reads");
     let l0 = &golden_material().network.layers[0];
-    let weights = (l0.inputs * l0.outputs) as usize;
+    // Layer 0's last input stays f32 (`ntc_tests::to_int8`): its integer weights, then its
+    // float weights, then its row scales.
+    let weights = ((l0.inputs - 1) * l0.outputs + 4 * l0.outputs) as usize;
     // Layer 0: input scale (4), offset (1) + reserved (3), then its weights.
     let cases: Vec<(&str, Box<dyn Fn(&mut Vec<u8>)>, &str)> = vec![
         ("input scale 0", Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&0f32.to_le_bytes())), "input scale"),
@@ -514,6 +516,8 @@ fn int8_networks_with_bad_values_are_refused() {
             p[at..at + 4].copy_from_slice(&f32::INFINITY.to_le_bytes())
         }), "row scale"),
         ("a missing byte", Box::new(|p| { p.pop(); }), "declare"),
+        // Layer 0's descriptor (after the 4-byte header): float inputs past its inputs.
+        ("float inputs 255", Box::new(|p| p[4 + 5] = 255), "float inputs"),
     ];
     for (what, edit, names) in cases {
         let err = expect_err(&edit_mlpw(&bytes, edit), what);
@@ -534,5 +538,5 @@ fn int8_layers_wider_than_512_inputs_are_refused() {
     b.weights = vec![0.01; 513 * b.outputs as usize];
     assert!(m.to_bytes().is_ok(), "valid with float weights");
     let err = ntc_tests::to_int8(&m).to_bytes().unwrap_err();
-    assert!(err.to_string().contains("inputs of int8 layer 1"), "{err}");
+    assert!(err.to_string().contains("integer inputs of int8 layer 1"), "{err}");
 }

@@ -39,31 +39,50 @@ fn int8_weights_round_trip_as_format_1_1() {
     let f16_bytes = f16.to_bytes().unwrap();
     assert_eq!(u16::from_le_bytes([f16_bytes[10], f16_bytes[11]]), 0);
     // Integers in -127..=127, one scale per output, and the payload the layers declare.
-    for (f, q) in f16.network.layers.iter().zip(&back.network.layers) {
+    for (l, (f, q)) in f16.network.layers.iter().zip(&back.network.layers).enumerate() {
         let scales = q.int8.as_ref().unwrap();
         assert_eq!(scales.row_scales.len(), q.outputs as usize);
-        assert!(q.weights.iter().all(|w| w.fract() == 0.0 && w.abs() <= 127.0));
-        assert!(q.weights.iter().any(|w| w.abs() == 127.0), "each row's largest is 127");
-        // Dequantized, each weight is within half a step of the float one.
+        // Layer 0 keeps its last input (the LOD) in f32, the others none.
+        let floats = scales.float_inputs as usize;
+        assert_eq!(floats, usize::from(l == 0));
+        let n_int = q.inputs as usize - floats;
+        // Dequantized, each integer weight is within half a step of the float one, and the
+        // float inputs' weights are the float ones.
         for ((frow, qrow), &rs) in f
             .weights
             .chunks(f.inputs as usize)
             .zip(q.weights.chunks(q.inputs as usize))
             .zip(&scales.row_scales)
         {
+            let ints = &qrow[..n_int];
+            assert!(ints.iter().all(|w| w.fract() == 0.0 && w.abs() <= 127.0));
+            assert!(ints.iter().any(|w| w.abs() == 127.0), "each row's largest is 127");
             let step = rs * scales.input_scale;
-            for (&a, &b) in frow.iter().zip(qrow) {
+            for (&a, &b) in frow.iter().zip(ints) {
                 assert!((a - b * step).abs() <= 0.5 * step * (1.0 + 1e-5), "{a} vs {b} x {step}");
             }
+            assert_eq!(&frow[n_int..], &qrow[n_int..]);
         }
     }
     let mlpw: u64 = back
         .network
         .layers
         .iter()
-        .map(|l| WeightPrecision::Int8.layer_bytes(l.inputs, l.outputs))
+        .map(|l| {
+            let f = l.int8.as_ref().unwrap().float_inputs;
+            WeightPrecision::Int8.layer_bytes(l.inputs, l.outputs, f)
+        })
         .sum();
-    assert!(mlpw < f16.network.layers.iter().map(|l| WeightPrecision::F16.layer_bytes(l.inputs, l.outputs)).sum());
+    let (_, _, sections) = ntc_tests::split_sections(&bytes);
+    let payload = sections.iter().find(|s| &s.tag == b"MLPW").unwrap().payload.len() as u64;
+    assert_eq!(payload, 4 + 8 * back.network.layers.len() as u64 + mlpw, "§4.1's length");
+    let f16_mlpw: u64 = f16
+        .network
+        .layers
+        .iter()
+        .map(|l| WeightPrecision::F16.layer_bytes(l.inputs, l.outputs, 0))
+        .sum();
+    assert!(mlpw < f16_mlpw, "int8 {mlpw} bytes, f16 {f16_mlpw}");
 }
 
 #[test]

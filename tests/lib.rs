@@ -266,18 +266,12 @@ pub fn fix_checksums(bytes: &mut [u8]) {
     }
 }
 
-/// `m` with its network quantized to int8 ([`Layer::to_int8`]): layer 0's inputs at scale
-/// 128, offset 0 (the trainer's choice), the other layers' at scale 40 and offset -100, which
-/// covers the inputs `[-0.7, 5.7]` and clamps beyond (so clamping is exercised too).
+/// `m` with its network quantized to int8 ([`Network::to_int8`]): layer 0's inputs at
+/// scale 128, offset 0, its last (the LOD) kept f32 (the trainer's choice), the other
+/// layers' at scale 40 and offset -100, which covers the inputs `[-0.7, 5.7]` and clamps
+/// beyond (so clamping is exercised too).
 pub fn to_int8(m: &Material) -> Material {
     let mut m = m.clone();
-    m.network.precision = WeightPrecision::Int8;
-    for (i, l) in m.network.layers.iter_mut().enumerate() {
-        *l = if i == 0 {
-            l.to_int8(128.0, 0)
-        } else {
-            l.to_int8(40.0, -100)
-        };
-    }
+    m.network = m.network.to_int8(&[(128.0, 0), (40.0, -100)]);
     m
 }

@@ -266,9 +266,10 @@ impl<'m> ReferenceDecoder<'m> {
     ///
     /// A float layer (f16, f32) computes, in f32, `act(bias[o] + sum over i ascending of
     /// w[o][i] * in[i])`, accumulating from the bias with one fused multiply-add per input.
-    /// An int8 layer quantizes its inputs ([`crate::quantize_input`]), sums the products
-    /// of its integer weights and `q - offset` exactly, and computes `act(f32(sum) * row_scale[o] +
-    /// bias[o])`, a product then a sum (`docs/FORMAT.md` §6.4).
+    /// An int8 layer quantizes its integer inputs ([`crate::quantize_input`]), sums the
+    /// products of its integer weights and `q - offset` exactly, sums its float inputs onto
+    /// the bias with fused multiply-adds (`t`), and computes `act(f32(sum) * row_scale[o] +
+    /// t)`, a product then a sum (`docs/FORMAT.md` §6.4).
     ///
     /// # Panics
     /// If `input.len() != self.input_len()` or `out.len() != self.channel_count()`.
@@ -298,13 +299,20 @@ impl<'m> ReferenceDecoder<'m> {
                 }
                 Some(scales) => {
                     let (scale, offset) = (scales.input_scale, scales.input_offset);
-                    for (qi, &x) in q.iter_mut().zip(&a[..n_in]) {
+                    let n_int = n_in - scales.float_inputs as usize;
+                    for (qi, &x) in q.iter_mut().zip(&a[..n_int]) {
                         *qi = crate::quantize_input(x, scale, offset) - offset;
                     }
                     for (o, ((row, &bias), &scale)) in rows.zip(&scales.row_scales).enumerate() {
                         // Exact: |sum| <= 512 * 127 * 254 < 2^24, so the f32 is exact too.
-                        let sum: i32 = row.iter().zip(&q[..n_in]).map(|(&w, &q)| w as i32 * q).sum();
-                        b[o] = layer.activation.apply(sum as f32 * scale + bias);
+                        let sum: i32 =
+                            row[..n_int].iter().zip(&q[..n_int]).map(|(&w, &q)| w as i32 * q).sum();
+                        // The float inputs onto the bias, as a float layer sums.
+                        let mut t = bias;
+                        for (w, x) in row[n_int..].iter().zip(&a[n_int..n_in]) {
+                            t = w.mul_add(*x, t);
+                        }
+                        b[o] = layer.activation.apply(sum as f32 * scale + t);
                     }
                 }
             }

@@ -364,6 +364,32 @@ pub struct Network {
     pub layers: Vec<Layer>,
 }
 
+impl Network {
+    /// This network with int8 weights: layer `l` quantized by [`Layer::to_int8`] at
+    /// `inputs[l]` (input scale, input offset), the last entry serving any layers beyond,
+    /// with layer 0's last input (the LOD, `docs/FORMAT.md` §6.3) kept in f32 as `ntc`
+    /// keeps it.
+    ///
+    /// # Panics
+    /// If `inputs` is empty.
+    pub fn to_int8(&self, inputs: &[(f32, i32)]) -> Network {
+        let last = *inputs.last().expect("at least one input scale");
+        Network {
+            architecture: self.architecture,
+            precision: WeightPrecision::Int8,
+            layers: self
+                .layers
+                .iter()
+                .enumerate()
+                .map(|(l, layer)| {
+                    let (scale, offset) = inputs.get(l).copied().unwrap_or(last);
+                    layer.to_int8(scale, offset, u32::from(l == 0))
+                })
+                .collect(),
+        }
+    }
+}
+
 /// The network architecture.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
@@ -414,12 +440,13 @@ impl WeightPrecision {
     }
 
     /// Bytes a layer of `inputs` x `outputs` takes in the file at this precision: weights
-    /// and biases, and for int8 the input scale and the per-output scales.
-    pub fn layer_bytes(self, inputs: u32, outputs: u32) -> u64 {
-        let (i, o) = (u64::from(inputs), u64::from(outputs));
+    /// and biases, and for int8 the input scale and offset, the per-output scales, and 4
+    /// bytes per weight of its `float_inputs` (ignored by the float precisions).
+    pub fn layer_bytes(self, inputs: u32, outputs: u32, float_inputs: u32) -> u64 {
+        let (i, o, f) = (u64::from(inputs), u64::from(outputs), u64::from(float_inputs));
         match self {
             WeightPrecision::F16 | WeightPrecision::F32 => (i * o + o) * self.size() as u64,
-            WeightPrecision::Int8 => 8 + i * o + 8 * o,
+            WeightPrecision::Int8 => 8 + (i - f.min(i)) * o + 4 * f.min(i) * o + 8 * o,
         }
     }
 
@@ -437,8 +464,9 @@ impl WeightPrecision {
 /// symmetric, `-127..=127` (-128 is not used, so negation never overflows).
 pub const INT8_MAX: i32 = 127;
 
-/// The most inputs an int8 layer may have: with weights and offset inputs of at most 127
-/// and 254 in magnitude, every partial sum stays below 2^24, so it is exact in f32 too.
+/// The most integer inputs an int8 layer may have: with weights and offset inputs of at
+/// most 127 and 254 in magnitude, every partial sum stays below 2^24, so it is exact in f32
+/// too.
 pub const INT8_MAX_INPUTS: u32 = 512;
 
 /// What an int8 layer adds to its integer weights (`docs/FORMAT.md` §6.4).
@@ -453,8 +481,15 @@ pub struct Int8Scales {
     /// is not centred on 0 (after hardGELU, `[-0.19, max]`) use all 255 levels.
     pub input_offset: i32,
     /// Per output `o`, the f32 that turns the integer sum into the layer's units:
-    /// `out[o] = act(f32(sum) * row_scales[o] + bias[o])`. Finite.
+    /// `out[o] = act(f32(sum) * row_scales[o] + t[o])`. Finite.
     pub row_scales: Vec<f32>,
+    /// The layer's last `float_inputs` inputs are not quantized: their weights (in
+    /// [`Layer::weights`], as they are) are f32 and they are summed in f32 onto the bias,
+    /// `t[o] = bias[o] + w x` with fused multiply-adds as a float layer does. `ntc` keeps
+    /// layer 0's last input, the LOD, so: it is constant over a mip and its weights are two
+    /// orders of magnitude above the others, so in the integer rows it would set every row's
+    /// step (`docs/FORMAT.md` §4.1).
+    pub float_inputs: u32,
 }
 
 /// Input `x` of an int8 layer as its 8-bit value: `clamp(round(x * input_scale) +
@@ -572,16 +607,19 @@ pub struct Layer {
 
 impl Layer {
     /// This layer with its weights quantized to int8 ([`quantize_row_int8`], one step per
-    /// output) and inputs quantized at `input_scale` and `input_offset`: the row scale is
-    /// `step / input_scale`, so that `f32(sum of w_int * (q - offset)) * row_scale`
-    /// approximates `sum of w * x`. Biases stay.
-    pub fn to_int8(&self, input_scale: f32, input_offset: i32) -> Layer {
+    /// output, over the integer inputs) and inputs quantized at `input_scale` and
+    /// `input_offset`, except the last `float_inputs`, which keep their f32 weights: the
+    /// row scale is `step / input_scale`, so that `f32(sum of w_int * (q - offset)) *
+    /// row_scale` approximates the integer inputs' `sum of w * x`. Biases stay.
+    pub fn to_int8(&self, input_scale: f32, input_offset: i32, float_inputs: u32) -> Layer {
         let inputs = self.inputs.max(1) as usize;
+        let ints_len = inputs - (float_inputs as usize).min(inputs);
         let mut weights = Vec::with_capacity(self.weights.len());
         let mut row_scales = Vec::with_capacity(self.outputs as usize);
         for row in self.weights.chunks(inputs) {
-            let (step, ints) = quantize_row_int8(row);
+            let (step, ints) = quantize_row_int8(&row[..ints_len]);
             weights.extend(ints);
+            weights.extend_from_slice(&row[ints_len..]);
             row_scales.push(step / input_scale);
         }
         Layer {
@@ -594,6 +632,7 @@ impl Layer {
                 input_scale,
                 input_offset,
                 row_scales,
+                float_inputs: float_inputs.min(self.inputs),
             }),
         }
     }

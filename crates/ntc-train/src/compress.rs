@@ -202,7 +202,7 @@ fn load_specs(
 }
 
 /// Trains, packs and measures a material for the loaded set `data`. Its metadata records
-/// the encoder, profile, steps, batch, seed, threads and PSNR.
+/// the encoder, profile, steps, batch, seed, threads, weight precision and PSNR.
 ///
 /// # Errors
 /// Bad options or a training failure.

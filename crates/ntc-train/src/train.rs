@@ -579,14 +579,16 @@ fn int8_start(steps: u32) -> u32 {
 /// Texels per mip (at most) that int8 input scales are measured on.
 const CALIBRATION_TEXELS: u32 = 4096;
 
-/// The int8 input scale and offset of every layer (`docs/TRAINING.md`, "int8 weights"):
-/// for the network's input, whose values lie in `[-1, 1]`, scale 128 and offset 0 (so latent
-/// codes of up to 7 bits enter exactly: `k / 2^B * 128` is an integer); for a hidden layer,
+/// The int8 input scale, offset and float inputs of every layer (`docs/TRAINING.md`, "int8
+/// weights"): for the network's input, whose values lie in `[-1, 1]`, scale 128 and offset 0
+/// (so latent codes of up to 7 bits enter exactly: `k / 2^B * 128` is an integer), with its
+/// last input, the LOD, kept f32 (its weights are far larger than the others, and would set
+/// every row's step: measured, 1 dB of the int8 loss before training for it); for a hidden layer,
 /// its inputs' range `[lo, hi]` over up to [`CALIBRATION_TEXELS`] random texels of every
 /// mip, mapped onto `-127..=127`: scale `254 / (hi - lo)`, offset `-127 - round(lo *
 /// scale)`.
-fn int8_input_scales(model: &Model, seed: u64) -> Vec<(f32, i32)> {
-    let mut ranges = vec![(f32::INFINITY, f32::NEG_INFINITY); model.layers.len()];
+fn int8_input_scales(model: &Model, seed: u64) -> Vec<(f32, i32, usize)> {
+    let mut values = vec![Vec::new(); model.layers.len()];
     let mut work = model.tile_work();
     let mut rng = Rng::stream(seed, u64::MAX, 0x1D8);
     for mip in 0..model.mip_count {
@@ -598,23 +600,25 @@ fn int8_input_scales(model: &Model, seed: u64) -> Vec<(f32, i32)> {
                 .map(|_| (rng.below(w), rng.below(h)))
                 .collect()
         };
-        model.input_ranges(mip, &texels, &mut work, &mut ranges);
+        model.input_values(mip, &texels, &mut work, &mut values);
     }
     let max = ntc_format::INT8_MAX as f32;
-    ranges
+    values
         .iter()
         .enumerate()
-        .map(|(l, &(lo, hi))| {
+        .map(|(l, v)| {
             if l == 0 {
-                return (128.0, 0);
+                return (128.0, 0, 1);
             }
+            let lo = v.iter().copied().fold(f32::INFINITY, f32::min);
+            let hi = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
             let span = hi - lo;
             if !(span > 0.0 && span.is_finite()) {
-                return (1.0, 0);
+                return (1.0, 0, 0);
             }
             let scale = 2.0 * max / span;
             let offset = (-max - (lo * scale).round()).clamp(-max, max) as i32;
-            (scale, offset)
+            (scale, offset, 0)
         })
         .collect()
 }

@@ -262,10 +262,7 @@ fn split_view_shows_the_reference() -> Result<(), Failed> {
 fn int8_material_renders_like_its_float_twin() -> Result<(), Failed> {
     let (demo, _) = ntc_viewer::read_material(None)?;
     let mut int8 = demo.clone();
-    int8.network.precision = ntc_wgpu::format::WeightPrecision::Int8;
-    for (i, l) in int8.network.layers.iter_mut().enumerate() {
-        *l = if i == 0 { l.to_int8(128.0, 0) } else { l.to_int8(40.0, -100) };
-    }
+    int8.network = demo.network.to_int8(&[(128.0, 0), (40.0, -100)]);
     let dir = std::env::temp_dir().join(format!("ntc-viewer-int8-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("demo_int8.ntc");

@@ -144,20 +144,27 @@ pub(crate) fn int8_weight_bytes(material: &Material, shape: &NetworkShape) -> Ve
     for (layer, p) in material.network.layers.iter().zip(&placements) {
         let Some(q) = &layer.int8 else { continue };
         let n_in = layer.inputs as usize;
+        let f = q.float_inputs as usize;
+        let n_int = n_in - f;
         let row_words = 4 * p.in16 as usize;
         let scales = 4 * p.scales as usize;
         let out4 = 4 * p.out4 as usize;
+        let floats = scales + 3 * out4 + 4;
         for (o, row) in layer.weights.chunks_exact(n_in).enumerate() {
             let at = 4 * p.weights as usize + o * row_words;
-            for (i, &w) in row.iter().enumerate() {
-                // Input 4k + j in byte j of word k; validation made every weight an integer
-                // in -127..=127.
+            for (i, &w) in row[..n_int].iter().enumerate() {
+                // Input 4k + j in byte j of word k; validation made every integer weight an
+                // integer in -127..=127.
                 words[at + i / 4] |= u32::from((w as i8) as u8) << (8 * (i % 4));
             }
-            let row_sum: i32 = row.iter().map(|&w| w as i32).sum();
+            let row_sum: i32 = row[..n_int].iter().map(|&w| w as i32).sum();
             words[scales + o] = q.row_scales[o].to_bits();
             words[scales + out4 + o] = layer.biases[o].to_bits();
             words[scales + 2 * out4 + o] = (-q.input_offset * row_sum) as u32;
+            // Float input j of outputs 4g..4g+4: vec4 g * f + j of the float region.
+            for (j, w) in row[n_int..].iter().enumerate() {
+                words[floats + 4 * ((o / 4) * f + j) + o % 4] = w.to_bits();
+            }
         }
         words[scales + 3 * out4] = q.input_scale.to_bits();
         words[scales + 3 * out4 + 1] = q.input_offset as u32;

@@ -107,6 +107,10 @@ pub(crate) fn library_source(shape: &NetworkShape, group: u32, precision: Precis
         array(&mut s, "NTC_LAYER_IN16", &|i| placements8[i].in16);
         array(&mut s, "NTC_LAYER_WEIGHTS", &|i| placements8[i].weights);
         array(&mut s, "NTC_LAYER_SCALES", &|i| placements8[i].scales);
+        array(&mut s, "NTC_LAYER_FLOATS", &|i| shape.layers[i].float_inputs);
+        array(&mut s, "NTC_LAYER_INTS", &|i| {
+            shape.layers[i].inputs - shape.layers[i].float_inputs
+        });
         "vec4<u32>"
     } else {
         let _ = writeln!(s, "const NTC_MAX4: u32 = {}u;", shape.max4());

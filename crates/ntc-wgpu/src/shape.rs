@@ -13,6 +13,8 @@ pub(crate) struct LayerShape {
     pub outputs: u32,
     /// Whether hardGELU follows (otherwise none).
     pub hard_gelu: bool,
+    /// int8 layers: the last inputs that stay f32 (0 otherwise).
+    pub float_inputs: u32,
 }
 
 /// Everything about a material that its decoding shader is compiled for: grid channel
@@ -82,6 +84,7 @@ impl NetworkShape {
                 inputs: l.inputs,
                 outputs: l.outputs,
                 hard_gelu,
+                float_inputs: l.int8.as_ref().map_or(0, |q| q.float_inputs),
             });
         }
         Ok(NetworkShape {
@@ -137,7 +140,8 @@ impl NetworkShape {
 
     /// Placement of every int8 layer in the weight buffer, and its length in `vec4<u32>`s:
     /// `4 * out4` rows of `in16` vec4s (16 weights each), then `3 * out4 + 1` vec4s of row
-    /// scales, biases, corrections and the input scale and offset.
+    /// scales, biases, corrections and the input scale and offset, then `out4 x float_inputs`
+    /// vec4s of the float inputs' weights (four outputs each).
     pub(crate) fn int8_placements(&self) -> (Vec<Int8Placement>, u32) {
         let mut at = 0;
         let mut out = Vec::with_capacity(self.layers.len());
@@ -146,7 +150,7 @@ impl NetworkShape {
             let out4 = l.outputs.div_ceil(4);
             let weights = at;
             let scales = weights + 4 * out4 * in16;
-            at = scales + 3 * out4 + 1;
+            at = scales + 3 * out4 + 1 + out4 * l.float_inputs;
             out.push(Int8Placement {
                 in16,
                 out4,

@@ -19,6 +19,8 @@ fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
             inputs,
             outputs: h,
             hard_gelu: true,
+            // As the trainer's int8 layer 0 (the LOD stays f32); ignored by float libraries.
+            float_inputs: u32::from(layers.is_empty()),
         });
         inputs = h;
     }
@@ -26,6 +28,7 @@ fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
         inputs,
         outputs: channels,
         hard_gelu: false,
+        float_inputs: u32::from(layers.is_empty()),
     });
     NetworkShape {
         g0_channels: c0,

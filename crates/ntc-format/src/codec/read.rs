@@ -448,15 +448,29 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
         let inputs = u32::from(c.u16("layer inputs")?);
         let outputs = u32::from(c.u16("layer outputs")?);
         let act_code = c.u8("layer activation")?;
-        c.reserved(3, "layer reserved bytes")?;
+        // int8 only (1.1): the layer's last inputs that stay f32; a reserved 0 otherwise.
+        let float_inputs = if precision == WeightPrecision::Int8 {
+            u32::from(c.u8("layer float inputs")?)
+        } else {
+            c.reserved(1, "layer reserved bytes")?;
+            0
+        };
+        c.reserved(2, "layer reserved bytes")?;
         check_layer_width(i, "inputs", inputs)?;
         check_layer_width(i, "outputs", outputs)?;
         let activation = Activation::from_code(act_code).ok_or(Error::Unsupported {
             feature: "activation function",
             value: act_code.into(),
         })?;
-        declared += precision.layer_bytes(inputs, outputs);
-        shapes.push((inputs, outputs, activation));
+        if float_inputs > inputs {
+            return Err(Error::invalid(
+                format!("float inputs of layer {i}"),
+                float_inputs,
+                format!("0..={inputs} (the layer's inputs)"),
+            ));
+        }
+        declared += precision.layer_bytes(inputs, outputs, float_inputs);
+        shapes.push((inputs, outputs, activation, float_inputs));
     }
     let remaining = c.remaining();
     if declared != remaining {
@@ -482,7 +496,7 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
             .collect())
     }
     let mut layers = Vec::with_capacity(layer_count);
-    for (i, (inputs, outputs, activation)) in shapes.into_iter().enumerate() {
+    for (i, (inputs, outputs, activation, float_inputs)) in shapes.into_iter().enumerate() {
         let weights_what = format!("weights of layer {i}");
         let biases_what = format!("biases of layer {i}");
         let layer = match precision {
@@ -504,12 +518,16 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
                 );
                 let input_offset = i32::from(c.bytes(1, &format!("input offset of layer {i}"))?[0] as i8);
                 c.reserved(3, "int8 layer reserved bytes")?;
-                let n = budget.take(&weights_what, u64::from(inputs * outputs), 4)?;
-                let weights = c
-                    .bytes(n, &weights_what)?
-                    .iter()
-                    .map(|&b| f32::from(b as i8))
-                    .collect();
+                let n_int = (inputs - float_inputs) as usize;
+                let ints = c.bytes(n_int * outputs as usize, &weights_what)?;
+                let floats = read_f32s(c, budget, float_inputs * outputs, &weights_what)?;
+                let n = budget.take(&weights_what, u64::from(n_int as u32 * outputs), 4)?;
+                let mut weights = Vec::with_capacity(n + floats.len());
+                for o in 0..outputs as usize {
+                    weights.extend(ints[o * n_int..(o + 1) * n_int].iter().map(|&b| f32::from(b as i8)));
+                    let f = float_inputs as usize;
+                    weights.extend_from_slice(&floats[o * f..(o + 1) * f]);
+                }
                 let row_scales =
                     read_f32s(c, budget, outputs, &format!("row scales of layer {i}"))?;
                 let biases = read_f32s(c, budget, outputs, &biases_what)?;
@@ -519,7 +537,7 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
                     activation,
                     weights,
                     biases,
-                    int8: Some(Int8Scales { input_scale, input_offset, row_scales }),
+                    int8: Some(Int8Scales { input_scale, input_offset, row_scales, float_inputs }),
                 }
             }
         };

@@ -198,13 +198,21 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
             WeightPrecision::F16 => f32::from(half::f16::MAX),
             _ => f32::MAX,
         };
-        let weight_ok = |w: f32| match n.precision {
-            WeightPrecision::Int8 => w.abs() <= crate::INT8_MAX as f32 && w == w.trunc(),
+        // An int8 layer's integer weights; its float inputs' weights are f32 like a float
+        // layer's.
+        let float_inputs = l.int8.as_ref().map_or(0, |q| q.float_inputs) as usize;
+        let n_int = (l.inputs as usize).saturating_sub(float_inputs);
+        let weight_ok = |j: usize, w: f32| match n.precision {
+            WeightPrecision::Int8 if j % (l.inputs.max(1) as usize) < n_int => {
+                w.abs() <= crate::INT8_MAX as f32 && w == w.trunc()
+            }
             _ => !w.is_nan() && w.abs() <= max,
         };
-        if let Some((j, &v)) = l.weights.iter().enumerate().find(|(_, w)| !weight_ok(**w)) {
+        if let Some((j, &v)) = l.weights.iter().enumerate().find(|(j, w)| !weight_ok(*j, **w)) {
             let field = format!("layer {i} weight {j} at {:?} precision", n.precision);
+            let integer = j % (l.inputs.max(1) as usize) < n_int;
             return Err(match n.precision {
+                WeightPrecision::Int8 if !integer => Error::NonFinite { field, value: v },
                 WeightPrecision::Int8 if v.is_finite() && v == v.trunc() => {
                     Error::invalid(field, v as i64, "an integer in -127..=127")
                 }
@@ -235,11 +243,18 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
                         "-127..=127",
                     ));
                 }
-                if l.inputs > crate::INT8_MAX_INPUTS {
+                if q.float_inputs > l.inputs {
                     return Err(Error::invalid(
-                        format!("inputs of int8 layer {i}"),
-                        l.inputs,
-                        format!("1..={}", crate::INT8_MAX_INPUTS),
+                        format!("float inputs of layer {i}"),
+                        q.float_inputs,
+                        format!("0..={} (the layer's inputs)", l.inputs),
+                    ));
+                }
+                if l.inputs - q.float_inputs > crate::INT8_MAX_INPUTS {
+                    return Err(Error::invalid(
+                        format!("integer inputs of int8 layer {i}"),
+                        l.inputs - q.float_inputs,
+                        format!("0..={}", crate::INT8_MAX_INPUTS),
                     ));
                 }
                 if q.row_scales.len() != l.outputs as usize {

@@ -71,7 +71,8 @@ fn write_network(n: &Network) -> Vec<u8> {
     for l in &n.layers {
         out.extend_from_slice(&(l.inputs as u16).to_le_bytes());
         out.extend_from_slice(&(l.outputs as u16).to_le_bytes());
-        out.extend_from_slice(&[l.activation.code(), 0, 0, 0]);
+        let float_inputs = l.int8.as_ref().map_or(0, |q| q.float_inputs as u8);
+        out.extend_from_slice(&[l.activation.code(), float_inputs, 0, 0]);
     }
     // validate() refused any value the precision cannot store finite (and, for int8, any
     // weight that is not an integer in -127..=127), so these store what they hold.
@@ -80,7 +81,12 @@ fn write_network(n: &Network) -> Vec<u8> {
             (WeightPrecision::Int8, Some(q)) => {
                 out.extend_from_slice(&q.input_scale.to_le_bytes());
                 out.extend_from_slice(&[(q.input_offset as i8) as u8, 0, 0, 0]);
-                out.extend(l.weights.iter().map(|&w| (w as i8) as u8));
+                let n_int = (l.inputs - q.float_inputs) as usize;
+                let rows = || l.weights.chunks_exact(l.inputs as usize);
+                out.extend(rows().flat_map(|r| r[..n_int].iter().map(|&w| (w as i8) as u8)));
+                for &v in rows().flat_map(|r| &r[n_int..]) {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
                 for &v in q.row_scales.iter().chain(&l.biases) {
                     out.extend_from_slice(&v.to_le_bytes());
                 }

@@ -70,7 +70,8 @@ impl Model {
                         Some(Quant::Simulated {
                             input_scale,
                             input_offset,
-                        }) if int8 => layer.to_int8(input_scale, input_offset),
+                            float_inputs,
+                        }) if int8 => layer.to_int8(input_scale, input_offset, float_inputs as u32),
                         _ => layer,
                     }
                 })
@@ -121,10 +122,21 @@ impl Model {
                     dense.quant = l.int8.as_ref().map(|q| {
                         let mut row_scales = vec![0.0; dense.out_stride()];
                         row_scales[..q.row_scales.len()].copy_from_slice(&q.row_scales);
+                        // The float inputs' weights leave the integer product for the
+                        // epilogue, which sums them in f32 as the reference does.
+                        let (n, f) = (l.inputs as usize, q.float_inputs as usize);
+                        let ip = dense.in_stride();
+                        let mut float_weights = Vec::with_capacity(l.outputs as usize * f);
+                        for o in 0..l.outputs as usize {
+                            float_weights.extend_from_slice(&l.weights[o * n + n - f..(o + 1) * n]);
+                            dense.w[o * ip + n - f..o * ip + n].fill(0.0);
+                        }
                         Quant::Int8 {
                             input_scale: q.input_scale,
                             input_offset: q.input_offset,
                             row_scales,
+                            float_inputs: f,
+                            float_weights,
                         }
                     });
                     dense

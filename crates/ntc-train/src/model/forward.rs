@@ -44,11 +44,12 @@ impl Model {
                 Some(Quant::Int8 {
                     input_scale,
                     input_offset,
+                    float_inputs,
                     ..
                 }) => {
                     let (s, z) = (*input_scale, *input_offset as f32);
                     for row in input[..n * ip].chunks_exact_mut(ip) {
-                        for x in &mut row[..ni] {
+                        for x in &mut row[..ni - float_inputs] {
                             *x = quantize_input_select(*x, s, z);
                         }
                     }
@@ -57,10 +58,11 @@ impl Model {
                 Some(Quant::Simulated {
                     input_scale,
                     input_offset,
+                    float_inputs,
                 }) => {
                     let (s, z) = (*input_scale, *input_offset as f32);
                     for row in input[..n * ip].chunks_exact_mut(ip) {
-                        for x in &mut row[..ni] {
+                        for x in &mut row[..ni - float_inputs] {
                             *x = quantize_input_select(*x, s, z) / s;
                         }
                     }
@@ -85,12 +87,24 @@ impl Model {
                     packed_w: layer.packed.as_deref().map(|p| &p.0),
                 },
             );
-            if let Some(Quant::Int8 { row_scales, .. }) = &layer.quant {
-                // docs/FORMAT.md §6.4: the exact integer sum times the row's scale, then the
-                // bias (a product, then a sum).
-                for row in z[..n * op].chunks_exact_mut(op) {
-                    for ((v, &s), &b) in row.iter_mut().zip(row_scales).zip(&layer.b) {
-                        *v = *v * s + b;
+            if let Some(Quant::Int8 {
+                row_scales,
+                float_inputs,
+                float_weights,
+                ..
+            }) = &layer.quant
+            {
+                // docs/FORMAT.md §6.4: the float inputs summed onto the bias (fused, inputs
+                // ascending), then the exact integer sum times the row's scale plus that.
+                let f = *float_inputs;
+                for (row, x) in z[..n * op].chunks_exact_mut(op).zip(input.chunks_exact(ip)) {
+                    let xf = &x[ni - f..ni];
+                    for (o, (v, &s)) in row[..layer.outputs].iter_mut().zip(row_scales).enumerate() {
+                        let mut t = layer.b[o];
+                        for (w, x) in float_weights[o * f..(o + 1) * f].iter().zip(xf) {
+                            t = w.mul_add(*x, t);
+                        }
+                        *v = *v * s + t;
                     }
                 }
             }
@@ -129,36 +143,36 @@ impl Model {
         }
     }
 
-    /// The least and largest value each layer's inputs take over `texels` of `mip`, folded
-    /// into `ranges` (one per layer): what int8 input scales are chosen from.
-    pub fn input_ranges(
+    /// Every value each layer's inputs take over `texels` of `mip`, appended to `values`
+    /// (one list per layer): what int8 input scales are chosen from.
+    pub fn input_values(
         &self,
         mip: u32,
         texels: &[(u32, u32)],
         work: &mut TileWork,
-        ranges: &mut [(f32, f32)],
+        values: &mut [Vec<f32>],
     ) {
         for chunk in texels.chunks(TILE) {
             self.gather(mip, chunk, None, work);
             self.forward_tile(chunk.len(), work);
-            for ((range, layer), acts) in ranges.iter_mut().zip(&self.layers).zip(&work.acts) {
+            for ((values, layer), acts) in values.iter_mut().zip(&self.layers).zip(&work.acts) {
                 let ip = layer.in_stride();
                 for row in acts[..chunk.len() * ip].chunks_exact(ip) {
-                    for &x in &row[..layer.inputs] {
-                        *range = (range.0.min(x), range.1.max(x));
-                    }
+                    values.extend_from_slice(&row[..layer.inputs]);
                 }
             }
         }
     }
 
     /// Trains for int8 from now on: each layer's forward pass sees its inputs quantized at
-    /// `inputs[l]` (scale, offset) and its weights rounded per row ([`Quant::Simulated`]).
-    pub fn simulate_int8(&mut self, inputs: &[(f32, i32)]) {
-        for (l, &(input_scale, input_offset)) in self.layers.iter_mut().zip(inputs) {
+    /// `inputs[l]` (scale, offset, and how many last inputs stay f32) and its weights
+    /// rounded per row ([`Quant::Simulated`]).
+    pub fn simulate_int8(&mut self, inputs: &[(f32, i32, usize)]) {
+        for (l, &(input_scale, input_offset, float_inputs)) in self.layers.iter_mut().zip(inputs) {
             l.quant = Some(Quant::Simulated {
                 input_scale,
                 input_offset,
+                float_inputs: float_inputs.min(l.inputs),
             });
         }
         self.sync_transposed();

@@ -262,7 +262,8 @@ pub(crate) fn transpose16(r: &mut [__m512; 16]) {
 /// `TILE` rows of `16 vecs` floats (stride `stride`) as bf16 rows (`ik` each, zero padded)
 /// and as texel pairs (`32 vecs` u16 each). With `LAYER`, the rows are a layer's products:
 /// `bias` is added first (and the sum written back: the pre-activation the backward pass
-/// reads), then hardGELU. With `quant` (scale, offset), the values are rounded to that int8
+/// reads), then hardGELU. With `quant` (scale, offset, integer inputs), the values of the
+/// first `integer inputs` columns are rounded to that int8
 /// grid first, `(clamp(round(x * scale) + offset) - offset) / scale` (training for int8).
 ///
 /// # Safety
@@ -277,7 +278,7 @@ unsafe fn to_rows_and_pairs<const LAYER: bool>(
     rows: *mut u16,
     ik: usize,
     pairs: *mut u16,
-    quant: Option<(f32, f32)>,
+    quant: Option<(f32, f32, usize)>,
 ) {
     // SAFETY: inside the shapes the caller vouches for.
     unsafe {
@@ -292,7 +293,8 @@ unsafe fn to_rows_and_pairs<const LAYER: bool>(
             let q = _mm512_max_ps(_mm512_min_ps(q, max), _mm512_sub_ps(_mm512_setzero_ps(), max));
             _mm512_div_ps(_mm512_sub_ps(q, z), s)
         };
-        let quant = quant.map(|(s, z)| (_mm512_set1_ps(s), _mm512_set1_ps(z)));
+        let ints = quant.map_or(0, |q| q.2);
+        let quant = quant.map(|(s, z, _)| (_mm512_set1_ps(s), _mm512_set1_ps(z)));
         for r in 0..TILE / 2 {
             let (t0, t1) = (2 * r, 2 * r + 1);
             for v in 0..vecs {
@@ -309,8 +311,11 @@ unsafe fn to_rows_and_pairs<const LAYER: bool>(
                     x1 = gelu(x1);
                 }
                 if let Some(q) = quant {
-                    x0 = round_to_grid(x0, q);
-                    x1 = round_to_grid(x1, q);
+                    // Columns 16 v.. of the integer inputs: the float ones stay as they are.
+                    let lanes = ints.saturating_sub(16 * v).min(16);
+                    let mask = ((1u32 << lanes) - 1) as __mmask16;
+                    x0 = _mm512_mask_blend_ps(mask, x0, round_to_grid(x0, q));
+                    x1 = _mm512_mask_blend_ps(mask, x1, round_to_grid(x1, q));
                 }
                 _mm256_store_si256(rows.add(t0 * ik + 16 * v).cast(), bf16x16(x0));
                 _mm256_store_si256(rows.add(t1 * ik + 16 * v).cast(), bf16x16(x1));

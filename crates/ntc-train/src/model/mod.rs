@@ -212,11 +212,10 @@ impl Model {
         for l in &mut self.layers {
             let (ip, op) = (l.in_stride(), l.out_stride());
             // Quantization-aware training: the forward pass sees each row rounded to int8.
-            let simulated = matches!(l.quant, Some(Quant::Simulated { .. }));
-            let rows: std::borrow::Cow<'_, [f32]> = if simulated {
-                let mut rounded = vec![0.0; l.w.len()];
+            let rows: std::borrow::Cow<'_, [f32]> = if let Some((_, _, n_int)) = l.simulated_int8() {
+                let mut rounded = l.w.clone();
                 for (o, row) in l.w.chunks_exact(ip).take(l.outputs).enumerate() {
-                    let (step, ints) = ntc_format::quantize_row_int8(&row[..l.inputs]);
+                    let (step, ints) = ntc_format::quantize_row_int8(&row[..n_int]);
                     for (r, q) in rounded[o * ip..].iter_mut().zip(ints) {
                         *r = q * step;
                     }

@@ -92,6 +92,11 @@ pub enum Quant {
         input_offset: i32,
         /// Per output (padded), the scale of the integer sum.
         row_scales: Vec<f32>,
+        /// The last inputs, kept f32 (their columns of `w` are zero).
+        float_inputs: usize,
+        /// Their weights, `outputs x float_inputs`, summed onto the bias with fused
+        /// multiply-adds.
+        float_weights: Vec<f32>,
     },
     /// Training for int8 (quantization-aware finetuning): the forward pass sees the inputs
     /// on the int8 grid (`(q - offset) / input_scale`) and the weights rounded per row
@@ -102,6 +107,8 @@ pub enum Quant {
         input_scale: f32,
         /// The layer's input offset (zero point).
         input_offset: i32,
+        /// The last inputs, kept f32: neither they nor their weights are rounded.
+        float_inputs: usize,
     },
 }
 
@@ -142,13 +149,15 @@ impl Dense {
         }
     }
 
-    /// The input scale and offset (as f32) while training for int8 ([`Quant::Simulated`]).
-    pub(crate) fn simulated_int8(&self) -> Option<(f32, f32)> {
+    /// The input scale and offset (as f32) and the number of integer inputs while training
+    /// for int8 ([`Quant::Simulated`]).
+    pub(crate) fn simulated_int8(&self) -> Option<(f32, f32, usize)> {
         match self.quant {
             Some(Quant::Simulated {
                 input_scale,
                 input_offset,
-            }) => Some((input_scale, input_offset as f32)),
+                float_inputs,
+            }) => Some((input_scale, input_offset as f32, self.inputs - float_inputs)),
             _ => None,
         }
     }
