@@ -79,9 +79,10 @@ fn fast_decoder(c: &mut Criterion) {
             ),
             None => eprintln!("fast decoder {kernel:?}, {weights:?} weights: {gflops:.1} GFLOP/s"),
         }
-        group.bench_function(format!("{kernel:?}_{weights:?}_mip0_256x256_profile0.5_9ch"), |b| {
-            b.iter(|| black_box(model.decode_mip(black_box(0))))
-        });
+        group.bench_function(
+            format!("{kernel:?}_{weights:?}_mip0_256x256_profile0.5_9ch"),
+            |b| b.iter(|| black_box(model.decode_mip(black_box(0)))),
+        );
     }
     group.finish();
 }

@@ -127,7 +127,14 @@ fn decode_on_load(c: &mut Criterion) {
     group.measurement_time(Duration::from_secs(10));
     for (size, int8) in [(1024u32, false), (1024, true), (2048, false)] {
         let m = material_of(size, 12, 20, int8);
-        let label = format!("{size}x{size}_profile0.5_9ch_{:?}_all_mips", if int8 { ntc_wgpu::Precision::Int8 } else { runtime.precision() });
+        let label = format!(
+            "{size}x{size}_profile0.5_9ch_{:?}_all_mips",
+            if int8 {
+                ntc_wgpu::Precision::Int8
+            } else {
+                runtime.precision()
+            }
+        );
         let gm = block_on(runtime.upload(&m)).unwrap();
         let texels: u64 = (0..m.texture_set.mip_count)
             .map(|i| {
@@ -462,7 +469,10 @@ fn decode_on_sample(c: &mut Criterion) {
     if let Some(bc7) = &bc7 {
         frame_time(&gpu, bc7, &small, 1);
     } else {
-        eprintln!("{}: no texture-compression-bc, the BC7 baseline is not run", gpu.name);
+        eprintln!(
+            "{}: no texture-compression-bc, the BC7 baseline is not run",
+            gpu.name
+        );
     }
     for (profile, c0, c1) in PROFILES {
         // The RGBA8 baseline samples the decoded textures of the float material: the same

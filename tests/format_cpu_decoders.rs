@@ -136,8 +136,14 @@ fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_trained_materials() {
 /// in f32), and the rest is the same f32 arithmetic, so every decoder agrees bit for bit.
 #[test]
 fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_int8_materials() {
-    check("golden.ntc as int8", &ntc_tests::to_int8(&read(GOLDEN_PATH)));
-    check("golden_clamp.ntc as int8", &ntc_tests::to_int8(&read(GOLDEN_CLAMP_PATH)));
+    check(
+        "golden.ntc as int8",
+        &ntc_tests::to_int8(&read(GOLDEN_PATH)),
+    );
+    check(
+        "golden_clamp.ntc as int8",
+        &ntc_tests::to_int8(&read(GOLDEN_CLAMP_PATH)),
+    );
     check("demo.ntc as int8", &ntc_tests::to_int8(&read(DEMO_PATH)));
     let m = trained(true);
     assert_eq!(m.network.precision, ntc_format::WeightPrecision::Int8);

@@ -298,12 +298,17 @@ impl SpecDecoder {
                     let scale = n.f32();
                     let offset = f64::from(n.u8() as i8);
                     assert_eq!(n.take(3), [0, 0, 0]);
-                    let ints: Vec<f64> = (0..(i - floats) * o).map(|_| f64::from(n.u8() as i8)).collect();
+                    let ints: Vec<f64> = (0..(i - floats) * o)
+                        .map(|_| f64::from(n.u8() as i8))
+                        .collect();
                     let fl: Vec<f64> = (0..floats * o).map(|_| n.f32()).collect();
                     let w = (0..o)
                         .flat_map(|r| {
                             let a = &ints[r * (i - floats)..(r + 1) * (i - floats)];
-                            a.iter().chain(&fl[r * floats..(r + 1) * floats]).copied().collect::<Vec<_>>()
+                            a.iter()
+                                .chain(&fl[r * floats..(r + 1) * floats])
+                                .copied()
+                                .collect::<Vec<_>>()
                         })
                         .collect();
                     let row_scales = (0..o).map(|_| n.f32()).collect();

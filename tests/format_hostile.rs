@@ -505,19 +505,53 @@ fn int8_networks_with_bad_values_are_refused() {
     let weights = ((l0.inputs - 1) * l0.outputs + 4 * l0.outputs) as usize;
     // Layer 0: input scale (4), offset (1) + reserved (3), then its weights.
     let cases: Vec<(&str, Box<dyn Fn(&mut Vec<u8>)>, &str)> = vec![
-        ("input scale 0", Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&0f32.to_le_bytes())), "input scale"),
-        ("input scale -1", Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&(-1f32).to_le_bytes())), "input scale"),
-        ("input scale NaN", Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&f32::NAN.to_le_bytes())), "input scale"),
-        ("input offset -128", Box::new(|p| p[layer0 + 4] = 0x80), "input offset"),
-        ("a reserved byte", Box::new(|p| p[layer0 + 5] = 1), "reserved"),
+        (
+            "input scale 0",
+            Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&0f32.to_le_bytes())),
+            "input scale",
+        ),
+        (
+            "input scale -1",
+            Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&(-1f32).to_le_bytes())),
+            "input scale",
+        ),
+        (
+            "input scale NaN",
+            Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&f32::NAN.to_le_bytes())),
+            "input scale",
+        ),
+        (
+            "input offset -128",
+            Box::new(|p| p[layer0 + 4] = 0x80),
+            "input offset",
+        ),
+        (
+            "a reserved byte",
+            Box::new(|p| p[layer0 + 5] = 1),
+            "reserved",
+        ),
         ("weight -128", Box::new(|p| p[layer0 + 8] = 0x80), "weight"),
-        ("an infinite row scale", Box::new(move |p| {
-            let at = layer0 + 8 + weights; // the first row scale follows the weights
-            p[at..at + 4].copy_from_slice(&f32::INFINITY.to_le_bytes())
-        }), "row scale"),
-        ("a missing byte", Box::new(|p| { p.pop(); }), "declare"),
+        (
+            "an infinite row scale",
+            Box::new(move |p| {
+                let at = layer0 + 8 + weights; // the first row scale follows the weights
+                p[at..at + 4].copy_from_slice(&f32::INFINITY.to_le_bytes())
+            }),
+            "row scale",
+        ),
+        (
+            "a missing byte",
+            Box::new(|p| {
+                p.pop();
+            }),
+            "declare",
+        ),
         // Layer 0's descriptor (after the 4-byte header): float inputs past its inputs.
-        ("float inputs 255", Box::new(|p| p[4 + 5] = 255), "float inputs"),
+        (
+            "float inputs 255",
+            Box::new(|p| p[4 + 5] = 255),
+            "float inputs",
+        ),
     ];
     for (what, edit, names) in cases {
         let err = expect_err(&edit_mlpw(&bytes, edit), what);
@@ -538,5 +572,8 @@ fn int8_layers_wider_than_512_inputs_are_refused() {
     b.weights = vec![0.01; 513 * b.outputs as usize];
     assert!(m.to_bytes().is_ok(), "valid with float weights");
     let err = ntc_tests::to_int8(&m).to_bytes().unwrap_err();
-    assert!(err.to_string().contains("integer inputs of int8 layer 1"), "{err}");
+    assert!(
+        err.to_string().contains("integer inputs of int8 layer 1"),
+        "{err}"
+    );
 }

@@ -39,7 +39,13 @@ fn int8_weights_round_trip_as_format_1_1() {
     let f16_bytes = f16.to_bytes().unwrap();
     assert_eq!(u16::from_le_bytes([f16_bytes[10], f16_bytes[11]]), 0);
     // Integers in -127..=127, one scale per output, and the payload the layers declare.
-    for (l, (f, q)) in f16.network.layers.iter().zip(&back.network.layers).enumerate() {
+    for (l, (f, q)) in f16
+        .network
+        .layers
+        .iter()
+        .zip(&back.network.layers)
+        .enumerate()
+    {
         let scales = q.int8.as_ref().unwrap();
         assert_eq!(scales.row_scales.len(), q.outputs as usize);
         // Layer 0 keeps its last input (the LOD) in f32, the others none.
@@ -56,10 +62,16 @@ fn int8_weights_round_trip_as_format_1_1() {
         {
             let ints = &qrow[..n_int];
             assert!(ints.iter().all(|w| w.fract() == 0.0 && w.abs() <= 127.0));
-            assert!(ints.iter().any(|w| w.abs() == 127.0), "each row's largest is 127");
+            assert!(
+                ints.iter().any(|w| w.abs() == 127.0),
+                "each row's largest is 127"
+            );
             let step = rs * scales.input_scale;
             for (&a, &b) in frow.iter().zip(ints) {
-                assert!((a - b * step).abs() <= 0.5 * step * (1.0 + 1e-5), "{a} vs {b} x {step}");
+                assert!(
+                    (a - b * step).abs() <= 0.5 * step * (1.0 + 1e-5),
+                    "{a} vs {b} x {step}"
+                );
             }
             assert_eq!(&frow[n_int..], &qrow[n_int..]);
         }
@@ -74,8 +86,17 @@ fn int8_weights_round_trip_as_format_1_1() {
         })
         .sum();
     let (_, _, sections) = ntc_tests::split_sections(&bytes);
-    let payload = sections.iter().find(|s| &s.tag == b"MLPW").unwrap().payload.len() as u64;
-    assert_eq!(payload, 4 + 8 * back.network.layers.len() as u64 + mlpw, "§4.1's length");
+    let payload = sections
+        .iter()
+        .find(|s| &s.tag == b"MLPW")
+        .unwrap()
+        .payload
+        .len() as u64;
+    assert_eq!(
+        payload,
+        4 + 8 * back.network.layers.len() as u64 + mlpw,
+        "§4.1's length"
+    );
     let f16_mlpw: u64 = f16
         .network
         .layers
@@ -90,16 +111,36 @@ fn the_writer_refuses_int8_values_it_cannot_store() {
     let m = ntc_tests::to_int8(&golden_material());
     let mut bad = m.clone();
     bad.network.layers[0].weights[0] = 0.5;
-    assert!(bad.to_bytes().unwrap_err().to_string().contains("not an integer"));
+    assert!(
+        bad.to_bytes()
+            .unwrap_err()
+            .to_string()
+            .contains("not an integer")
+    );
     let mut bad = m.clone();
     bad.network.layers[0].weights[0] = -128.0;
-    assert!(bad.to_bytes().unwrap_err().to_string().contains("-127..=127"));
+    assert!(
+        bad.to_bytes()
+            .unwrap_err()
+            .to_string()
+            .contains("-127..=127")
+    );
     let mut bad = m.clone();
     bad.network.layers[1].int8 = None;
-    assert!(bad.to_bytes().unwrap_err().to_string().contains("no int8 scales"));
+    assert!(
+        bad.to_bytes()
+            .unwrap_err()
+            .to_string()
+            .contains("no int8 scales")
+    );
     let mut bad = golden_material();
     bad.network.layers[0].int8 = m.network.layers[0].int8.clone();
-    assert!(bad.to_bytes().unwrap_err().to_string().contains("int8 scales"));
+    assert!(
+        bad.to_bytes()
+            .unwrap_err()
+            .to_string()
+            .contains("int8 scales")
+    );
 }
 
 #[test]

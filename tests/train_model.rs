@@ -576,7 +576,13 @@ fn int8_training_stays_close_to_f16() {
     let (int8, int8_psnr) = run(true);
     assert_eq!(int8.network.precision, ntc_format::WeightPrecision::Int8);
     let hidden = int8.network.layers[1].int8.as_ref().unwrap();
-    assert!(hidden.input_offset < 0, "hardGELU's outputs are mostly positive: {hidden:?}");
+    assert!(
+        hidden.input_offset < 0,
+        "hardGELU's outputs are mostly positive: {hidden:?}"
+    );
     eprintln!("f16 {f16_psnr:.3} dB, int8 {int8_psnr:.3} dB");
-    assert!(int8_psnr > f16_psnr - 0.2, "int8 {int8_psnr:.3} dB, f16 {f16_psnr:.3} dB");
+    assert!(
+        int8_psnr > f16_psnr - 0.2,
+        "int8 {int8_psnr:.3} dB, f16 {f16_psnr:.3} dB"
+    );
 }

@@ -11,7 +11,10 @@ use crate::{gpu, materials};
 pub const TESTS: &[(&str, crate::Test)] = &[
     ("decode_f32_matches_the_reference_on_every_mip", decode_f32),
     ("decode_f16_matches_the_reference_on_every_mip", decode_f16),
-    ("decode_int8_matches_the_reference_on_every_mip", decode_int8),
+    (
+        "decode_int8_matches_the_reference_on_every_mip",
+        decode_int8,
+    ),
     (
         "decode_on_load_textures_match_the_reference",
         decode_on_load,
@@ -117,7 +120,10 @@ fn decode_int8() -> Result<(), Failed> {
     let materials = materials::all()
         .into_iter()
         .map(|(name, m)| (name, ntc_tests::to_int8(&m)))
-        .chain([("trained 40x24 profile 0.5 for int8, 7 channels", materials::trained_int8())])
+        .chain([(
+            "trained 40x24 profile 0.5 for int8, 7 channels",
+            materials::trained_int8(),
+        )])
         .collect();
     compare_on(&runtime(Precision::F32), materials, INT8_MAX, INT8_MEAN)
 }

@@ -305,8 +305,11 @@ impl<'m> ReferenceDecoder<'m> {
                     }
                     for (o, ((row, &bias), &scale)) in rows.zip(&scales.row_scales).enumerate() {
                         // Exact: |sum| <= 512 * 127 * 254 < 2^24, so the f32 is exact too.
-                        let sum: i32 =
-                            row[..n_int].iter().zip(&q[..n_int]).map(|(&w, &q)| w as i32 * q).sum();
+                        let sum: i32 = row[..n_int]
+                            .iter()
+                            .zip(&q[..n_int])
+                            .map(|(&w, &q)| w as i32 * q)
+                            .sum();
                         // The float inputs onto the bias, as a float layer sums.
                         let mut t = bias;
                         for (w, x) in row[n_int..].iter().zip(&a[n_int..n_in]) {

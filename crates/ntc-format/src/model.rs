@@ -443,7 +443,11 @@ impl WeightPrecision {
     /// and biases, and for int8 the input scale and offset, the per-output scales, and 4
     /// bytes per weight of its `float_inputs` (ignored by the float precisions).
     pub fn layer_bytes(self, inputs: u32, outputs: u32, float_inputs: u32) -> u64 {
-        let (i, o, f) = (u64::from(inputs), u64::from(outputs), u64::from(float_inputs));
+        let (i, o, f) = (
+            u64::from(inputs),
+            u64::from(outputs),
+            u64::from(float_inputs),
+        );
         match self {
             WeightPrecision::F16 | WeightPrecision::F32 => (i * o + o) * self.size() as u64,
             WeightPrecision::Int8 => 8 + (i - f.min(i)) * o + 4 * f.min(i) * o + 8 * o,
@@ -524,7 +528,10 @@ pub fn quantize_row_int8(row: &[f32]) -> (f32, impl Iterator<Item = f32> + '_) {
     let ints = row.iter().map(move |&w| {
         if step > 0.0 {
             // `+ 0.0` makes a rounded -0 a plain 0.
-            (w / step).round().clamp(-(INT8_MAX as f32), INT8_MAX as f32) + 0.0
+            (w / step)
+                .round()
+                .clamp(-(INT8_MAX as f32), INT8_MAX as f32)
+                + 0.0
         } else {
             0.0
         }

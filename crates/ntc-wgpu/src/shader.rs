@@ -98,7 +98,9 @@ pub(crate) fn library_source(shape: &NetworkShape, group: u32, precision: Precis
     );
     let _ = writeln!(s, "const NTC_LAYERS: u32 = {n}u;");
     array(&mut s, "NTC_LAYER_OUT4", &|i| placements[i].out4);
-    array(&mut s, "NTC_LAYER_ACTIVATION", &|i| u32::from(shape.layers[i].hard_gelu));
+    array(&mut s, "NTC_LAYER_ACTIVATION", &|i| {
+        u32::from(shape.layers[i].hard_gelu)
+    });
     let weights_type = if precision == Precision::Int8 {
         // Inputs go 16 to a vec4<u32> of packed bytes: the activation vectors hold whole 16s.
         let max16 = shape.max4().div_ceil(4);
@@ -107,7 +109,9 @@ pub(crate) fn library_source(shape: &NetworkShape, group: u32, precision: Precis
         array(&mut s, "NTC_LAYER_IN16", &|i| placements8[i].in16);
         array(&mut s, "NTC_LAYER_WEIGHTS", &|i| placements8[i].weights);
         array(&mut s, "NTC_LAYER_SCALES", &|i| placements8[i].scales);
-        array(&mut s, "NTC_LAYER_FLOATS", &|i| shape.layers[i].float_inputs);
+        array(&mut s, "NTC_LAYER_FLOATS", &|i| {
+            shape.layers[i].float_inputs
+        });
         array(&mut s, "NTC_LAYER_INTS", &|i| {
             shape.layers[i].inputs - shape.layers[i].float_inputs
         });

@@ -503,12 +503,26 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
             WeightPrecision::F16 => {
                 let weights = read_f16s(c, budget, inputs * outputs, &weights_what)?;
                 let biases = read_f16s(c, budget, outputs, &biases_what)?;
-                Layer { inputs, outputs, activation, weights, biases, int8: None }
+                Layer {
+                    inputs,
+                    outputs,
+                    activation,
+                    weights,
+                    biases,
+                    int8: None,
+                }
             }
             WeightPrecision::F32 => {
                 let weights = read_f32s(c, budget, inputs * outputs, &weights_what)?;
                 let biases = read_f32s(c, budget, outputs, &biases_what)?;
-                Layer { inputs, outputs, activation, weights, biases, int8: None }
+                Layer {
+                    inputs,
+                    outputs,
+                    activation,
+                    weights,
+                    biases,
+                    int8: None,
+                }
             }
             WeightPrecision::Int8 => {
                 let input_scale = f32::from_le_bytes(
@@ -516,7 +530,8 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
                         .try_into()
                         .expect("4 bytes"),
                 );
-                let input_offset = i32::from(c.bytes(1, &format!("input offset of layer {i}"))?[0] as i8);
+                let input_offset =
+                    i32::from(c.bytes(1, &format!("input offset of layer {i}"))?[0] as i8);
                 c.reserved(3, "int8 layer reserved bytes")?;
                 let n_int = (inputs - float_inputs) as usize;
                 let ints = c.bytes(n_int * outputs as usize, &weights_what)?;
@@ -524,7 +539,11 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
                 let n = budget.take(&weights_what, u64::from(n_int as u32 * outputs), 4)?;
                 let mut weights = Vec::with_capacity(n + floats.len());
                 for o in 0..outputs as usize {
-                    weights.extend(ints[o * n_int..(o + 1) * n_int].iter().map(|&b| f32::from(b as i8)));
+                    weights.extend(
+                        ints[o * n_int..(o + 1) * n_int]
+                            .iter()
+                            .map(|&b| f32::from(b as i8)),
+                    );
                     let f = float_inputs as usize;
                     weights.extend_from_slice(&floats[o * f..(o + 1) * f]);
                 }
@@ -537,7 +556,12 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
                     activation,
                     weights,
                     biases,
-                    int8: Some(Int8Scales { input_scale, input_offset, row_scales, float_inputs }),
+                    int8: Some(Int8Scales {
+                        input_scale,
+                        input_offset,
+                        row_scales,
+                        float_inputs,
+                    }),
                 }
             }
         };

@@ -208,7 +208,12 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
             }
             _ => !w.is_nan() && w.abs() <= max,
         };
-        if let Some((j, &v)) = l.weights.iter().enumerate().find(|(j, w)| !weight_ok(*j, **w)) {
+        if let Some((j, &v)) = l
+            .weights
+            .iter()
+            .enumerate()
+            .find(|(j, w)| !weight_ok(*j, **w))
+        {
             let field = format!("layer {i} weight {j} at {:?} precision", n.precision);
             let integer = j % (l.inputs.max(1) as usize) < n_int;
             return Err(match n.precision {
@@ -222,7 +227,12 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
                 _ => Error::NonFinite { field, value: v },
             });
         }
-        if let Some((j, &v)) = l.biases.iter().enumerate().find(|(_, v)| v.is_nan() || v.abs() > max) {
+        if let Some((j, &v)) = l
+            .biases
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.is_nan() || v.abs() > max)
+        {
             return Err(Error::NonFinite {
                 field: format!("layer {i} bias {j} at {:?} precision", n.precision),
                 value: v,
@@ -264,7 +274,12 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
                         q.row_scales.len()
                     )));
                 }
-                if let Some((j, &v)) = q.row_scales.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                if let Some((j, &v)) = q
+                    .row_scales
+                    .iter()
+                    .enumerate()
+                    .find(|(_, v)| !v.is_finite())
+                {
                     return Err(Error::NonFinite {
                         field: format!("layer {i} row scale {j}"),
                         value: v,

@@ -41,7 +41,10 @@ impl Model {
                 })
                 .collect(),
         };
-        let int8 = self.layers.iter().all(|l| matches!(l.quant, Some(Quant::Simulated { .. })));
+        let int8 = self
+            .layers
+            .iter()
+            .all(|l| matches!(l.quant, Some(Quant::Simulated { .. })));
         let precision = if int8 {
             WeightPrecision::Int8
         } else {
@@ -63,7 +66,10 @@ impl Model {
                             .iter()
                             .map(|&v| precision.round(v))
                             .collect(),
-                        biases: l.b[..l.outputs].iter().map(|&v| precision.round(v)).collect(),
+                        biases: l.b[..l.outputs]
+                            .iter()
+                            .map(|&v| precision.round(v))
+                            .collect(),
                         int8: None,
                     };
                     match l.quant {

@@ -99,7 +99,8 @@ impl Model {
                 let f = *float_inputs;
                 for (row, x) in z[..n * op].chunks_exact_mut(op).zip(input.chunks_exact(ip)) {
                     let xf = &x[ni - f..ni];
-                    for (o, (v, &s)) in row[..layer.outputs].iter_mut().zip(row_scales).enumerate() {
+                    for (o, (v, &s)) in row[..layer.outputs].iter_mut().zip(row_scales).enumerate()
+                    {
                         let mut t = layer.b[o];
                         for (w, x) in float_weights[o * f..(o + 1) * f].iter().zip(xf) {
                             t = w.mul_add(*x, t);

@@ -290,7 +290,10 @@ unsafe fn to_rows_and_pairs<const LAYER: bool>(
                 ),
                 z,
             );
-            let q = _mm512_max_ps(_mm512_min_ps(q, max), _mm512_sub_ps(_mm512_setzero_ps(), max));
+            let q = _mm512_max_ps(
+                _mm512_min_ps(q, max),
+                _mm512_sub_ps(_mm512_setzero_ps(), max),
+            );
             _mm512_div_ps(_mm512_sub_ps(q, z), s)
         };
         let ints = quant.map_or(0, |q| q.2);
@@ -353,15 +356,11 @@ impl Model {
         // The column sums of `dZ` keep 16 vectors in registers: layers up to 256 wide (the
         // format's GPU limit, which every profile and checked shape respects). A decoding model
         // (int8 weights) never trains.
-        if self
-            .layers
-            .iter()
-            .any(|l| {
-                l.packed.is_none()
-                    || l.out_stride() > 256
-                    || matches!(l.quant, Some(super::Quant::Int8 { .. }))
-            })
-        {
+        if self.layers.iter().any(|l| {
+            l.packed.is_none()
+                || l.out_stride() > 256
+                || matches!(l.quant, Some(super::Quant::Int8 { .. }))
+        }) {
             return None;
         }
         let mut fw = match work.fused.take() {

@@ -212,7 +212,8 @@ impl Model {
         for l in &mut self.layers {
             let (ip, op) = (l.in_stride(), l.out_stride());
             // Quantization-aware training: the forward pass sees each row rounded to int8.
-            let rows: std::borrow::Cow<'_, [f32]> = if let Some((_, _, n_int)) = l.simulated_int8() {
+            let rows: std::borrow::Cow<'_, [f32]> = if let Some((_, _, n_int)) = l.simulated_int8()
+            {
                 let mut rounded = l.w.clone();
                 for (o, row) in l.w.chunks_exact(ip).take(l.outputs).enumerate() {
                     let (step, ints) = ntc_format::quantize_row_int8(&row[..n_int]);
