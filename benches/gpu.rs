@@ -514,14 +514,12 @@ fn decode_on_sample(c: &mut Criterion) {
                 gm.shape().macs_per_texel(),
                 ms(t_ntc),
             );
-            for k in 0..2 {
-                match ratios.get_mut(k) {
-                    Some(r) => {
-                        r.sort_by(f64::total_cmp);
-                        row += &format!(" {:.3} | {:.1} |", ms(t_base[k]), r[r.len() / 2]);
-                    }
-                    None => row += " - | - |",
-                }
+            for (r, t) in ratios.iter_mut().zip(&t_base) {
+                r.sort_by(f64::total_cmp);
+                row += &format!(" {:.3} | {:.1} |", ms(*t), r[r.len() / 2]);
+            }
+            if bc7.is_none() {
+                row += " - | - |";
             }
             table.push(row);
             passes.push((format!("profile{profile}_{:?}", gm.precision()), ntc));

@@ -495,6 +495,9 @@ fn edit_mlpw(bytes: &[u8], edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
     build_container(major, minor, &sections)
 }
 
+/// A change made to a file's bytes.
+type Corruption<'a> = Box<dyn Fn(&mut Vec<u8>) + 'a>;
+
 #[test]
 fn int8_networks_with_bad_values_are_refused() {
     let (bytes, layer0) = int8_golden();
@@ -504,7 +507,7 @@ fn int8_networks_with_bad_values_are_refused() {
     // float weights, then its row scales.
     let weights = ((l0.inputs - 1) * l0.outputs + 4 * l0.outputs) as usize;
     // Layer 0: input scale (4), offset (1) + reserved (3), then its weights.
-    let cases: Vec<(&str, Box<dyn Fn(&mut Vec<u8>)>, &str)> = vec![
+    let cases: Vec<(&str, Corruption<'_>, &str)> = vec![
         (
             "input scale 0",
             Box::new(|p| p[layer0..layer0 + 4].copy_from_slice(&0f32.to_le_bytes())),

@@ -269,6 +269,7 @@ pub(crate) fn transpose16(r: &mut [__m512; 16]) {
 /// # Safety
 /// The buffers hold those shapes (`bias`, with `LAYER`, `16 vecs` floats); `16 vecs <= ik`.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx2,fma")]
 unsafe fn to_rows_and_pairs<const LAYER: bool>(
     src: *mut f32,
