@@ -500,21 +500,14 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
         let weights_what = format!("weights of layer {i}");
         let biases_what = format!("biases of layer {i}");
         let layer = match precision {
-            WeightPrecision::F16 => {
-                let weights = read_f16s(c, budget, inputs * outputs, &weights_what)?;
-                let biases = read_f16s(c, budget, outputs, &biases_what)?;
-                Layer {
-                    inputs,
-                    outputs,
-                    activation,
-                    weights,
-                    biases,
-                    int8: None,
-                }
-            }
-            WeightPrecision::F32 => {
-                let weights = read_f32s(c, budget, inputs * outputs, &weights_what)?;
-                let biases = read_f32s(c, budget, outputs, &biases_what)?;
+            WeightPrecision::F16 | WeightPrecision::F32 => {
+                let read = if precision == WeightPrecision::F16 {
+                    read_f16s
+                } else {
+                    read_f32s
+                };
+                let weights = read(c, budget, inputs * outputs, &weights_what)?;
+                let biases = read(c, budget, outputs, &biases_what)?;
                 Layer {
                     inputs,
                     outputs,

@@ -40,34 +40,32 @@ impl Model {
             let (ip, op) = (layer.in_stride(), layer.out_stride());
             // int8: the inputs on the layer's integer grid, in place (padding stays 0).
             let mut init = Init::Bias(&layer.b);
-            match &layer.quant {
+            // Simulated (quantization-aware training) keeps the rounded inputs in the float
+            // domain; the int8 file's layers take the integer codes and no bias up front.
+            let grid = match &layer.quant {
                 Some(Quant::Int8 {
                     input_scale,
                     input_offset,
                     float_inputs,
                     ..
                 }) => {
-                    let (s, z) = (*input_scale, *input_offset as f32);
-                    for row in input[..n * ip].chunks_exact_mut(ip) {
-                        for x in &mut row[..ni - float_inputs] {
-                            *x = quantize_input_select(*x, s, z);
-                        }
-                    }
                     init = Init::Zero;
+                    Some((*input_scale, *input_offset, *float_inputs, 1.0))
                 }
                 Some(Quant::Simulated {
                     input_scale,
                     input_offset,
                     float_inputs,
-                }) => {
-                    let (s, z) = (*input_scale, *input_offset as f32);
-                    for row in input[..n * ip].chunks_exact_mut(ip) {
-                        for x in &mut row[..ni - float_inputs] {
-                            *x = quantize_input_select(*x, s, z) / s;
-                        }
+                }) => Some((*input_scale, *input_offset, *float_inputs, *input_scale)),
+                None => None,
+            };
+            if let Some((s, z, float_inputs, divisor)) = grid {
+                let z = z as f32;
+                for row in input[..n * ip].chunks_exact_mut(ip) {
+                    for x in &mut row[..ni - float_inputs] {
+                        *x = quantize_input_select(*x, s, z) / divisor;
                     }
                 }
-                None => {}
             }
             let input = &*input;
             product(
