@@ -36,20 +36,27 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         })?
         .to_string_lossy()
         .into_owned();
+    // A web page has no file system (and its clock would panic): say so.
+    if cfg!(target_arch = "wasm32") {
+        return Err(io_error("writing", path)(
+            std::io::ErrorKind::Unsupported.into(),
+        ));
+    }
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.subsec_nanos())
         .unwrap_or(0);
     let tmp = dir.join(format!(".{name}.{}.{nanos:09}.tmp", std::process::id()));
     let result = (|| {
-        let mut file = fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .map_err(io_error("creating", &tmp))?;
-        file.write_all(bytes).map_err(io_error("writing", &tmp))?;
-        file.sync_all().map_err(io_error("flushing", &tmp))?;
-        drop(file);
+        {
+            let mut file = fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&tmp)
+                .map_err(io_error("creating", &tmp))?;
+            file.write_all(bytes).map_err(io_error("writing", &tmp))?;
+            file.sync_all().map_err(io_error("flushing", &tmp))?;
+        } // Closed before the rename.
         fs::rename(&tmp, path).map_err(io_error("renaming into place", path))
     })();
     if result.is_err() {
