@@ -1,26 +1,60 @@
-//! The window: an egui side panel of controls and stats beside the rendered quad.
+//! The viewer app: an egui side panel of controls and stats beside the rendered quad. The
+//! same app runs in a native window ([`run`]) and in a web page (`crate::web`); what waits on
+//! the GPU or the network is awaited (a [`Later`]), blocking only on native.
 
+use std::cell::RefCell;
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::sync::Arc;
-use std::time::Instant;
 
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use eframe::egui;
 use ntc_wgpu::format::Semantic;
 use ntc_wgpu::{Runtime, RuntimeOptions, wgpu};
 
-use crate::render::{LoadedMaterial, Renderer};
+use crate::render::{LoadedMaterial, Prepared, Renderer};
 use crate::scene::{Camera, Filter, Scene, View};
 
-/// Opens the window.
-///
-/// # Errors
-/// If the window or its GPU device cannot be created.
-pub fn run(file: Option<PathBuf>, reference: Option<PathBuf>, scene: Scene) -> Result<()> {
+/// Where a material comes from.
+#[derive(Clone, Debug)]
+pub enum Source {
+    /// The built-in demo.
+    Demo,
+    /// A file on disk (native).
+    Path(PathBuf),
+    /// A file's bytes (dropped on the page, or fetched), with its name.
+    Bytes {
+        /// Shown in the panel and in errors.
+        name: String,
+        /// The file.
+        bytes: Arc<[u8]>,
+    },
+    /// A URL the page fetches (web).
+    Url(String),
+}
+
+/// How the app starts.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// The first material.
+    pub source: Source,
+    /// Reference textures' folder for the split view (native).
+    pub reference: Option<PathBuf>,
+    /// The first view.
+    pub scene: Scene,
+    /// Render at this size instead of the panel's (the picture is scaled to the panel).
+    pub size: Option<(u32, u32)>,
+    /// Stop accumulating after this many frames and read the picture back (the web page's
+    /// test hook; see `crate::web`).
+    pub capture_after: Option<u32>,
+}
+
+/// The device the viewer asks eframe for: what the adapter has (eframe's default asks for
+/// WebGL2-level limits: no storage buffers in fragment shaders), f16 and timestamps where they
+/// exist.
+pub fn wgpu_configuration() -> eframe::egui_wgpu::WgpuConfiguration {
     let mut wgpu_options = eframe::egui_wgpu::WgpuConfiguration::default();
     if let eframe::egui_wgpu::WgpuSetup::CreateNew(setup) = &mut wgpu_options.wgpu_setup {
-        // eframe's default asks for WebGL2-level limits (no storage buffers in fragment
-        // shaders): ask for what the adapter has, and f16 / timestamps where they exist.
         setup.device_descriptor = Arc::new(|adapter| wgpu::DeviceDescriptor {
             label: Some("ntc-viewer"),
             required_features: crate::wanted_features(adapter),
@@ -28,42 +62,107 @@ pub fn run(file: Option<PathBuf>, reference: Option<PathBuf>, scene: Scene) -> R
             ..Default::default()
         });
     }
+    wgpu_options
+}
+
+/// Opens the window.
+///
+/// # Errors
+/// If the window or its GPU device cannot be created.
+#[cfg(not(target_arch = "wasm32"))]
+pub fn run(file: Option<PathBuf>, reference: Option<PathBuf>, scene: Scene) -> Result<()> {
     let options = eframe::NativeOptions {
         renderer: eframe::Renderer::Wgpu,
-        wgpu_options,
+        wgpu_options: wgpu_configuration(),
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1280.0, 800.0])
             .with_drag_and_drop(true)
             .with_title("ntc-viewer"),
         ..Default::default()
     };
+    let options_app = Options {
+        source: file.map_or(Source::Demo, Source::Path),
+        reference,
+        scene,
+        size: None,
+        capture_after: None,
+    };
     eframe::run_native(
         "ntc-viewer",
         options,
-        Box::new(move |cc| {
-            let state = cc
-                .wgpu_render_state
-                .as_ref()
-                .ok_or("the viewer needs eframe's wgpu renderer")?;
-            Ok(Box::new(ViewerApp::new(state, file, reference, scene)?))
-        }),
+        Box::new(move |cc| Ok(Box::new(ViewerApp::new(cc, options_app)?))),
     )
-    .map_err(|e| anyhow!("{e}"))
+    .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
-struct ViewerApp {
+/// A value an async call delivers: at once on native (the call blocks), on a later frame on
+/// the web (the call is spawned on the page's event loop, which repaints when it is done).
+struct Later<T>(Rc<RefCell<Option<T>>>);
+
+impl<T: 'static> Later<T> {
+    fn spawn(future: impl Future<Output = T> + 'static, ctx: &egui::Context) -> Self {
+        let slot = Rc::new(RefCell::new(None));
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let _ = ctx;
+            *slot.borrow_mut() = Some(pollster::block_on(future));
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let (slot, ctx) = (slot.clone(), ctx.clone());
+            wasm_bindgen_futures::spawn_local(async move {
+                let value = future.await;
+                *slot.borrow_mut() = Some(value);
+                ctx.request_repaint();
+            });
+        }
+        Later(slot)
+    }
+
+    fn take(&self) -> Option<T> {
+        self.0.borrow_mut().take()
+    }
+}
+
+/// A material on its way: its file's bytes (fetched or read from a drop), then on the GPU.
+enum Loading {
+    /// Only the web page fetches or reads dropped files asynchronously.
+    #[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+    Bytes(String, Later<Result<Vec<u8>>>),
+    Gpu(String, u64, Later<Result<Prepared>>),
+}
+
+/// The test hook's progress ([`Options::capture_after`]).
+enum Capture {
+    After(u32),
+    /// Reading back, with the mean time per frame since the first (ms, by the page's clock).
+    Reading(Later<Result<(u32, u32, Vec<u8>)>>, f64),
+    Done,
+}
+
+/// The app: the window's contents, or the page's.
+pub struct ViewerApp {
     state: eframe::egui_wgpu::RenderState,
-    renderer: Renderer,
+    ctx: egui::Context,
+    starting: Option<Later<ntc_wgpu::Result<Runtime>>>,
+    renderer: Option<Renderer>,
+    queued: Option<Source>,
+    loading: Option<Loading>,
     loaded: Option<LoadedMaterial>,
     name: String,
+    #[cfg(not(target_arch = "wasm32"))]
     reference: Option<PathBuf>,
     error: Option<String>,
     scene: Scene,
+    size: Option<(u32, u32)>,
+    capture: Option<Capture>,
     accumulate: bool,
     texture: Option<(egui::TextureId, (u32, u32))>,
     open_path: String,
     frame_ms: f32,
-    last_frame: Instant,
+    last_time: Option<f64>,
+    /// When the current picture's first frame was recorded (egui's clock, s).
+    first_frame: f64,
     adapter: String,
 }
 
@@ -76,54 +175,169 @@ impl std::fmt::Debug for ViewerApp {
 }
 
 impl ViewerApp {
-    fn new(
-        state: &eframe::egui_wgpu::RenderState,
-        file: Option<PathBuf>,
-        reference: Option<PathBuf>,
-        scene: Scene,
+    /// The app on eframe's wgpu device; starts opening `options.source`.
+    ///
+    /// # Errors
+    /// If eframe runs without its wgpu renderer.
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        options: Options,
     ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
-        let runtime = pollster::block_on(Runtime::new(
-            &state.device,
-            &state.queue,
-            &RuntimeOptions::default(),
-        ))?;
-        let renderer = Renderer::new(&runtime, &state.queue);
+        let state = cc
+            .wgpu_render_state
+            .as_ref()
+            .ok_or("the viewer needs eframe's wgpu renderer")?;
+        let (device, queue) = (state.device.clone(), state.queue.clone());
+        let starting = Later::spawn(
+            async move { Runtime::new(&device, &queue, &RuntimeOptions::default()).await },
+            &cc.egui_ctx,
+        );
         let mut app = ViewerApp {
             state: state.clone(),
-            renderer,
+            ctx: cc.egui_ctx.clone(),
+            starting: Some(starting),
+            renderer: None,
+            queued: Some(options.source),
+            loading: None,
             loaded: None,
             name: String::new(),
-            reference,
+            #[cfg(not(target_arch = "wasm32"))]
+            reference: options.reference,
             error: None,
-            scene,
+            scene: options.scene,
+            size: options.size,
+            capture: options.capture_after.map(Capture::After),
             accumulate: true,
             texture: None,
             open_path: String::new(),
             frame_ms: 0.0,
-            last_frame: Instant::now(),
+            last_time: None,
+            first_frame: 0.0,
             adapter: state.adapter.get_info().name,
         };
-        app.open(file);
+        app.poll();
         Ok(app)
     }
 
-    /// Opens `file` (or the demo). A bad file leaves the current material and shows why.
-    fn open(&mut self, file: Option<PathBuf>) {
-        let name = file
-            .as_ref()
-            .map_or("built-in demo (PavingStones113, 256^2)".to_string(), |p| {
-                p.display().to_string()
-            });
-        let result = crate::read_material(file.as_deref())
-            .and_then(|(m, bytes)| self.renderer.load(m, bytes, self.reference.as_deref()));
-        match result {
-            Ok(loaded) => {
-                self.loaded = Some(loaded);
-                self.name = name;
-                self.error = None;
-            }
-            Err(e) => self.error = Some(format!("{e:#}")),
+    fn fail(&mut self, message: String) {
+        report_status(&format!("error: {message}"));
+        self.error = Some(message);
+    }
+
+    /// Starts opening `source`. A bad file leaves the current material and shows why.
+    fn open(&mut self, source: Source) {
+        if self.renderer.is_none() {
+            self.queued = Some(source);
+            return;
         }
+        report_status("loading");
+        match source {
+            Source::Demo => self.parse(crate::DEMO_NAME.to_string(), crate::DEMO_NTC),
+            Source::Bytes { name, bytes } => self.parse(name, &bytes),
+            #[cfg(not(target_arch = "wasm32"))]
+            Source::Path(p) => match std::fs::read(&p) {
+                Ok(bytes) => self.parse(p.display().to_string(), &bytes),
+                Err(e) => self.fail(format!("cannot open {}: {e}", p.display())),
+            },
+            #[cfg(target_arch = "wasm32")]
+            Source::Path(p) => {
+                self.fail(format!(
+                    "{}: a web page cannot read files by path",
+                    p.display()
+                ));
+            }
+            Source::Url(url) => {
+                #[cfg(target_arch = "wasm32")]
+                {
+                    let fetch = Later::spawn(crate::web::fetch(url.clone()), &self.ctx);
+                    self.loading = Some(Loading::Bytes(url, fetch));
+                }
+                #[cfg(not(target_arch = "wasm32"))]
+                self.fail(format!("{url}: the native viewer opens files, not URLs"));
+            }
+        }
+    }
+
+    /// Parses a file and starts its upload and decode.
+    fn parse(&mut self, name: String, bytes: &[u8]) {
+        let Some(renderer) = &self.renderer else {
+            return;
+        };
+        match crate::material_from_bytes(bytes, &name) {
+            Ok(material) => {
+                let prepare = crate::render::prepare(renderer.runtime().clone(), material);
+                let later = Later::spawn(prepare, &self.ctx);
+                self.loading = Some(Loading::Gpu(name, bytes.len() as u64, later));
+            }
+            Err(e) => self.fail(format!("{e:#}")),
+        }
+    }
+
+    /// Picks up what finished: the runtime, a fetched file, an uploaded material, a capture.
+    fn poll(&mut self) {
+        if let Some(result) = self.starting.as_ref().and_then(Later::take) {
+            self.starting = None;
+            match result {
+                Ok(runtime) => {
+                    self.renderer = Some(Renderer::new(&runtime, &self.state.queue));
+                    if let Some(source) = self.queued.take() {
+                        self.open(source);
+                    }
+                }
+                Err(e) => self.fail(format!("{e}")),
+            }
+        }
+        match self.loading.take() {
+            Some(Loading::Bytes(name, later)) => match later.take() {
+                Some(Ok(bytes)) => self.parse(name, &bytes),
+                Some(Err(e)) => self.fail(format!("{e:#}")),
+                None => self.loading = Some(Loading::Bytes(name, later)),
+            },
+            Some(Loading::Gpu(name, file_bytes, later)) => match later.take() {
+                Some(Ok(prepared)) => self.finish(name, file_bytes, prepared),
+                Some(Err(e)) => self.fail(format!("{e:#}")),
+                None => self.loading = Some(Loading::Gpu(name, file_bytes, later)),
+            },
+            None => {}
+        }
+        if let Some(Capture::Reading(later, frame_ms)) = &self.capture
+            && let Some(result) = later.take()
+        {
+            let frame_ms = *frame_ms;
+            self.capture = Some(Capture::Done);
+            match result {
+                Ok((w, h, rgba)) => deliver_capture(w, h, &rgba, frame_ms),
+                Err(e) => self.fail(format!("{e:#}")),
+            }
+        }
+    }
+
+    fn finish(&mut self, name: String, file_bytes: u64, prepared: Prepared) {
+        let Some(renderer) = &mut self.renderer else {
+            return;
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        let reference = match &self.reference {
+            Some(dir) => match crate::reference::Reference::load(
+                renderer.runtime(),
+                prepared.material(),
+                prepared.decoded(),
+                dir,
+            ) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    self.fail(format!("reference textures in {}: {e:#}", dir.display()));
+                    return;
+                }
+            },
+            None => None,
+        };
+        #[cfg(target_arch = "wasm32")]
+        let reference = None;
+        self.loaded = Some(renderer.finish_load(prepared, file_bytes, reference));
+        self.name = name;
+        self.error = None;
+        report_status("ready");
     }
 
     fn controls(&mut self, ui: &mut egui::Ui) {
@@ -135,11 +349,22 @@ impl ViewerApp {
         ui.horizontal(|ui| {
             ui.text_edit_singleline(&mut self.open_path);
             if ui.button("Open").clicked() && !self.open_path.is_empty() {
-                let p = PathBuf::from(self.open_path.trim());
-                self.open(Some(p));
+                let path = self.open_path.trim().to_string();
+                self.open(if cfg!(target_arch = "wasm32") {
+                    Source::Url(path)
+                } else {
+                    Source::Path(PathBuf::from(path))
+                });
             }
         });
-        ui.small("or drop a .ntc file on the window");
+        ui.small(if cfg!(target_arch = "wasm32") {
+            "a URL, or drop a .ntc file on the page"
+        } else {
+            "or drop a .ntc file on the window"
+        });
+        if self.loading.is_some() || self.starting.is_some() {
+            ui.label("loading...");
+        }
         ui.separator();
 
         let s = &mut self.scene;
@@ -250,7 +475,10 @@ impl ViewerApp {
                         l.decoded.memory_bytes() as f64 / 1024.0
                     ),
                 );
-                row("frames", format!("{}", self.renderer.frames));
+                row(
+                    "frames",
+                    format!("{}", self.renderer.as_ref().map_or(0, |r| r.frames)),
+                );
                 row(
                     "frame time",
                     format!("{:.1} ms (CPU, whole window)", self.frame_ms),
@@ -258,7 +486,8 @@ impl ViewerApp {
                 row(
                     "GPU time",
                     self.renderer
-                        .gpu_frame_ms()
+                        .as_ref()
+                        .and_then(Renderer::gpu_frame_ms)
                         .map_or("(no timestamp queries on this adapter)".into(), |ms| {
                             format!("{ms:.2} ms per frame pass")
                         }),
@@ -295,77 +524,135 @@ impl ViewerApp {
 
 impl eframe::App for ViewerApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        let now = Instant::now();
-        self.frame_ms = 0.9 * self.frame_ms + 0.1 * (now - self.last_frame).as_secs_f32() * 1e3;
-        self.last_frame = now;
-        let dropped: Vec<PathBuf> = ui.input(|i| {
-            i.raw
-                .dropped_files
-                .iter()
-                .map(|f| f.path().to_path_buf())
-                .collect()
-        });
-        if let Some(p) = dropped.into_iter().next() {
-            self.open(Some(p));
+        let now = ui.input(|i| i.time);
+        if let Some(last) = self.last_time {
+            let dt = ((now - last) * 1e3) as f32;
+            self.frame_ms = 0.9 * self.frame_ms + 0.1 * dt;
+        }
+        self.last_time = Some(now);
+        self.poll();
+        let dropped = ui.input(|i| i.raw.dropped_files.first().cloned());
+        if let Some(file) = dropped {
+            #[cfg(not(target_arch = "wasm32"))]
+            self.open(Source::Path(file.path().to_path_buf()));
+            #[cfg(target_arch = "wasm32")]
+            {
+                let name = file.path().display().to_string();
+                let read = async move {
+                    file.bytes_async()
+                        .await
+                        .map_err(|e| anyhow::anyhow!("reading the dropped file: {e}"))
+                };
+                self.loading = Some(Loading::Bytes(name, Later::spawn(read, &self.ctx)));
+            }
         }
         egui::Panel::left("controls")
             .default_size(330.0)
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| self.controls(ui));
             });
-        egui::CentralPanel::default().show(ui, |ui| {
-            let avail = ui.available_size();
-            let ppp = ui.pixels_per_point();
-            let size = (
-                ((avail.x * ppp) as u32).clamp(1, 8192),
-                ((avail.y * ppp) as u32).clamp(1, 8192),
-            );
-            let Some(loaded) = &self.loaded else {
-                ui.centered_and_justified(|ui| ui.label("no material"));
-                return;
-            };
-            let device = &self.state.device;
-            let mut encoder = device.create_command_encoder(&Default::default());
-            let before = self.renderer.frames;
-            let frames =
-                self.renderer
-                    .render(&mut encoder, loaded, &self.scene, size, self.accumulate);
-            self.state.queue.submit([encoder.finish()]);
-            self.renderer.after_submit();
-            self.renderer.poll_timing();
-            let output = self.renderer.output().expect("rendered");
-            // egui composites in gamma space: give it the sRGB-encoded bytes as they are.
-            let view = output.create_view(&Default::default());
-            let mut egui_renderer = self.state.renderer.write();
-            let id = match self.texture {
-                Some((id, s)) if s == size => {
-                    egui_renderer.update_egui_texture_from_wgpu_texture(
-                        device,
-                        &view,
-                        wgpu::FilterMode::Linear,
-                        id,
-                    );
-                    id
-                }
-                Some((id, _)) => {
-                    egui_renderer.free_texture(&id);
-                    egui_renderer.register_native_texture(device, &view, wgpu::FilterMode::Linear)
-                }
-                None => {
-                    egui_renderer.register_native_texture(device, &view, wgpu::FilterMode::Linear)
-                }
-            };
-            drop(egui_renderer);
-            self.texture = Some((id, size));
-            let response = ui.add(
-                egui::Image::new(egui::load::SizedTexture::new(id, avail))
-                    .sense(egui::Sense::click_and_drag()),
-            );
-            self.handle_input(&response, ui);
-            // Keep drawing while the picture is still converging.
-            if frames != before || self.scene.filter.is_stochastic() {
-                ui.ctx().request_repaint();
-            }
-        });
+        egui::CentralPanel::default().show(ui, |ui| self.picture(ui));
+        if self.loading.is_some() || self.starting.is_some() {
+            ui.ctx().request_repaint();
+        }
     }
+}
+
+impl ViewerApp {
+    /// Renders one more frame into the central panel.
+    fn picture(&mut self, ui: &mut egui::Ui) {
+        let avail = ui.available_size();
+        let ppp = ui.pixels_per_point();
+        let size = self.size.unwrap_or((
+            ((avail.x * ppp) as u32).clamp(1, 8192),
+            ((avail.y * ppp) as u32).clamp(1, 8192),
+        ));
+        let (Some(loaded), Some(renderer)) = (&self.loaded, &mut self.renderer) else {
+            ui.centered_and_justified(|ui| ui.label("no material"));
+            return;
+        };
+        let device = &self.state.device;
+        let before = renderer.frames;
+        // The test hook holds the picture once it has its frames, and reads it back.
+        let hold = match &self.capture {
+            Some(Capture::After(n)) => renderer.frames >= *n,
+            Some(_) => true,
+            None => false,
+        };
+        let frames = if hold {
+            renderer.frames
+        } else {
+            let mut encoder = device.create_command_encoder(&Default::default());
+            let frames = renderer.render(&mut encoder, loaded, &self.scene, size, self.accumulate);
+            self.state.queue.submit([encoder.finish()]);
+            renderer.after_submit();
+            frames
+        };
+        renderer.poll_timing();
+        let now = ui.input(|i| i.time);
+        if before == 0 && frames > 0 {
+            self.first_frame = now;
+        }
+        if let Some(Capture::After(n)) = self.capture
+            && frames >= n
+        {
+            let frame_ms = (now - self.first_frame) * 1e3 / f64::from(n.max(2) - 1);
+            match renderer.read_output_async() {
+                Ok(read) => {
+                    let read = Later::spawn(read, &self.ctx);
+                    self.capture = Some(Capture::Reading(read, frame_ms));
+                }
+                Err(e) => self.error = Some(format!("{e:#}")),
+            }
+        }
+        let Some(output) = renderer.output() else {
+            return;
+        };
+        // egui composites in gamma space: give it the sRGB-encoded bytes as they are.
+        let view = output.create_view(&Default::default());
+        let mut egui_renderer = self.state.renderer.write();
+        let id = match self.texture {
+            Some((id, s)) if s == size => {
+                egui_renderer.update_egui_texture_from_wgpu_texture(
+                    device,
+                    &view,
+                    wgpu::FilterMode::Linear,
+                    id,
+                );
+                id
+            }
+            Some((id, _)) => {
+                egui_renderer.free_texture(&id);
+                egui_renderer.register_native_texture(device, &view, wgpu::FilterMode::Linear)
+            }
+            None => egui_renderer.register_native_texture(device, &view, wgpu::FilterMode::Linear),
+        };
+        drop(egui_renderer);
+        self.texture = Some((id, size));
+        let response = ui.add(
+            egui::Image::new(egui::load::SizedTexture::new(id, avail))
+                .sense(egui::Sense::click_and_drag()),
+        );
+        self.handle_input(&response, ui);
+        // Keep drawing while the picture is still converging.
+        if !hold && (frames != before || self.scene.filter.is_stochastic()) {
+            ui.ctx().request_repaint();
+        }
+    }
+}
+
+/// Tells the page what the app is doing (`crate::web`'s status element); nothing on native.
+fn report_status(status: &str) {
+    #[cfg(target_arch = "wasm32")]
+    crate::web::set_status(status);
+    #[cfg(not(target_arch = "wasm32"))]
+    let _ = status;
+}
+
+/// Hands the test hook's picture to the page; nothing on native (which never captures).
+fn deliver_capture(w: u32, h: u32, rgba: &[u8], frame_ms: f64) {
+    #[cfg(target_arch = "wasm32")]
+    crate::web::set_capture(w, h, rgba, frame_ms);
+    #[cfg(not(target_arch = "wasm32"))]
+    let _ = (w, h, rgba, frame_ms);
 }

@@ -1,26 +1,45 @@
 //! `ntc-viewer`: a `.ntc` material on a GGX-lit quad, decoded per pixel on the GPU with
 //! stochastic filtering and accumulated over frames. The window (`app`) and the headless
-//! `--screenshot` mode share one [`render::Renderer`].
+//! `--screenshot` mode share one [`render::Renderer`]. On `wasm32` the same app runs in a web
+//! page on WebGPU (`web`, built by `crates/ntc-viewer/web/build.sh`).
 
 pub mod app;
 pub mod reference;
 pub mod render;
 pub mod scene;
+#[cfg(target_arch = "wasm32")]
+pub mod web;
 
+#[cfg(not(target_arch = "wasm32"))]
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
 use ntc_wgpu::format::{Limits, Material};
-use ntc_wgpu::{Runtime, RuntimeOptions, wgpu};
+use ntc_wgpu::wgpu;
+#[cfg(not(target_arch = "wasm32"))]
+use ntc_wgpu::{Precision, Runtime, RuntimeOptions};
 
 /// The demo material shown when no file is given (PavingStones113 at 256^2, profile 1.0;
 /// regenerate with the command in `crates/ntc-viewer/assets/README.md`).
 pub const DEMO_NTC: &[u8] = include_bytes!("../assets/demo.ntc");
 
+/// How the demo is named in the panel.
+pub const DEMO_NAME: &str = "built-in demo (PavingStones113, 256^2)";
+
+/// Parses a material from the bytes of a file (dropped on the page, fetched, or the demo),
+/// `name` naming it in the error.
+///
+/// # Errors
+/// Invalid files, with `name` in the message.
+pub fn material_from_bytes(bytes: &[u8], name: &str) -> Result<Material> {
+    Material::from_bytes(bytes, &Limits::default()).with_context(|| format!("cannot open {name}"))
+}
+
 /// Reads a material from `path`, or the demo when `None`; returns it and its size in bytes.
 ///
 /// # Errors
 /// Unreadable or invalid files, with the path in the message.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn read_material(path: Option<&Path>) -> Result<(Material, u64)> {
     match path {
         Some(p) => {
@@ -30,7 +49,7 @@ pub fn read_material(path: Option<&Path>) -> Result<(Material, u64)> {
             Ok((m, bytes))
         }
         None => Ok((
-            Material::from_bytes(DEMO_NTC, &Limits::default()).context("the built-in demo")?,
+            material_from_bytes(DEMO_NTC, "the built-in demo")?,
             DEMO_NTC.len() as u64,
         )),
     }
@@ -45,6 +64,7 @@ pub fn wanted_features(adapter: &wgpu::Adapter) -> wgpu::Features {
 ///
 /// # Errors
 /// No adapter, or the device request fails.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn headless_device() -> Result<(wgpu::Adapter, wgpu::Device, wgpu::Queue)> {
     let instance =
         wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
@@ -63,6 +83,7 @@ pub fn headless_device() -> Result<(wgpu::Adapter, wgpu::Device, wgpu::Queue)> {
 }
 
 /// What `--screenshot` renders.
+#[cfg(not(target_arch = "wasm32"))]
 #[derive(Clone, Debug)]
 pub struct Shot {
     /// The material (`None`: the demo).
@@ -75,16 +96,22 @@ pub struct Shot {
     pub size: (u32, u32),
     /// Frames accumulated.
     pub frames: u32,
+    /// The runtime's decode precision (`None`: f16 where the device has it, else f32).
+    pub precision: Option<Precision>,
 }
 
 /// Renders `shot` offscreen (no window) and returns the image and the adapter's name.
 ///
 /// # Errors
 /// As [`read_material`] and [`headless_device`], and what the runtime refuses.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn screenshot(shot: &Shot) -> Result<(image::RgbaImage, String)> {
     let (material, bytes) = read_material(shot.material.as_deref())?;
     let (adapter, device, queue) = headless_device()?;
-    let runtime = pollster::block_on(Runtime::new(&device, &queue, &RuntimeOptions::default()))?;
+    let options = RuntimeOptions {
+        precision: shot.precision,
+    };
+    let runtime = pollster::block_on(Runtime::new(&device, &queue, &options))?;
     let mut renderer = render::Renderer::new(&runtime, &queue);
     let loaded = renderer.load(material, bytes, shot.reference.as_deref())?;
     let mut gpu_ms = Vec::new();
@@ -112,6 +139,7 @@ pub fn screenshot(shot: &Shot) -> Result<(image::RgbaImage, String)> {
 ///
 /// # Errors
 /// Encoding or writing fails.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn write_png(path: &Path, image: &image::RgbaImage) -> Result<()> {
     let mut bytes = Vec::new();
     image.write_to(

@@ -1,11 +1,17 @@
 //! The original textures of a material (`--reference DIR`), laid out like decode on load's
 //! textures so that the split view samples both the same way.
+//! Loading them reads image files: native only (the web page has no reference view).
 
+#[cfg(not(target_arch = "wasm32"))]
 use std::path::Path;
 
+#[cfg(not(target_arch = "wasm32"))]
 use anyhow::{Context as _, Result, bail, ensure};
+#[cfg(not(target_arch = "wasm32"))]
 use ntc_wgpu::format::Material;
-use ntc_wgpu::{DecodedMaterial, Runtime, TextureEncoding, wgpu};
+use ntc_wgpu::wgpu;
+#[cfg(not(target_arch = "wasm32"))]
+use ntc_wgpu::{DecodedMaterial, Runtime, TextureEncoding};
 
 /// Reference textures, one per decoded texture.
 #[derive(Debug)]
@@ -15,6 +21,7 @@ pub struct Reference {
 }
 
 /// One channel of the reference, `w x h` stored values.
+#[cfg(not(target_arch = "wasm32"))]
 fn channel_values(material: &Material, dir: &Path) -> Result<Vec<Vec<f32>>> {
     let t = &material.texture_set;
     let mut images: Vec<Option<image::Rgba32FImage>> = vec![None; t.sources.len()];
@@ -64,6 +71,7 @@ fn channel_values(material: &Material, dir: &Path) -> Result<Vec<Vec<f32>>> {
 }
 
 /// The next mip by a 2x2 box filter (edge texels repeat for odd sizes).
+#[cfg(not(target_arch = "wasm32"))]
 fn downsample(v: &[f32], w: u32, h: u32) -> (Vec<f32>, u32, u32) {
     let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
     let at = |x: u32, y: u32| v[(y.min(h - 1) * w + x.min(w - 1)) as usize];
@@ -77,6 +85,7 @@ fn downsample(v: &[f32], w: u32, h: u32) -> (Vec<f32>, u32, u32) {
     (out, nw, nh)
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 impl Reference {
     /// Loads the source files `material` names from `dir`.
     ///

@@ -4,7 +4,8 @@ use glam::{Mat4, Vec3};
 use ntc_wgpu::format::{ColorSpace, Semantic};
 
 /// How the material is sampled in the fragment shader.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(not(target_arch = "wasm32"), derive(clap::ValueEnum))]
 pub enum Filter {
     /// The nearest texel of mip floor(lod): one decode, no jitter (aliases).
     Nearest,

@@ -17,6 +17,7 @@ fn shot(scene: Scene, frames: u32) -> image::RgbaImage {
         scene,
         size: (128, 72),
         frames,
+        precision: None,
     })
     .expect("screenshot")
     .0
@@ -238,6 +239,7 @@ fn split_view_shows_the_reference() -> Result<(), Failed> {
             },
             size: (128, 72),
             frames: 1,
+            precision: None,
         })
         .map(|r| r.0)
     };
@@ -274,6 +276,7 @@ fn int8_material_renders_like_its_float_twin() -> Result<(), Failed> {
             scene: Scene::default(),
             size: (128, 72),
             frames: 4,
+            precision: None,
         })
     };
     let float = shot_of(None)?.0;

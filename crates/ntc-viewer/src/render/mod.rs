@@ -44,6 +44,41 @@ pub struct LoadedMaterial {
     textures: TextureGroup,
 }
 
+/// A material uploaded and decoded on the GPU by [`prepare`], not yet bound for drawing.
+#[derive(Debug)]
+pub struct Prepared {
+    material: Material,
+    gpu: GpuMaterial,
+    decoded: DecodedMaterial,
+}
+
+impl Prepared {
+    /// The material as read.
+    pub fn material(&self) -> &Material {
+        &self.material
+    }
+
+    /// Its decode on load's textures.
+    pub fn decoded(&self) -> &DecodedMaterial {
+        &self.decoded
+    }
+}
+
+/// Uploads and decodes `material` on `runtime` (the async half of loading, which a web page
+/// awaits; [`Renderer::finish_load`] does the rest).
+///
+/// # Errors
+/// What the runtime refuses (limits, missing features, GPU errors).
+pub async fn prepare(runtime: Runtime, material: Material) -> Result<Prepared> {
+    let gpu = runtime.upload(&material).await?;
+    let decoded = runtime.decode_to_textures(&gpu).await?;
+    Ok(Prepared {
+        material,
+        gpu,
+        decoded,
+    })
+}
+
 /// Renders one material at one size.
 #[derive(Debug)]
 pub struct Renderer {
@@ -110,25 +145,42 @@ impl Renderer {
     }
 
     /// Uploads and decodes `material` (and loads `reference` textures if given). Blocks on
-    /// the runtime's async calls: the viewer is a native program.
+    /// the runtime's async calls: native programs (the window, `--screenshot`) use it; the web
+    /// page awaits [`prepare`] and hands the result to [`Renderer::finish_load`].
     ///
     /// # Errors
     /// What the runtime refuses, and unreadable or mismatched reference images.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn load(
         &mut self,
         material: Material,
         file_bytes: u64,
         reference: Option<&std::path::Path>,
     ) -> Result<LoadedMaterial> {
-        let gpu = pollster::block_on(self.runtime.upload(&material))?;
-        let decoded = pollster::block_on(self.runtime.decode_to_textures(&gpu))?;
+        let prepared = pollster::block_on(prepare(self.runtime.clone(), material))?;
         let reference = match reference {
             Some(dir) => Some(
-                Reference::load(&self.runtime, &material, &decoded, dir)
+                Reference::load(&self.runtime, &prepared.material, &prepared.decoded, dir)
                     .with_context(|| format!("reference textures in {}", dir.display()))?,
             ),
             None => None,
         };
+        Ok(self.finish_load(prepared, file_bytes, reference))
+    }
+
+    /// Makes a material that [`prepare`] uploaded and decoded ready to draw, with the
+    /// `reference` textures if any.
+    pub fn finish_load(
+        &mut self,
+        prepared: Prepared,
+        file_bytes: u64,
+        reference: Option<Reference>,
+    ) -> LoadedMaterial {
+        let Prepared {
+            material,
+            gpu,
+            decoded,
+        } = prepared;
         let textures = TextureGroup::new(
             self.runtime.device(),
             &decoded,
@@ -144,7 +196,7 @@ impl Renderer {
         );
         self.pipelines.clear();
         self.last_scene = None;
-        Ok(LoadedMaterial {
+        LoadedMaterial {
             material,
             gpu,
             decoded,
@@ -152,7 +204,7 @@ impl Renderer {
             map,
             file_bytes,
             textures,
-        })
+        }
     }
 
     fn ensure_size(&mut self, size: (u32, u32)) {
@@ -304,8 +356,21 @@ impl Renderer {
     ///
     /// # Errors
     /// If nothing was rendered yet, or reading back fails.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn read_output(&self) -> Result<image::RgbaImage> {
+        let (w, h, rgba) = pollster::block_on(self.read_output_async()?)?;
+        Ok(image::RgbaImage::from_raw(w, h, rgba).expect("w x h x 4 bytes"))
+    }
+
+    /// Starts copying the output image back; the future gives its size and tightly packed
+    /// RGBA8 bytes (sRGB-encoded). It owns what it needs, so a web page can spawn it.
+    ///
+    /// # Errors
+    /// If nothing was rendered yet; the future fails if reading back fails.
+    pub fn read_output_async(
+        &self,
+    ) -> Result<impl Future<Output = Result<(u32, u32, Vec<u8>)>> + 'static> {
         let targets = self.targets.as_ref().context("nothing rendered yet")?;
-        targets.read_output(self.runtime.device(), &self.queue)
+        Ok(targets.read_output(self.runtime.device(), &self.queue))
     }
 }

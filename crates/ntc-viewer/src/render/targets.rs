@@ -53,12 +53,12 @@ impl Targets {
         }
     }
 
-    /// Copies the output image back (blocking: the viewer is a native program).
+    /// Copies the output image back: the future gives its size and tightly packed RGBA8 rows.
     pub(super) fn read_output(
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-    ) -> Result<image::RgbaImage> {
+    ) -> impl Future<Output = Result<(u32, u32, Vec<u8>)>> + 'static {
         let texture = &self.output;
         let (w, h) = self.size;
         let row = (w * 4).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
@@ -82,15 +82,17 @@ impl Targets {
             texture.size(),
         );
         queue.submit([encoder.finish()]);
-        let bytes = pollster::block_on(ntc_wgpu::low_level::read_buffer(device, &buffer))
-            .context("reading the image back")?;
-        let mut image = image::RgbaImage::new(w, h);
-        for (y, r) in bytes.chunks_exact(row as usize).enumerate() {
-            for x in 0..w as usize {
-                let p = &r[4 * x..4 * x + 4];
-                image.put_pixel(x as u32, y as u32, image::Rgba([p[0], p[1], p[2], p[3]]));
-            }
+        let device = device.clone();
+        async move {
+            let bytes = ntc_wgpu::low_level::read_buffer(&device, &buffer)
+                .await
+                .context("reading the image back")?;
+            let rgba = bytes
+                .chunks_exact(row as usize)
+                .flat_map(|r| &r[..4 * w as usize])
+                .copied()
+                .collect();
+            Ok((w, h, rgba))
         }
-        Ok(image)
     }
 }

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 
 use ntc_wgpu::format::Addressing;
 use ntc_wgpu::{DecodedMaterial, TextureEncoding, wgpu};
+#[cfg(not(target_arch = "wasm32"))]
 use wgpu::util::DeviceExt as _;
 
 /// The bind group of a material's decoded and reference textures, and its layout.
@@ -159,6 +160,7 @@ pub(super) fn textures_wgsl(decoded: &DecodedMaterial) -> String {
 
 /// A sampled texture of `encoding` with every mip of `mips` (mip-major bytes), for the
 /// reference loader.
+#[cfg(not(target_arch = "wasm32"))]
 pub(crate) fn texture_with_mips(
     device: &wgpu::Device,
     queue: &wgpu::Queue,

@@ -1,0 +1,153 @@
+//! The viewer in a web page (`wasm32`, WebGPU): the page (`crates/ntc-viewer/web/index.html`)
+//! has a canvas `#ntc-canvas` and a status line `#ntc-status`; the app runs in the canvas.
+//!
+//! The page's URL chooses what it opens and how:
+//! - `?file=URL`: a `.ntc` to fetch (default: the built-in demo); drop a file on the page to
+//!   open another;
+//! - `&size=WxH`: render at this size (scaled to the panel) instead of the panel's;
+//! - `&capture=N`: stop after `N` accumulated frames and hand the picture to the page as
+//!   `window.ntcCapture` (`{width, height, rgba, frameMs}`, sRGB-encoded RGBA8): the browser test
+//!   compares it with the native `--screenshot` of the same view.
+//!
+//! `#ntc-status` reads `starting`, `loading`, `ready`, `captured` or `error: ...` (a panic
+//! shows as `panic: ...`), so that a test or a script can wait for the page.
+
+use anyhow::{Context as _, Result, anyhow};
+use wasm_bindgen::JsCast as _;
+use wasm_bindgen::prelude::*;
+
+use crate::app::{Options, Source, ViewerApp};
+use crate::scene::Scene;
+
+/// Starts the app in the page's canvas.
+pub fn start() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        set_status(&format!("panic: {info}"));
+        previous(info);
+    }));
+    set_status("starting");
+    wasm_bindgen_futures::spawn_local(async {
+        if let Err(e) = run().await {
+            set_status(&format!("error: {e:#}"));
+        }
+    });
+}
+
+async fn run() -> Result<()> {
+    let window = web_sys::window().context("no window")?;
+    let document = window.document().context("no document")?;
+    let canvas = document
+        .get_element_by_id("ntc-canvas")
+        .context("the page has no #ntc-canvas")?
+        .dyn_into::<web_sys::HtmlCanvasElement>()
+        .map_err(|_| anyhow!("#ntc-canvas is not a canvas"))?;
+    let search = window.location().search().map_err(js_error)?;
+    let params = web_sys::UrlSearchParams::new_with_str(&search).map_err(js_error)?;
+    let size = match params.get("size") {
+        Some(s) => Some(parse_size(&s).with_context(|| format!("size={s}"))?),
+        None => None,
+    };
+    let capture_after = match params.get("capture") {
+        Some(n) => Some(
+            n.parse::<u32>()
+                .ok()
+                .filter(|n| (1..=4096).contains(n))
+                .with_context(|| format!("capture={n}: expected a frame count 1..=4096"))?,
+        ),
+        None => None,
+    };
+    let options = Options {
+        source: params.get("file").map_or(Source::Demo, Source::Url),
+        reference: None,
+        scene: Scene::default(),
+        size,
+        capture_after,
+    };
+    let web_options = eframe::WebOptions {
+        wgpu_options: crate::app::wgpu_configuration(),
+        ..Default::default()
+    };
+    eframe::WebRunner::new()
+        .start(
+            canvas,
+            web_options,
+            Box::new(move |cc| Ok(Box::new(ViewerApp::new(cc, options)?))),
+        )
+        .await
+        .map_err(js_error)
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let (w, h) = s.split_once('x').context("expected WxH")?;
+    let (w, h): (u32, u32) = (w.parse()?, h.parse()?);
+    anyhow::ensure!(
+        (1..=8192).contains(&w) && (1..=8192).contains(&h),
+        "each side must be 1..=8192"
+    );
+    Ok((w, h))
+}
+
+fn js_error(e: JsValue) -> anyhow::Error {
+    anyhow!(
+        "{}",
+        e.as_string()
+            .or_else(|| js_sys::JSON::stringify(&e).ok().map(String::from))
+            .unwrap_or_else(|| format!("{e:?}"))
+    )
+}
+
+/// Fetches `url`'s bytes.
+pub(crate) async fn fetch(url: String) -> Result<Vec<u8>> {
+    let window = web_sys::window().context("no window")?;
+    let response: web_sys::Response =
+        wasm_bindgen_futures::JsFuture::from(window.fetch_with_str(&url))
+            .await
+            .map_err(js_error)
+            .with_context(|| format!("fetching {url}"))?
+            .dyn_into()
+            .map_err(|_| anyhow!("fetching {url}: not a response"))?;
+    anyhow::ensure!(
+        response.ok(),
+        "fetching {url}: HTTP {} {}",
+        response.status(),
+        response.status_text()
+    );
+    let buffer = wasm_bindgen_futures::JsFuture::from(response.array_buffer().map_err(js_error)?)
+        .await
+        .map_err(js_error)
+        .with_context(|| format!("reading {url}"))?;
+    Ok(js_sys::Uint8Array::new(&buffer).to_vec())
+}
+
+/// Writes `status` into the page's `#ntc-status` element (and the console).
+pub(crate) fn set_status(status: &str) {
+    web_sys::console::log_1(&JsValue::from_str(&format!("ntc-viewer: {status}")));
+    if let Some(e) = web_sys::window()
+        .and_then(|w| w.document())
+        .and_then(|d| d.get_element_by_id("ntc-status"))
+    {
+        e.set_text_content(Some(status));
+    }
+}
+
+/// Hands a captured picture to the page as `window.ntcCapture`, with the mean time per frame
+/// from the first frame to the last (`frameMs`, the page's clock: frames are paced by the
+/// browser's animation frames).
+pub(crate) fn set_capture(width: u32, height: u32, rgba: &[u8], frame_ms: f64) {
+    let Some(window) = web_sys::window() else {
+        return;
+    };
+    let capture = js_sys::Object::new();
+    let set = |k: &str, v: &JsValue| js_sys::Reflect::set(&capture, &JsValue::from_str(k), v);
+    let ok = set("width", &JsValue::from(width)).is_ok()
+        && set("height", &JsValue::from(height)).is_ok()
+        && set("rgba", &js_sys::Uint8Array::from(rgba).into()).is_ok()
+        && set("frameMs", &JsValue::from(frame_ms)).is_ok()
+        && js_sys::Reflect::set(&window, &JsValue::from_str("ntcCapture"), &capture).is_ok();
+    set_status(if ok {
+        "captured"
+    } else {
+        "error: cannot hand the capture to the page"
+    });
+}
