@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 
 use ntc_format::{Channel, ColorSpace, MipImage, SampleFormat, SourceMap};
+use wgpu::util::DeviceExt as _;
 
 use crate::error::{Error, Result, scoped};
 use crate::material::GpuMaterial;
@@ -264,7 +265,12 @@ impl Runtime {
             };
             bytes[at..at + size_of::<PassUniform>()].copy_from_slice(bytemuck::bytes_of(&pass));
         }
-        self.buffer_with("ntc decode passes", &bytes, wgpu::BufferUsages::UNIFORM)
+        self.device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("ntc decode passes"),
+                contents: &bytes,
+                usage: wgpu::BufferUsages::UNIFORM,
+            })
     }
 
     /// A float material decodes at the runtime's precision (an int8 one at its own).

@@ -4,6 +4,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use ntc_format::Material;
+use wgpu::util::DeviceExt as _;
 
 use crate::error::{Error, Result, scoped};
 use crate::material::{
@@ -131,30 +132,6 @@ impl Runtime {
         &self.queue
     }
 
-    /// A new buffer holding `contents` (zero-padded to a multiple of 4 bytes), written through
-    /// the queue rather than mapped at creation (`create_buffer_init`), which headless
-    /// Chromium's WebGPU (SwiftShader) refused in the decode pass set-up.
-    pub(crate) fn buffer_with(
-        &self,
-        label: &str,
-        contents: &[u8],
-        usage: wgpu::BufferUsages,
-    ) -> wgpu::Buffer {
-        let size = (contents.len() as u64)
-            .next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT)
-            .max(wgpu::COPY_BUFFER_ALIGNMENT);
-        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size,
-            usage: usage | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut padded = contents.to_vec();
-        padded.resize(size as usize, 0);
-        self.queue.write_buffer(&buffer, 0, &padded);
-        buffer
-    }
-
     /// The precision float materials are uploaded and decoded at (int8 materials decode at
     /// [`Precision::Int8`]).
     pub fn precision(&self) -> Precision {
@@ -199,7 +176,13 @@ impl Runtime {
         let t = &material.texture_set;
         let device = &self.device;
         let (buffers, bind_group) = scoped(device, "uploading a material", || {
-            let make = |label, contents: &[u8], usage| self.buffer_with(label, contents, usage);
+            let make = |label, contents: &[u8], usage| {
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents,
+                    usage,
+                })
+            };
             let buffers = [
                 make(
                     "ntc material uniform",
