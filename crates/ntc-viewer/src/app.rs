@@ -235,9 +235,10 @@ impl ViewerApp {
             Source::Demo => self.parse(crate::DEMO_NAME.to_string(), crate::DEMO_NTC),
             Source::Bytes { name, bytes } => self.parse(name, &bytes),
             #[cfg(not(target_arch = "wasm32"))]
-            Source::Path(p) => match std::fs::read(&p) {
-                Ok(bytes) => self.parse(p.display().to_string(), &bytes),
-                Err(e) => self.fail(format!("cannot open {}: {e}", p.display())),
+            // Read within the format's limits (a huge file is refused before it is read).
+            Source::Path(p) => match crate::read_material(Some(&p)) {
+                Ok((material, bytes)) => self.prepare(p.display().to_string(), bytes, material),
+                Err(e) => self.fail(format!("{e:#}")),
             },
             #[cfg(target_arch = "wasm32")]
             Source::Path(p) => {
@@ -260,17 +261,20 @@ impl ViewerApp {
 
     /// Parses a file and starts its upload and decode.
     fn parse(&mut self, name: String, bytes: &[u8]) {
+        match crate::material_from_bytes(bytes, &name) {
+            Ok(material) => self.prepare(name, bytes.len() as u64, material),
+            Err(e) => self.fail(format!("{e:#}")),
+        }
+    }
+
+    /// Starts uploading and decoding `material`.
+    fn prepare(&mut self, name: String, file_bytes: u64, material: ntc_wgpu::format::Material) {
         let Some(renderer) = &self.renderer else {
             return;
         };
-        match crate::material_from_bytes(bytes, &name) {
-            Ok(material) => {
-                let prepare = crate::render::prepare(renderer.runtime().clone(), material);
-                let later = Later::spawn(prepare, &self.ctx);
-                self.loading = Some(Loading::Gpu(name, bytes.len() as u64, later));
-            }
-            Err(e) => self.fail(format!("{e:#}")),
-        }
+        let prepare = crate::render::prepare(renderer.runtime().clone(), material);
+        let later = Later::spawn(prepare, &self.ctx);
+        self.loading = Some(Loading::Gpu(name, file_bytes, later));
     }
 
     /// Picks up what finished: the runtime, a fetched file, an uploaded material, a capture.
