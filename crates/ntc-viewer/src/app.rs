@@ -339,9 +339,9 @@ impl ViewerApp {
         #[cfg(target_arch = "wasm32")]
         let reference = None;
         self.loaded = Some(renderer.finish_load(prepared, file_bytes, reference));
+        report_status(&format!("ready: {name}"));
         self.name = name;
         self.error = None;
-        report_status("ready");
     }
 
     fn controls(&mut self, ui: &mut egui::Ui) {

@@ -9,7 +9,7 @@
 //!   `window.ntcCapture` (`{width, height, rgba, frameMs}`, sRGB-encoded RGBA8): the browser test
 //!   compares it with the native `--screenshot` of the same view.
 //!
-//! `#ntc-status` reads `starting`, `loading`, `ready`, `captured` or `error: ...` (a panic
+//! `#ntc-status` reads `starting`, `loading`, `ready: NAME`, `captured` or `error: ...` (a panic
 //! shows as `panic: ...`), so that a test or a script can wait for the page.
 
 use anyhow::{Context as _, Result, anyhow};

@@ -49,7 +49,8 @@ fn find(names: &[&str]) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// Serves `dist` (and `/bad.ntc`) over HTTP on a free local port, one thread per request.
+/// Serves `dist` (and `/bad.ntc`, `/named.ntc`: the demo's bytes) over HTTP on a free local
+/// port, one thread per request.
 fn serve(dist: PathBuf) -> std::io::Result<u16> {
     let listener = TcpListener::bind("127.0.0.1:0")?;
     let port = listener.local_addr()?.port();
@@ -83,6 +84,7 @@ fn respond(mut stream: TcpStream, dist: &Path) -> std::io::Result<()> {
         .trim_start_matches('/');
     let body = match path {
         "bad.ntc" => Some(BAD_FILE.to_vec()),
+        "named.ntc" => Some(ntc_viewer::DEMO_NTC.to_vec()),
         // Only plain file names in the folder.
         p if !p.is_empty() && !p.contains('/') && !p.contains("..") => {
             std::fs::read(dist.join(p)).ok()
@@ -267,13 +269,13 @@ impl Browser {
         }
     }
 
-    /// Waits until the page's status is one of `done` or an error; returns it.
+    /// Waits until the page's status starts with `done` or is an error; returns it.
     fn wait_status(&self, done: &str, timeout: Duration) -> Result<String, String> {
         let start = Instant::now();
         loop {
             let s = self.script("return document.getElementById('ntc-status').textContent")?;
             let s = s.as_str().unwrap_or_default().to_string();
-            if s == done || s.starts_with("error") || s.starts_with("panic") {
+            if s.starts_with(done) || s.starts_with("error") || s.starts_with("panic") {
                 return Ok(s);
             }
             if start.elapsed() > timeout {
@@ -428,6 +430,22 @@ fn frame_time_against_native(b: &Browser) -> Result<(), Failed> {
     Ok(())
 }
 
+/// A material named in the URL is fetched and opened.
+fn url_names_the_file(b: &Browser) -> Result<(), Failed> {
+    b.open("?file=named.ntc")?;
+    let status = b.wait_status("ready", Duration::from_secs(300))?;
+    if is_webgpu_missing(&status) {
+        return no_webgpu(&status);
+    }
+    // The status names what was opened: the fetched file, not the demo.
+    assert!(
+        status.starts_with("ready: ") && status.ends_with("named.ntc"),
+        "{status}; console:\n{}",
+        b.console()
+    );
+    Ok(())
+}
+
 /// A file that is not a material: its error on the page, no panic.
 fn bad_file_shows_its_error(b: &Browser) -> Result<(), Failed> {
     b.open("?file=bad.ntc")?;
@@ -447,12 +465,13 @@ fn bad_file_shows_its_error(b: &Browser) -> Result<(), Failed> {
 
 fn main() {
     let args = Arguments::from_args();
-    let tests: [(&str, Test, bool); 3] = [
+    let tests: [(&str, Test, bool); 4] = [
         (
             "page_renders_the_demo_like_the_native_viewer",
             page_renders_the_demo_like_the_native_viewer,
             false,
         ),
+        ("url_names_the_file", url_names_the_file, false),
         ("bad_file_shows_its_error", bad_file_shows_its_error, false),
         // A measurement, not a check: `--ignored`.
         ("frame_time_against_native", frame_time_against_native, true),
