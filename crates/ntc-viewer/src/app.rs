@@ -542,6 +542,7 @@ impl eframe::App for ViewerApp {
             #[cfg(target_arch = "wasm32")]
             {
                 let name = file.path().display().to_string();
+                report_status(&format!("loading {name}"));
                 let read = async move {
                     file.bytes_async()
                         .await

@@ -446,6 +446,44 @@ fn url_names_the_file(b: &Browser) -> Result<(), Failed> {
     Ok(())
 }
 
+/// A `.ntc` dropped on the page (a drop event carrying a file, as the browser makes one) is
+/// read and opened.
+fn dropped_file_opens(b: &Browser) -> Result<(), Failed> {
+    b.open("")?;
+    let status = b.wait_status("ready", Duration::from_secs(300))?;
+    if is_webgpu_missing(&status) {
+        return no_webgpu(&status);
+    }
+    // The drop is made and dispatched in the page; its result says whether the page took it
+    // (a handled drop is cancelled).
+    let path = format!("/session/{}/execute/async", b.session);
+    let taken = http(
+        b.port,
+        "POST",
+        &path,
+        Some(
+            &json!({"args": [], "script": "const done = arguments[arguments.length - 1]; \
+           fetch('named.ntc').then((r) => r.arrayBuffer()).then((bytes) => { \
+             const dt = new DataTransfer(); \
+             dt.items.add(new File([bytes], 'dropped.ntc')); \
+             const canvas = document.getElementById('ntc-canvas'); \
+             const results = ['dragenter', 'dragover', 'drop'].map((type) => canvas.dispatchEvent( \
+               new DragEvent(type, {dataTransfer: dt, bubbles: true, cancelable: true}))); \
+             done({files: dt.files.length, results}); \
+           }).catch((e) => done({error: String(e)}));"}),
+        ),
+    )?;
+    eprintln!("drop dispatched: {taken}");
+    assert_eq!(taken["files"], 1, "{taken}");
+    assert_eq!(
+        taken["results"][2], false,
+        "the page did not take the drop: {taken}"
+    );
+    let status = b.wait_status("ready: dropped.ntc", Duration::from_secs(300))?;
+    assert_eq!(status, "ready: dropped.ntc", "console:\n{}", b.console());
+    Ok(())
+}
+
 /// A file that is not a material: its error on the page, no panic.
 fn bad_file_shows_its_error(b: &Browser) -> Result<(), Failed> {
     b.open("?file=bad.ntc")?;
@@ -465,13 +503,14 @@ fn bad_file_shows_its_error(b: &Browser) -> Result<(), Failed> {
 
 fn main() {
     let args = Arguments::from_args();
-    let tests: [(&str, Test, bool); 4] = [
+    let tests: [(&str, Test, bool); 5] = [
         (
             "page_renders_the_demo_like_the_native_viewer",
             page_renders_the_demo_like_the_native_viewer,
             false,
         ),
         ("url_names_the_file", url_names_the_file, false),
+        ("dropped_file_opens", dropped_file_opens, false),
         ("bad_file_shows_its_error", bad_file_shows_its_error, false),
         // A measurement, not a check: `--ignored`.
         ("frame_time_against_native", frame_time_against_native, true),
