@@ -41,7 +41,7 @@ fn train_step(c: &mut Criterion) {
             group.bench_function(format!("{kernel:?}"), |b| {
                 b.iter_custom(|iters| {
                     let config = TrainConfig {
-                        steps: iters as u32,
+                        steps: Some(iters as u32),
                         batch: BATCH,
                         threads,
                         ..TrainConfig::default()

@@ -63,7 +63,7 @@ fn trained(int8: bool) -> Material {
     let mut model = init_model(&set, &Shape::profile("0.5").unwrap(), 7);
     model.addressing = Addressing::Clamp;
     let config = TrainConfig {
-        steps: 20,
+        steps: Some(20),
         batch: 128,
         threads: 1,
         int8,

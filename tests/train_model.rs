@@ -2,6 +2,8 @@
 //! every parameter kind, its forward pass against `ReferenceDecoder`, and short training
 //! runs that must learn.
 
+use std::time::Duration;
+
 use ntc_format::{Limits, Material, ReferenceDecoder};
 use ntc_train::bench::synthetic_set;
 use ntc_train::load::TextureSetData;
@@ -99,7 +101,7 @@ fn gradients_match_finite_differences(kernel: Kernel) {
     assert!(model.set_kernel(kernel));
     // Move off the initial point so hidden units are active in all regimes.
     let config = TrainConfig {
-        steps: 20,
+        steps: Some(20),
         batch: 256,
         threads: 1,
         seed: 5,
@@ -201,7 +203,7 @@ fn trainer_forward_equals_the_reference_decoder_on_the_written_file() {
     let data = synthetic_set(19, 11, 4);
     let mut model = init_model(&data, &Shape::profile("0.5").unwrap(), 1);
     let config = TrainConfig {
-        steps: 30,
+        steps: Some(30),
         batch: 128,
         threads: 2,
         ..Default::default()
@@ -262,7 +264,7 @@ fn a_short_run_learns_a_smooth_set() {
     let mut model = init_model(&data, &shape, 7);
     let mut losses = Vec::new();
     let config = TrainConfig {
-        steps: 400,
+        steps: Some(400),
         batch: 512,
         threads: 2,
         seed: 7,
@@ -292,7 +294,7 @@ fn training_is_deterministic_for_a_seed_and_thread_count() {
     let run = |threads| {
         let mut model = init_model(&data, &small_shape(), 11);
         let config = TrainConfig {
-            steps: 25,
+            steps: Some(25),
             batch: 300,
             threads,
             seed: 11,
@@ -312,7 +314,7 @@ fn training_is_deterministic_for_a_seed_and_thread_count() {
             return None;
         }
         let config = TrainConfig {
-            steps: 25,
+            steps: Some(25),
             batch: 300,
             threads: 2,
             seed: 11,
@@ -455,7 +457,7 @@ fn bf16_training_is_within_a_tenth_of_a_db_of_fp32() {
             let mut model = init_model(&data, &Shape::profile(profile).unwrap(), 4);
             assert!(model.set_kernel(kernel));
             let config = TrainConfig {
-                steps: 600,
+                steps: Some(600),
                 batch: 2048,
                 threads: 2,
                 seed: 4,
@@ -487,7 +489,7 @@ fn latents_update_once_per_interval() {
             l.g1.quantize_in_place();
         }
         let config = TrainConfig {
-            steps,
+            steps: Some(steps),
             batch: 256,
             threads: 1,
             seed: 7,
@@ -530,7 +532,7 @@ fn sparse_latent_update_trains_like_the_dense_pass() {
     let psnr = |sparse: bool| {
         let mut model = init_model(&data, &small_shape(), 3);
         let config = TrainConfig {
-            steps: 800,
+            steps: Some(800),
             batch: 64,
             threads: 2,
             seed: 3,
@@ -559,7 +561,7 @@ fn int8_training_stays_close_to_f16() {
     let run = |int8: bool| {
         let mut model = init_model(&data, &small_shape(), 5);
         let config = TrainConfig {
-            steps: 600,
+            steps: Some(600),
             batch: 256,
             threads: 2,
             seed: 5,
@@ -585,4 +587,75 @@ fn int8_training_stays_close_to_f16() {
         int8_psnr > f16_psnr - 0.2,
         "int8 {int8_psnr:.3} dB, f16 {f16_psnr:.3} dB"
     );
+}
+
+/// A time budget alone sets a run's length and its schedule: the run ends once the budget
+/// is spent (not at some default step count), and its finetune takes the budget's last
+/// `finetune_fraction`; `steps` given beside a budget caps the run.
+#[test]
+fn a_time_budget_alone_sets_the_length_and_the_schedule() {
+    let data = synthetic_set(32, 32, 3);
+    let budget = Duration::from_millis(1500);
+    let run = |steps: Option<u32>, budget: Duration| {
+        let mut model = init_model(&data, &small_shape(), 7);
+        let config = TrainConfig {
+            steps,
+            time_budget: Some(budget),
+            batch: 256,
+            threads: 1,
+            ..Default::default()
+        };
+        let mut first_finetune = None;
+        let mut last = None;
+        let report = train(&mut model, &data, &config, |p| {
+            if p.finetuning && first_finetune.is_none() {
+                first_finetune = Some(p.elapsed);
+            }
+            last = Some(*p);
+        })
+        .unwrap();
+        (report, first_finetune, last.expect("progress was reported"))
+    };
+    let (report, finetune, last) = run(None, budget);
+    assert!(
+        report.elapsed >= budget,
+        "ended early: {:?}",
+        report.elapsed
+    );
+    // One step of this set takes milliseconds; the bound is generous for a loaded machine.
+    assert!(
+        report.elapsed < budget + Duration::from_secs(5),
+        "overran: {:?}",
+        report.elapsed
+    );
+    assert_eq!(
+        (last.step, last.steps, last.done),
+        (report.steps, report.steps, 1.0)
+    );
+    let finetune = finetune.expect("the run reached its finetune");
+    let share = 1.0 - TrainConfig::default().finetune_fraction;
+    assert!(
+        finetune.as_secs_f64() >= share as f64 * budget.as_secs_f64(),
+        "finetune began at {finetune:?} of {budget:?}"
+    );
+    // A cap of steps ends a long budget early, with the whole schedule.
+    let (report, finetune, last) = run(Some(30), Duration::from_secs(600));
+    assert_eq!(report.steps, 30);
+    assert!(
+        report.elapsed < Duration::from_secs(60),
+        "{:?}",
+        report.elapsed
+    );
+    assert!(finetune.is_some() && last.done == 1.0, "{last:?}");
+}
+
+/// With neither steps nor a budget, a run trains for the default budget of its set's size:
+/// 5 minutes at 1024^2 and above, in proportion below (at least 30 s).
+#[test]
+fn the_default_budget_follows_the_set_size() {
+    use ntc_train::train::default_time_budget;
+    assert_eq!(default_time_budget(1024, 1024), Duration::from_secs(300));
+    assert_eq!(default_time_budget(4096, 2048), Duration::from_secs(300));
+    assert_eq!(default_time_budget(1024, 512), Duration::from_secs(150));
+    assert_eq!(default_time_budget(64, 64), Duration::from_secs(30));
 }

@@ -20,7 +20,7 @@ fn trained_with(w: u32, h: u32, c: usize, profile: &str, steps: u32, int8: bool)
     let data = synthetic_set(w, h, c);
     let mut model = init_model(&data, &Shape::profile(profile).unwrap(), 3);
     let config = TrainConfig {
-        steps,
+        steps: Some(steps),
         batch: 1024,
         threads: 2,
         int8,

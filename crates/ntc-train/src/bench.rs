@@ -105,14 +105,17 @@ pub fn measure_training(
         "{kernel:?} is not supported on this CPU"
     );
     let config = TrainConfig {
-        steps: 10,
+        steps: Some(10),
         batch,
         threads,
         // Only mip 0 would be representative; uniform draws are what the trainer does.
         ..TrainConfig::default()
     };
     train(&mut model, set, &config, |_| {})?;
-    let config = TrainConfig { steps, ..config };
+    let config = TrainConfig {
+        steps: Some(steps),
+        ..config
+    };
     let start = Instant::now();
     let report = train(&mut model, set, &config, |_| {})?;
     let secs = start.elapsed().as_secs_f64();

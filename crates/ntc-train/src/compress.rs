@@ -52,11 +52,11 @@ impl Options {
     /// Checks the settings a user types, so that a bad value fails before any work.
     ///
     /// # Errors
-    /// Naming the setting: no steps, a batch outside 1..=2^24, no threads, learning rates
+    /// Naming the setting: zero steps, a batch outside 1..=2^24, no threads, learning rates
     /// outside (0, 10), a time budget that is not a positive number of seconds.
     pub fn check(&self) -> Result<()> {
         let t = &self.train;
-        ensure!(t.steps >= 1, "--steps must be at least 1");
+        ensure!(t.steps != Some(0), "--steps must be at least 1");
         ensure!(
             (1..=1 << 24).contains(&t.batch),
             "--batch must be between 1 and 16777216 texels"

@@ -11,7 +11,7 @@
 //!
 //! ```no_run
 //! # fn main() -> anyhow::Result<()> {
-//! let options = ntc_train::Options::default(); // profile 1.0, 8000 steps, all cores
+//! let options = ntc_train::Options::default(); // profile 1.0, the default time budget, all cores
 //! let compressed = ntc_train::compress("materials/Rock029".as_ref(), &options, |_event| {})?;
 //! compressed.material.write_to_path("Rock029.ntc")?;
 //! println!("{:.2} dB in {} bytes", compressed.quality.psnr, compressed.bytes);
@@ -42,7 +42,7 @@
 //!     mips: mip_chain(Mip { width: 16, height: 16, data }, 2),
 //! };
 //! let mut model = train::init_model(&set, &Shape::profile("0.5")?, 1);
-//! let config = train::TrainConfig { steps: 5, batch: 256, threads: 1, ..Default::default() };
+//! let config = train::TrainConfig { steps: Some(5), batch: 256, threads: 1, ..Default::default() };
 //! let report = train::train(&mut model, &set, &config, |_| {})?;
 //! assert_eq!(report.steps, 5);
 //! # Ok(()) }

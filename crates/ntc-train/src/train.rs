@@ -17,8 +17,9 @@ mod sparse;
 /// Settings of one training run.
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
-    /// Optimiser steps in all (the last `finetune_fraction` with frozen, rounded latents).
-    pub steps: u32,
+    /// Most optimiser steps (the last `finetune_fraction` of the run with frozen, rounded
+    /// latents). `None`: as many as [`TrainConfig::time_budget`] allows.
+    pub steps: Option<u32>,
     /// Texels per step.
     pub batch: usize,
     /// Seed of every random draw.
@@ -44,8 +45,13 @@ pub struct TrainConfig {
     /// whole grid). Off by default: as it stands (scalar, cells in touch order) it measured
     /// half the dense pass's speed (`docs/TRAINING.md`).
     pub sparse_latents: bool,
-    /// Fit the run to about this long: after a few timed steps the step count is set to what
-    /// fits (never above `steps`), and corrected once a quarter of the way in.
+    /// Train for this long. The schedule runs on the budget's clock: the learning rates'
+    /// cosine decay, the finetune (its last `finetune_fraction`) and int8 training follow the
+    /// fraction of the budget spent (or of `steps`, when given, whichever is further), so a
+    /// run of any length gets the whole schedule and ends on time, however unequal its steps
+    /// are. `None` with `steps`: exactly `steps` steps, a function of the seed, the thread
+    /// count and the kernel alone; `None` without `steps`: [`default_time_budget`] for the
+    /// set's size.
     pub time_budget: Option<Duration>,
     /// Train for int8 weights: the finetune (frozen latents) becomes quantization-aware,
     /// with every layer's inputs and weights rounded to int8 in the forward pass
@@ -56,7 +62,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            steps: 8000,
+            steps: None,
             batch: 8192,
             seed: 0,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -72,13 +78,95 @@ impl Default for TrainConfig {
     }
 }
 
+/// The training time of a run given neither steps nor a budget: 5 minutes for a 1024^2
+/// set (about the best quality 2 cores reach in that time, `docs/TRAINING.md`), in
+/// proportion to mip 0's texel count below that (at least 30 s), and 5 minutes for larger
+/// sets too.
+pub fn default_time_budget(width: u32, height: u32) -> Duration {
+    const FULL: f64 = 300.0;
+    let share = f64::from(width) * f64::from(height) / (1024.0 * 1024.0);
+    Duration::from_secs_f64(FULL * share.clamp(0.1, 1.0))
+}
+
+/// How far a run is: by steps alone (a step run, deterministic), or by the clock of a
+/// time budget with an optional cap on steps.
+#[derive(Clone, Copy, Debug)]
+enum Schedule {
+    Steps(u32),
+    Budget { budget: Duration, cap: Option<u32> },
+}
+
+impl Schedule {
+    fn of(config: &TrainConfig, width: u32, height: u32) -> Schedule {
+        match (config.steps, config.time_budget) {
+            (Some(steps), None) => Schedule::Steps(steps),
+            (cap, budget) => Schedule::Budget {
+                budget: budget.unwrap_or_else(|| default_time_budget(width, height)),
+                cap,
+            },
+        }
+    }
+
+    /// Fraction of the run done after `step` steps and `elapsed`.
+    fn fraction(self, step: u32, elapsed: Duration) -> f32 {
+        match self {
+            Schedule::Steps(steps) => step as f32 / steps as f32,
+            Schedule::Budget { budget, cap } => {
+                let by_time = (elapsed.as_secs_f64() / budget.as_secs_f64()) as f32;
+                let by_steps = cap.map_or(0.0, |n| step as f32 / n as f32);
+                by_time.max(by_steps).min(1.0)
+            }
+        }
+    }
+
+    fn done(self, step: u32, elapsed: Duration) -> bool {
+        match self {
+            Schedule::Steps(steps) => step >= steps,
+            Schedule::Budget { .. } => self.fraction(step, elapsed) >= 1.0,
+        }
+    }
+
+    /// Whether the run has reached the share `tail` of its end (the finetune, int8
+    /// training); a step run, at the step `start_of(steps)`.
+    fn in_tail(
+        self,
+        step: u32,
+        elapsed: Duration,
+        tail: f32,
+        start_of: impl Fn(u32) -> u32,
+    ) -> bool {
+        match self {
+            Schedule::Steps(steps) => step >= start_of(steps),
+            Schedule::Budget { .. } => self.fraction(step, elapsed) >= 1.0 - tail,
+        }
+    }
+
+    /// The steps the run will take, as far as can be told after `step` steps.
+    fn planned(self, step: u32, elapsed: Duration) -> u32 {
+        match self {
+            Schedule::Steps(steps) => steps,
+            Schedule::Budget { cap, .. } => {
+                let f = self.fraction(step, elapsed);
+                let estimate = if f > 0.0 {
+                    (step as f32 / f).ceil() as u32
+                } else {
+                    step + 1
+                };
+                estimate.max(step).min(cap.unwrap_or(u32::MAX))
+            }
+        }
+    }
+}
+
 /// What the progress callback sees.
 #[derive(Clone, Copy, Debug)]
 pub struct Progress {
     /// Steps done.
     pub step: u32,
-    /// Steps planned (may drop once, early, to fit a time budget).
+    /// Steps planned: with a time budget, an estimate from the steps so far.
     pub steps: u32,
+    /// Fraction of the run done, 0 to 1 (of the steps, or of the time budget).
+    pub done: f32,
     /// Smoothed training MSE over recent steps.
     pub loss: f64,
     /// `10 log10(1 / loss)`: a rough PSNR estimate (noisy latents, sampled mips).
@@ -272,7 +360,13 @@ pub fn train(
         model.channels(),
         data.channel_count()
     );
-    ensure!(config.steps >= 1, "at least one training step is needed");
+    ensure!(
+        config.steps != Some(0),
+        "at least one training step is needed"
+    );
+    if let Some(b) = config.time_budget {
+        ensure!(!b.is_zero(), "the time budget must be longer than zero");
+    }
     ensure!(
         config.latent_interval >= 1,
         "the latent update interval must be at least 1 step"
@@ -328,16 +422,16 @@ fn train_in_pool(
     // Steps of each level whose latent gradients await their Adam step.
     let mut pending = vec![0u32; model.levels.len()];
     let start = Instant::now();
-    let mut steps = config.steps;
-    let mut finetune_start = finetune_start(steps, config.finetune_fraction);
+    let schedule = Schedule::of(config, model.width, model.height);
     let mut frozen = false;
     let mut simulating = false;
     let mut smoothed = f64::NAN;
     let mut texel_samples = 0u64;
-    let mut warm: Option<Duration> = None;
     let mut step = 0;
-    while step < steps {
-        if !frozen && step >= finetune_start {
+    let mut elapsed = Duration::ZERO;
+    while !schedule.done(step, elapsed) {
+        let finetune = config.finetune_fraction;
+        if !frozen && schedule.in_tail(step, elapsed, finetune, |n| finetune_start(n, finetune)) {
             finish_sparse(
                 model,
                 &mut sparse_g0,
@@ -349,12 +443,13 @@ fn train_in_pool(
             model.quantize_latents();
             frozen = true;
         }
-        if config.int8 && !simulating && step >= int8_start(steps) {
+        if config.int8 && !simulating && schedule.in_tail(step, elapsed, INT8_FRACTION, int8_start)
+        {
             let scales = int8_input_scales(model, config.seed);
             model.simulate_int8(&scales);
             simulating = true;
         }
-        let progress_fraction = step as f32 / steps as f32;
+        let progress_fraction = schedule.fraction(step, elapsed);
         let anneal = 0.5 * (1.0 + (std::f32::consts::PI * progress_fraction).cos());
         let mip = sample_mip(
             config.seed,
@@ -514,32 +609,14 @@ fn train_in_pool(
         };
         step += 1;
 
-        // Fit a time budget: time the steps after a short warm-up, then set the plan to
-        // what fits; check again a quarter of the way in, while the schedule can still
-        // absorb the change.
-        if let Some(budget) = config.time_budget {
-            const WARMUP: u32 = 4;
-            if step == WARMUP {
-                warm = Some(start.elapsed());
-            }
-            let check = step == WARMUP + 16 || (step > WARMUP + 16 && step == steps / 4);
-            if let (Some(warm), true) = (warm, check) {
-                let elapsed = start.elapsed();
-                let per_step = (elapsed - warm).as_secs_f64() / f64::from(step - WARMUP);
-                let left = (budget.as_secs_f64() - elapsed.as_secs_f64()).max(0.0);
-                let fit = step + (left / per_step).floor() as u32;
-                steps = fit.clamp(step + 1, config.steps);
-                if !frozen {
-                    finetune_start = self::finetune_start(steps, config.finetune_fraction);
-                }
-            }
-        }
+        elapsed = start.elapsed();
         progress(&Progress {
             step,
-            steps,
+            steps: schedule.planned(step, elapsed),
+            done: schedule.fraction(step, elapsed),
             loss: smoothed,
             psnr_estimate: 10.0 * (1.0 / smoothed).log10(),
-            elapsed: start.elapsed(),
+            elapsed,
             finetuning: frozen,
         });
     }
@@ -560,7 +637,7 @@ fn train_in_pool(
         model.simulate_int8(&scales);
     }
     Ok(TrainReport {
-        steps,
+        steps: step,
         texel_samples,
         elapsed: start.elapsed(),
         loss: smoothed,

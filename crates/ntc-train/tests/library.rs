@@ -18,7 +18,7 @@ fn quick() -> Options {
     };
     o.load.max_size = Some(32);
     o.load.normal_y_down = true;
-    o.train.steps = 40;
+    o.train.steps = Some(40);
     o.train.batch = 512;
     o.train.threads = 2;
     o.train.seed = 5;
@@ -91,7 +91,7 @@ fn compress_loads_trains_packs_and_measures_the_in_repo_material() {
 #[test]
 fn the_pipeline_refuses_bad_settings_and_overwriting_its_inputs() {
     let mut o = quick();
-    o.train.steps = 0;
+    o.train.steps = Some(0);
     let e = ntc_train::compress(&set(), &o, |_| {})
         .unwrap_err()
         .to_string();

@@ -220,7 +220,7 @@ fn split_view_shows_the_reference() -> Result<(), Failed> {
     let mut model =
         ntc_train::train::init_model(&data, &ntc_train::profile::Shape::profile("1.0")?, 1);
     let config = ntc_train::train::TrainConfig {
-        steps: 300,
+        steps: Some(300),
         batch: 2048,
         threads: 2,
         ..Default::default()

@@ -28,6 +28,11 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Compress a material folder (`<Set>_<map>.<ext>` files) or a TOML manifest.
+    ///
+    /// By default training runs for a time budget: 5 minutes for a 1024x1024 set (the best
+    /// quality two cores reach in about that time), less for smaller sets (in proportion to
+    /// the texel count, at least 30 s). --time-budget sets another length; --steps alone a
+    /// fixed number of steps (reproducible for a seed, thread count and kernel).
     Compress(CompressArgs),
     /// Describe a .ntc file: dimensions, channels, feature levels, network, size and BPPC.
     Info {
@@ -79,13 +84,16 @@ pub struct CompressArgs {
     /// Quality profile, roughly the bits per pixel per channel: 0.2, 0.5, 1.0 or 2.25.
     #[arg(long, default_value = "1.0")]
     pub profile: Profile,
-    /// Training steps.
-    #[arg(long, default_value_t = TrainConfig::default().steps)]
-    pub steps: u32,
+    /// Training steps: alone, exactly this many (reproducible); with --time-budget, at most
+    /// this many.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: Option<u32>,
     /// Texels per step.
     #[arg(long, default_value_t = TrainConfig::default().batch)]
     pub batch: usize,
-    /// Stop training after about this many seconds (lowers --steps to fit).
+    /// Train for this many seconds; the learning-rate decay and the finetune are fitted to
+    /// it [default: 300 for a 1024x1024 set, in proportion to the texel count below that, at
+    /// least 30; none with --steps alone]
     #[arg(long, value_name = "SECS", value_parser = time_budget)]
     pub time_budget: Option<Duration>,
     /// Seed of all random draws (results are reproducible for a seed, thread count and
@@ -281,9 +289,9 @@ pub struct ReportArgs {
     /// Training time per NTC run, in seconds.
     #[arg(long, value_name = "SECS", default_value = "100", value_parser = time_budget)]
     pub time_budget: Duration,
-    /// Most training steps per NTC run (the time budget usually ends it first).
-    #[arg(long, default_value_t = 100_000)]
-    pub steps: u32,
+    /// Most training steps per NTC run (default: none, the time budget alone ends it).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub steps: Option<u32>,
     /// Texels per step.
     #[arg(long, default_value_t = TrainConfig::default().batch)]
     pub batch: usize,

@@ -11,7 +11,7 @@ use crate::args::CompressArgs;
 
 pub fn run(args: &CompressArgs) -> Result<()> {
     let options = args.options();
-    let mut reporter = Reporter::new(options.train.steps);
+    let mut reporter = Reporter::new();
     let (c, data) = ntc_train::compress_to_path(
         &args.input,
         &args.output,
@@ -60,9 +60,9 @@ struct Reporter {
 }
 
 impl Reporter {
-    fn new(steps: u32) -> Reporter {
+    fn new() -> Reporter {
         let bar = std::io::stderr().is_terminal().then(|| {
-            let bar = indicatif::ProgressBar::new(u64::from(steps));
+            let bar = indicatif::ProgressBar::new(1);
             bar.set_style(
                 indicatif::ProgressStyle::with_template(
                     "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]",
@@ -86,10 +86,10 @@ impl Reporter {
                 "loss {:.2e}  psnr~{:.2} dB{phase}",
                 p.loss, p.psnr_estimate
             ));
-        } else if self.last_line.elapsed() >= Duration::from_secs(10) || p.step == p.steps {
+        } else if self.last_line.elapsed() >= Duration::from_secs(10) || p.done >= 1.0 {
             self.last_line = Instant::now();
-            let rate = p.elapsed.as_secs_f64() / f64::from(p.step);
-            let eta = rate * f64::from(p.steps - p.step);
+            let done = f64::from(p.done).max(1e-6);
+            let eta = p.elapsed.as_secs_f64() * (1.0 - done) / done;
             eprintln!(
                 "step {}/{}  loss {:.3e}  psnr~{:.2} dB{phase}  {:.0} s elapsed, eta {:.0} s",
                 p.step,
