@@ -313,3 +313,52 @@ fn decode_mip_respects_limits_and_range() {
         Err(Error::InvalidValue { .. })
     ));
 }
+
+/// `encoded_len` (a shape's size before there is a material, what a trainer aiming at a rate
+/// uses) is the length the writer writes: every precision, with and without metadata,
+/// grids whose codes end mid-byte and mid-word, and the stored test files.
+#[test]
+fn encoded_len_is_what_the_writer_writes() {
+    let golden = golden_material();
+    let mut variants = vec![golden.clone(), ntc_tests::to_int8(&golden)];
+    let mut f32s = golden.clone();
+    f32s.network.precision = WeightPrecision::F32;
+    variants.push(f32s);
+    let mut bare = golden.clone();
+    bare.metadata.clear();
+    variants.push(bare);
+    let mut odd = golden.clone();
+    odd.metadata
+        .push(("a key".to_string(), "a longer value, é".to_string()));
+    variants.push(odd);
+    for name in ["golden.ntc", "golden_clamp.ntc", "golden_int8.ntc"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data")
+            .join(name);
+        let bytes = std::fs::read(&path).unwrap();
+        let m = Material::from_bytes(&bytes, &Limits::default()).unwrap();
+        assert_eq!(m.encoded_len(), bytes.len() as u64, "{name}");
+        variants.push(m);
+    }
+    for m in &variants {
+        assert_eq!(m.encoded_len(), m.to_bytes().unwrap().len() as u64);
+    }
+    // Padding: codes of 1 to 8 bits on grids whose sizes end anywhere in a word.
+    for (w, h, c, b) in [
+        (1, 1, 1, 1),
+        (3, 1, 1, 2),
+        (5, 3, 3, 4),
+        (7, 7, 1, 8),
+        (2, 2, 2, 1),
+    ] {
+        let g = GridShape {
+            width: w,
+            height: h,
+            channels: c,
+            bits: b,
+        };
+        let bytes = (u64::from(w * h * c) * u64::from(b)).div_ceil(8);
+        assert_eq!(g.padded_len() % 4, 0);
+        assert!(g.padded_len() >= bytes && g.padded_len() < bytes + 4);
+    }
+}

@@ -13,9 +13,11 @@
 //!   before it can make the reader allocate, with the same error `validate` would give.
 
 mod read;
+mod size;
 mod validate;
 mod write;
 
+pub use size::{GridShape, LayerShape, encoded_len};
 pub use validate::validate;
 
 use crate::error::Tag;
