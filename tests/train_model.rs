@@ -20,6 +20,7 @@ fn small_shape() -> Shape {
         c1: 2,
         b1: 4,
         hidden: vec![12, 10],
+        grid_scale: ntc_train::profile::GRID_SCALE_ONE,
     }
 }
 

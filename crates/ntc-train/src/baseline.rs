@@ -212,6 +212,7 @@ pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile
     let quality = eval::quality(set, &encoded.decoded);
     let mut m = Measurement::new(name, codec, set, encoded.bytes(), &quality);
     m.seconds = Some(seconds);
+    m.ntc_target_bppc = Some(m.bppc / 3.0);
     m.textures = encoded
         .textures
         .iter()

@@ -6,18 +6,22 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result, bail, ensure};
-use ntc_format::{Addressing, Material};
+use ntc_format::{Addressing, GridShape, LayerShape, Material, WeightPrecision};
 
 use crate::eval::{self, Codec, Measurement, Quality};
 use crate::load::{self, LoadOptions, TextureSetData};
-use crate::profile::{Profile, Shape, ShapeOverrides};
+use crate::profile::{Profile, Shape, ShapeOverrides, fit_rate, level_layout};
 use crate::train::{self, Progress, TrainConfig, TrainReport};
 
 /// Everything that decides what [`compress`] makes.
 #[derive(Clone, Debug)]
 pub struct Options {
-    /// The reference profile the shape starts from.
+    /// The reference profile: the rate aimed at (its name, in BPPC) and the design the
+    /// shape starts from ([`fit_rate`]).
     pub profile: Profile,
+    /// Aim at this rate (BPPC) instead of the profile's, within [`RATE_TOLERANCE`]; the
+    /// design then follows the profile nearest it.
+    pub bppc: Option<f64>,
     /// Changes to the profile's shape.
     pub overrides: ShapeOverrides,
     /// How the maps are found and loaded.
@@ -32,6 +36,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             profile: Profile::P1_0,
+            bppc: None,
             overrides: ShapeOverrides::default(),
             load: LoadOptions::default(),
             train: TrainConfig::default(),
@@ -40,13 +45,152 @@ impl Default for Options {
     }
 }
 
+/// How far from the rate aimed at a fitted shape lands at most, relative (`--bppc`, and a
+/// named profile on a set large enough for its rate).
+pub const RATE_TOLERANCE: f64 = 0.02;
+
+/// The shape [`compress_set`] trains for a set, and how it came about.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChosenShape {
+    /// The shape.
+    pub shape: Shape,
+    /// The rate of the file it makes, in BPPC (exact but for the few bytes of metadata
+    /// values not known before training).
+    pub bppc: f64,
+    /// The rate aimed at, when the shape was fitted to one.
+    pub target: Option<f64>,
+    /// Why the shape was not fitted to a rate, when it was not.
+    pub note: Option<String>,
+}
+
 impl Options {
-    /// The profile's shape with the overrides applied, checked.
+    /// Whether a manual shape option sets the grids (then no rate is fitted).
+    fn grids_overridden(&self) -> bool {
+        let o = &self.overrides;
+        o.g0_divisor.is_some()
+            || o.c0.is_some()
+            || o.b0.is_some()
+            || o.c1.is_some()
+            || o.b1.is_some()
+    }
+
+    /// The profile's table shape with the overrides applied, checked: what a manual shape
+    /// trains, and the shape of a set too small for its profile's rate.
     ///
     /// # Errors
     /// An override the format cannot store.
     pub fn shape(&self) -> Result<Shape> {
         self.profile.shape().with(&self.overrides)
+    }
+
+    /// The metadata [`compress_set`] writes (before the `psnr` it measures last).
+    fn metadata(&self, steps: u32) -> Vec<(String, String)> {
+        let config = &self.train;
+        let profile = match self.bppc {
+            Some(x) => format!("bppc {x}"),
+            None => self.profile.name().to_string(),
+        };
+        vec![
+            (
+                "encoder".to_string(),
+                format!("ntc-rs {}", env!("CARGO_PKG_VERSION")),
+            ),
+            ("profile".to_string(), profile),
+            ("steps".to_string(), steps.to_string()),
+            ("batch".to_string(), config.batch.to_string()),
+            ("seed".to_string(), config.seed.to_string()),
+            ("threads".to_string(), config.threads.to_string()),
+            (
+                "weights".to_string(),
+                if config.int8 { "int8" } else { "f16" }.to_string(),
+            ),
+        ]
+    }
+
+    /// The rate, in BPPC, of the file `shape` makes for `data`: its whole encoded length
+    /// ([`ntc_format::encoded_len`]: latents, network, headers, metadata).
+    pub fn shape_bppc(&self, shape: &Shape, data: &TextureSetData) -> f64 {
+        let mips = data.mips.len() as u32;
+        let levels: Vec<[GridShape; 2]> = level_layout(
+            data.width,
+            data.height,
+            mips,
+            shape.g0_shift,
+            shape.grid_scale,
+        )
+        .iter()
+        .map(|l| {
+            let grid = |(width, height): (u32, u32), channels, bits| GridShape {
+                width,
+                height,
+                channels,
+                bits,
+            };
+            [
+                grid(l.g0, shape.c0, shape.b0),
+                grid(l.g1, shape.c1, shape.b1),
+            ]
+        })
+        .collect();
+        let widths: Vec<u32> = std::iter::once(ntc_format::input_len(shape.c0, shape.c1))
+            .chain(shape.hidden.iter().map(|&h| h as u32))
+            .chain(std::iter::once(data.channel_count() as u32))
+            .collect();
+        // int8 networks keep the first layer's last input (the LOD) in f32 (`train.rs`).
+        let layers: Vec<LayerShape> = widths
+            .windows(2)
+            .enumerate()
+            .map(|(l, w)| LayerShape {
+                inputs: w[0],
+                outputs: w[1],
+                float_inputs: u32::from(self.train.int8 && l == 0),
+            })
+            .collect();
+        let precision = if self.train.int8 {
+            WeightPrecision::Int8
+        } else {
+            WeightPrecision::F16
+        };
+        let mut metadata = self.metadata(100_000);
+        metadata.push(("psnr".to_string(), "00.000".to_string()));
+        let texture_set = crate::model::texture_set_of(data, mips, self.addressing);
+        let bytes = ntc_format::encoded_len(&texture_set, &levels, precision, &layers, &metadata);
+        ntc_format::bppc(bytes, data.width, data.height, data.channel_count())
+    }
+
+    /// The shape to train for `data`: fitted to the rate (`bppc`, or the profile's name)
+    /// within [`RATE_TOLERANCE`] by [`fit_rate`]; the profile's table shape where manual
+    /// shape options set the grids, or where the set is too small for the profile's rate.
+    ///
+    /// # Errors
+    /// An override the format cannot store; a `bppc` no shape reaches for this set.
+    pub fn choose_shape(&self, data: &TextureSetData) -> Result<ChosenShape> {
+        let table = self.shape()?;
+        let table_choice = |note: String| ChosenShape {
+            bppc: self.shape_bppc(&table, data),
+            shape: table.clone(),
+            target: None,
+            note: Some(note),
+        };
+        if self.grids_overridden() {
+            return Ok(table_choice("manual shape options".to_string()));
+        }
+        let target = self.bppc.unwrap_or(self.profile.bppc());
+        match fit_rate(target, RATE_TOLERANCE, &table.hidden, |s| {
+            self.shape_bppc(s, data)
+        }) {
+            Ok(f) => Ok(ChosenShape {
+                shape: f.shape,
+                bppc: f.bppc,
+                target: Some(target),
+                note: None,
+            }),
+            Err(e) if self.bppc.is_some() => Err(e),
+            Err(e) => Ok(table_choice(format!(
+                "the set is too small for profile {}'s rate, so it gets the profile's own shape ({e})",
+                self.profile
+            ))),
+        }
     }
 
     /// Checks the settings a user types, so that a bad value fails before any work.
@@ -77,6 +221,16 @@ impl Options {
                 "--time-budget must be a positive number of seconds"
             );
         }
+        if let Some(x) = self.bppc {
+            ensure!(
+                x.is_finite() && x > 0.0,
+                "--bppc must be a positive number of bits per pixel per channel, not {x}"
+            );
+            ensure!(
+                !self.grids_overridden(),
+                "--bppc chooses the grids itself: give it without --g0-divisor, --c0, --b0, --c1 and --b1"
+            );
+        }
         self.shape().map(drop)
     }
 }
@@ -93,8 +247,9 @@ pub fn time_budget(seconds: f64) -> Result<Duration> {
     Ok(Duration::from_secs_f64(seconds))
 }
 
-/// What [`compress`] reports while it works.
+/// What [`compress`] reports while it works (more kinds may come: match with a `_` arm).
 #[derive(Clone, Copy, Debug)]
+#[non_exhaustive]
 pub enum Event<'a> {
     /// The maps are loaded: `maps` files, in `seconds`.
     Loaded {
@@ -105,6 +260,8 @@ pub enum Event<'a> {
         /// Time the loading took.
         seconds: f64,
     },
+    /// The shape to train is chosen (after loading, before training).
+    Shape(&'a ChosenShape),
     /// A training step finished (a few times a second at most is what a reporter shows).
     Training(&'a Progress),
 }
@@ -149,6 +306,7 @@ pub fn compress(
     options.check()?;
     let specs = load::discover(input, &options.load)?;
     let data = load_specs(&specs, options, &mut progress)?;
+    progress(Event::Shape(&options.choose_shape(&data)?));
     compress_set(&data, options, |p| progress(Event::Training(p)))
 }
 
@@ -178,6 +336,7 @@ pub fn compress_to_path(
         bail!("the output {} is the input manifest", output.display());
     }
     let data = load_specs(&specs, options, &mut progress)?;
+    progress(Event::Shape(&options.choose_shape(&data)?));
     let compressed = compress_set(&data, options, |p| progress(Event::Training(p)))?;
     compressed
         .material
@@ -212,27 +371,13 @@ pub fn compress_set(
     progress: impl FnMut(&Progress),
 ) -> Result<Compressed> {
     options.check()?;
-    let shape = options.shape()?;
+    let shape = options.choose_shape(data)?.shape;
     let config = &options.train;
     let start = Instant::now();
     let mut model = train::init_model(data, &shape, config.seed);
     model.addressing = options.addressing;
     let training = train::train(&mut model, data, config, progress)?;
-    let metadata = vec![
-        (
-            "encoder".to_string(),
-            format!("ntc-rs {}", env!("CARGO_PKG_VERSION")),
-        ),
-        ("profile".to_string(), options.profile.name().to_string()),
-        ("steps".to_string(), training.steps.to_string()),
-        ("batch".to_string(), config.batch.to_string()),
-        ("seed".to_string(), config.seed.to_string()),
-        ("threads".to_string(), config.threads.to_string()),
-        (
-            "weights".to_string(),
-            if config.int8 { "int8" } else { "f16" }.to_string(),
-        ),
-    ];
+    let metadata = options.metadata(training.steps);
     let mut material = crate::material_from_model(&model, data, metadata);
     // The shape was checked before training; this also covers the level count.
     ntc_format::check_gpu_limits(&material)?;

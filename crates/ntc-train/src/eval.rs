@@ -168,6 +168,10 @@ pub struct Measurement {
     /// BC: one entry per texture.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub textures: Vec<TextureBytes>,
+    /// BC: the rate NTC aims at against this baseline, a third of its bits (what to give
+    /// `ntc compress --bppc`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ntc_target_bppc: Option<f64>,
 }
 
 fn per_channel<S: Serializer>(v: &[(String, f64)], s: S) -> Result<S::Ok, S::Error> {
@@ -215,6 +219,7 @@ impl Measurement {
             seconds: None,
             steps: None,
             textures: Vec::new(),
+            ntc_target_bppc: None,
         }
     }
 
@@ -232,6 +237,12 @@ impl fmt::Display for Measurement {
             "{}: PSNR {:.2} dB at {:.3} BPPC ({} bytes)",
             self.set, self.psnr, self.bppc, self.bytes
         )?;
+        if let Some(x) = self.ntc_target_bppc {
+            writeln!(
+                f,
+                "NTC's aim, a third of these bits: ntc compress --bppc {x:.3}"
+            )?;
+        }
         if !self.textures.is_empty() {
             writeln!(f, "textures:")?;
             for t in &self.textures {

@@ -67,7 +67,10 @@ pub mod report;
 pub mod rng;
 pub mod train;
 
-pub use compress::{Compressed, Event, Options, compress, compress_set, compress_to_path};
+pub use compress::{
+    ChosenShape, Compressed, Event, Options, RATE_TOLERANCE, compress, compress_set,
+    compress_to_path,
+};
 pub use kernels::Kernel;
 pub use model::material_from_model;
 

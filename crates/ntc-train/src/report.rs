@@ -519,6 +519,7 @@ mod tests {
             seconds: Some(1.5),
             steps: None,
             textures: Vec::new(),
+            ntc_target_bppc: None,
         }
     }
 

@@ -292,6 +292,16 @@ fn bad_input_fails_with_a_message_naming_the_problem() {
         "--time-budget",
     );
     assert_fails(&ntc(&["compress", m, "-o", &out, "--b0", "3"]), "b0");
+    assert_fails(&ntc(&["compress", m, "-o", &out, "--bppc", "0"]), "rate");
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--bppc", "2", "--c0", "4"]),
+        "--c0",
+    );
+    // A rate no shape reaches for this small set: what it can reach is named.
+    assert_fails(
+        &ntc(&["compress", m, "-o", &out, "--bppc", "0.5", "--steps", "1"]),
+        "run from",
+    );
     // The output may not be one of the inputs.
     let color = mat.join("Test_color.png");
     let before = std::fs::read(&color).unwrap();
@@ -476,6 +486,9 @@ fn eval_baseline_measures_bc_profiles_by_the_same_definitions() {
         assert_eq!(sum, bytes);
         let bppc = j["bppc"].as_f64().unwrap();
         assert!((bppc - bytes as f64 * 8.0 / (32.0 * 32.0 * 8.0)).abs() < 1e-9);
+        // The figure NTC aims at: a third of the bits.
+        let aim = j["ntc_target_bppc"].as_f64().unwrap();
+        assert!((aim - bppc / 3.0).abs() < 1e-12, "{aim} of {bppc}");
         let psnr = j["psnr"].as_f64().unwrap();
         assert!(psnr > 25.0 && psnr < 80.0, "PSNR {psnr}");
         assert_eq!(j["psnr_per_channel"].as_object().unwrap().len(), 8);

@@ -29,11 +29,19 @@ fn quick() -> Options {
 fn compress_loads_trains_packs_and_measures_the_in_repo_material() {
     let mut loaded = None;
     let mut last_step = 0;
+    let mut shape = None;
     let c = ntc_train::compress(&set(), &quick(), |e| match e {
         Event::Loaded { maps, data, .. } => loaded = Some((maps, data.width, data.channel_count())),
+        Event::Shape(chosen) => shape = Some(chosen.clone()),
         Event::Training(p) => last_step = p.step,
+        _ => {}
     })
     .unwrap();
+    // 32^2 is too small for profile 0.5's rate (the network alone weighs more): the
+    // profile's own shape, said so.
+    let shape = shape.expect("the shape was reported");
+    assert_eq!(shape.shape, Profile::P0_5.shape());
+    assert!(shape.note.unwrap().contains("too small"));
     assert_eq!(
         loaded,
         Some((4, 32, 8)),
@@ -115,4 +123,137 @@ fn the_pipeline_refuses_bad_settings_and_overwriting_its_inputs() {
     assert!(e.contains("one of the input maps"), "{e}");
     assert!(!loaded);
     assert_eq!(std::fs::read(&color).unwrap(), before);
+}
+
+/// A set of `w x h` and `c` channels with its full mip count, for sizing shapes only (every
+/// mip is a stand-in: `Options::shape_bppc` reads the sizes, channels and mip count).
+fn shape_only_set(w: u32, h: u32, c: usize) -> ntc_train::load::TextureSetData {
+    let mut data = ntc_train::bench::synthetic_set(4, 4, c);
+    data.width = w;
+    data.height = h;
+    data.mips = vec![data.mips[0].clone(); ntc_format::full_mip_count(w, h) as usize];
+    data
+}
+
+/// `--bppc X` lands within 2% of X for any channel count and texture size a material is
+/// likely to have (the file's whole size: network and headers included), and the named
+/// profiles on 1024^2 and 2048^2 sets within 5% of their names (here: within the same 2%).
+#[test]
+fn fitted_shapes_land_on_the_rate_for_any_channel_count() {
+    for (w, h) in [(1024, 1024), (2048, 2048), (1024, 512), (4096, 4096)] {
+        for c in 1..=16 {
+            let data = shape_only_set(w, h, c);
+            for x in [0.2, 0.3, 0.5, 0.75, 1.0, 1.4, 2.25, 3.0] {
+                // Small rates of few channels at 1024 x 512 leave the network more bits
+                // than the latents get: those are the next test's.
+                if (f64::from(w * h) * c as f64 * x) < 2.0e6 {
+                    continue;
+                }
+                let o = Options {
+                    bppc: Some(x),
+                    ..Options::default()
+                };
+                let chosen = o
+                    .choose_shape(&data)
+                    .unwrap_or_else(|e| panic!("{w}x{h}, {c} channels, {x} BPPC: {e}"));
+                assert!(
+                    (chosen.bppc / x - 1.0).abs() <= ntc_train::RATE_TOLERANCE,
+                    "{w}x{h}, {c} channels, {x} BPPC: {:.4}",
+                    chosen.bppc
+                );
+                assert_eq!(chosen.bppc, o.shape_bppc(&chosen.shape, &data));
+                assert!(chosen.shape.check().is_ok());
+            }
+            if w == h {
+                for p in Profile::ALL {
+                    let o = Options {
+                        profile: p,
+                        ..Options::default()
+                    };
+                    let chosen = o.choose_shape(&data).unwrap();
+                    if c >= 3 {
+                        assert_eq!(chosen.target, Some(p.bppc()), "{w}, {c}, {p}");
+                        let off = (chosen.bppc / p.bppc() - 1.0).abs();
+                        assert!(
+                            off <= 0.05,
+                            "{w}^2, {c} channels, profile {p}: {:.4}",
+                            chosen.bppc
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The rate of a chosen shape is the rate of the file training it writes, and more bits
+/// asked for give more bits: rates between the profiles, int8 weights, a small set.
+#[test]
+fn the_chosen_rate_is_the_written_file_s_rate() {
+    let data = ntc_train::bench::synthetic_set(192, 160, 4);
+    for (x, int8) in [(1.2, false), (2.0, false), (3.5, false), (2.0, true)] {
+        let mut o = Options {
+            bppc: Some(x),
+            ..Options::default()
+        };
+        o.train.steps = Some(2);
+        o.train.batch = 256;
+        o.train.threads = 1;
+        o.train.int8 = int8;
+        let chosen = o.choose_shape(&data).unwrap();
+        let c = ntc_train::compress_set(&data, &o, |_| {}).unwrap();
+        let file = ntc_format::bppc(c.bytes, data.width, data.height, data.channel_count());
+        // The metadata's values (steps, PSNR) are sized before training: a few bytes.
+        let bytes_off = (file - chosen.bppc).abs() * f64::from(192 * 160 * 4) / 8.0;
+        assert!(
+            bytes_off <= 8.0,
+            "{x}: file {file:.5}, chosen {:.5}",
+            chosen.bppc
+        );
+        assert!(
+            (file / x - 1.0).abs() <= ntc_train::RATE_TOLERANCE,
+            "{x}: {file:.4}"
+        );
+        assert_eq!(
+            c.material
+                .metadata
+                .iter()
+                .find(|(k, _)| k == "profile")
+                .unwrap()
+                .1,
+            format!("bppc {x}")
+        );
+    }
+}
+
+/// A rate no shape reaches for the set is refused, naming what it can reach; a named
+/// profile on a set too small for its rate keeps the profile's own shape and says so; and
+/// `--bppc` does not mix with the manual grid options.
+#[test]
+fn rates_out_of_reach_are_refused_and_small_sets_keep_the_profile_shape() {
+    let data = ntc_train::bench::synthetic_set(64, 64, 3);
+    let o = Options {
+        bppc: Some(0.5),
+        ..Options::default()
+    };
+    let e = o.choose_shape(&data).unwrap_err().to_string();
+    assert!(e.contains("0.5 BPPC") && e.contains("run from"), "{e}");
+    let o = Options::default();
+    let chosen = o.choose_shape(&data).unwrap();
+    assert_eq!(chosen.shape, Profile::P1_0.shape());
+    assert!(chosen.target.is_none() && chosen.note.unwrap().contains("too small"));
+    let mut o = Options {
+        bppc: Some(2.0),
+        ..Options::default()
+    };
+    o.overrides.c0 = Some(4);
+    let e = o.check().unwrap_err().to_string();
+    assert!(e.contains("--bppc") && e.contains("--c0"), "{e}");
+    for bad in [0.0, -1.0, f64::NAN] {
+        let o = Options {
+            bppc: Some(bad),
+            ..Options::default()
+        };
+        assert!(o.check().unwrap_err().to_string().contains("--bppc"));
+    }
 }

@@ -2,8 +2,8 @@
 //! the stored precision; and back, for the fast batched decode of `eval` and `decompress`.
 
 use ntc_format::{
-    Architecture, Channel, FeatureLevel, Grid as FileGrid, LatentLayout, Latents, Layer, Material,
-    Network, OutputMapping, TextureSet, WeightPrecision, dequantize, quantize,
+    Addressing, Architecture, Channel, FeatureLevel, Grid as FileGrid, LatentLayout, Latents,
+    Layer, Material, Network, OutputMapping, TextureSet, WeightPrecision, dequantize, quantize,
 };
 
 use super::{Dense, Kernel, LatentGrid, Model, ModelLevel, Quant};
@@ -166,27 +166,33 @@ pub fn material_from_model(
 ) -> Material {
     let (latents, network) = model.to_parts();
     Material {
-        texture_set: TextureSet {
-            width: model.width,
-            height: model.height,
-            mip_count: model.mip_count,
-            addressing: model.addressing,
-            channels: data
-                .channels
-                .iter()
-                .map(|c| Channel {
-                    name: c.name.clone(),
-                    semantic: c.semantic,
-                    color_space: c.color_space,
-                    source: Some(c.source as u8),
-                    component: c.component,
-                    mapping: OutputMapping::default(),
-                })
-                .collect(),
-            sources: data.sources.clone(),
-        },
+        texture_set: texture_set_of(data, model.mip_count, model.addressing),
         latents,
         network,
         metadata,
+    }
+}
+
+/// The `TSET` of a material made from `data`: its size, channels and sources, `mip_count`
+/// mips, `addressing`.
+pub fn texture_set_of(data: &TextureSetData, mip_count: u32, addressing: Addressing) -> TextureSet {
+    TextureSet {
+        width: data.width,
+        height: data.height,
+        mip_count,
+        addressing,
+        channels: data
+            .channels
+            .iter()
+            .map(|c| Channel {
+                name: c.name.clone(),
+                semantic: c.semantic,
+                color_space: c.color_space,
+                source: Some(c.source as u8),
+                component: c.component,
+                mapping: OutputMapping::default(),
+            })
+            .collect(),
+        sources: data.sources.clone(),
     }
 }

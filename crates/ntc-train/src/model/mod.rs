@@ -24,7 +24,7 @@ mod gather;
 pub mod params;
 
 pub use crate::kernels::Kernel;
-pub use convert::material_from_model;
+pub use convert::{material_from_model, texture_set_of};
 pub use params::{Dense, LatentGrid, Model, ModelLevel, Quant};
 
 /// Asks for the cache lines of `values` ahead of use (a hint: no effect on results).

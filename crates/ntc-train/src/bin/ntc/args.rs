@@ -65,6 +65,16 @@ fn time_budget(s: &str) -> Result<Duration, String> {
     ntc_train::compress::time_budget(secs).map_err(|e| e.to_string())
 }
 
+/// `--bppc X`: a positive rate.
+fn bppc(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!(
+            "{s:?} is not a rate: give a positive number of bits per pixel per channel"
+        )),
+    }
+}
+
 /// `--threads`: at least 1.
 fn threads(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
@@ -81,9 +91,17 @@ pub struct CompressArgs {
     /// Output `.ntc` file (written atomically).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Quality profile, roughly the bits per pixel per channel: 0.2, 0.5, 1.0 or 2.25.
+    /// Quality profile, named for its rate in bits per pixel per channel: 0.2, 0.5, 1.0 or
+    /// 2.25. The grids and channels are fitted to that rate (within 2%) for the set's size
+    /// and channel count; a set too small for it gets the profile's own shape.
     #[arg(long, default_value = "1.0")]
     pub profile: Profile,
+    /// Aim at this rate instead, in bits per pixel per channel (the whole file over width x
+    /// height x channels of mip 0), within 2%: e.g. a third of what `ntc eval --baseline
+    /// bc-medium` reports. The design follows the profile nearest it.
+    #[arg(long, value_name = "BPPC", value_parser = bppc,
+          conflicts_with_all = ["g0_divisor", "c0", "b0", "c1", "b1"])]
+    pub bppc: Option<f64>,
     /// Training steps: alone, exactly this many (reproducible); with --time-budget, at most
     /// this many.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -160,6 +178,7 @@ impl CompressArgs {
     pub fn options(&self) -> ntc_train::Options {
         ntc_train::Options {
             profile: self.profile,
+            bppc: self.bppc,
             overrides: ShapeOverrides {
                 g0_divisor: self.g0_divisor,
                 c0: self.c0,

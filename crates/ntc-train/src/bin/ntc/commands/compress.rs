@@ -33,7 +33,9 @@ pub fn run(args: &CompressArgs) -> Result<()> {
                     ntc_train::Kernel::detect()
                 );
             }
+            Event::Shape(chosen) => eprintln!("{}", describe_shape(chosen)),
             Event::Training(p) => reporter.update(p),
+            _ => {}
         },
     )?;
     reporter.finish();
@@ -51,6 +53,32 @@ pub fn run(args: &CompressArgs) -> Result<()> {
         options.train.threads
     );
     Ok(())
+}
+
+/// One line on the shape to train: grids, channels, bits, network, and its rate.
+fn describe_shape(c: &ntc_train::ChosenShape) -> String {
+    let s = &c.shape;
+    let scale = f64::from(s.grid_scale) / f64::from(ntc_train::profile::GRID_SCALE_ONE);
+    let grids = if s.grid_scale == ntc_train::profile::GRID_SCALE_ONE {
+        format!("G0 at W/{}", 1 << s.g0_shift)
+    } else {
+        format!("G0 at W/{} x {scale:.3}", 1 << s.g0_shift)
+    };
+    let hidden: Vec<String> = s.hidden.iter().map(|h| h.to_string()).collect();
+    let why = match (&c.target, &c.note) {
+        (Some(t), _) => format!("aimed at {t:.3}"),
+        (None, Some(note)) => note.clone(),
+        (None, None) => String::new(),
+    };
+    format!(
+        "shape: {grids}, {} x {} bits; G1 {} x {} bits; hidden {}: {:.3} BPPC ({why})",
+        s.c0,
+        s.b0,
+        s.c1,
+        s.b1,
+        hidden.join(", "),
+        c.bppc
+    )
 }
 
 /// Training progress: a bar on a terminal, a plain line every few seconds otherwise.
