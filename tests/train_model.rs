@@ -20,7 +20,6 @@ fn small_shape() -> Shape {
         c1: 2,
         b1: 4,
         hidden: vec![12, 10],
-        grid_scale: ntc_train::profile::GRID_SCALE_ONE,
     }
 }
 
@@ -636,7 +635,7 @@ fn a_time_budget_alone_sets_the_length_and_the_schedule() {
     let finetune = finetune.expect("the run reached its finetune");
     let share = 1.0 - TrainConfig::default().finetune_fraction;
     assert!(
-        finetune.as_secs_f64() >= share as f64 * budget.as_secs_f64(),
+        finetune.as_secs_f64() >= f64::from(share) * budget.as_secs_f64(),
         "finetune began at {finetune:?} of {budget:?}"
     );
     // A cap of steps ends a long budget early, with the whole schedule.

@@ -30,6 +30,8 @@ pub struct Options {
     pub train: TrainConfig,
     /// The texture addressing the material is trained for.
     pub addressing: Addressing,
+    /// Find the smallest file that reaches this quality instead of training for a rate.
+    pub target: Option<crate::target::QualityTarget>,
 }
 
 impl Default for Options {
@@ -41,13 +43,16 @@ impl Default for Options {
             load: LoadOptions::default(),
             train: TrainConfig::default(),
             addressing: Addressing::Wrap,
+            target: None,
         }
     }
 }
 
-/// How far from the rate aimed at a fitted shape lands at most, relative (`--bppc`, and a
-/// named profile on a set large enough for its rate).
+/// How far from the rate aimed at a fitted shape lands at most, relative (`--bppc`).
 pub const RATE_TOLERANCE: f64 = 0.02;
+
+/// The same for a named profile: the name is the rate within 5%.
+pub const PROFILE_RATE_TOLERANCE: f64 = 0.05;
 
 /// The shape [`compress_set`] trains for a set, and how it came about.
 #[derive(Clone, Debug, PartialEq)]
@@ -111,27 +116,22 @@ impl Options {
     /// ([`ntc_format::encoded_len`]: latents, network, headers, metadata).
     pub fn shape_bppc(&self, shape: &Shape, data: &TextureSetData) -> f64 {
         let mips = data.mips.len() as u32;
-        let levels: Vec<[GridShape; 2]> = level_layout(
-            data.width,
-            data.height,
-            mips,
-            shape.g0_shift,
-            shape.grid_scale,
-        )
-        .iter()
-        .map(|l| {
-            let grid = |(width, height): (u32, u32), channels, bits| GridShape {
-                width,
-                height,
-                channels,
-                bits,
-            };
-            [
-                grid(l.g0, shape.c0, shape.b0),
-                grid(l.g1, shape.c1, shape.b1),
-            ]
-        })
-        .collect();
+        let levels: Vec<[GridShape; 2]> =
+            level_layout(data.width, data.height, mips, shape.g0_shift)
+                .iter()
+                .map(|l| {
+                    let grid = |(width, height): (u32, u32), channels, bits| GridShape {
+                        width,
+                        height,
+                        channels,
+                        bits,
+                    };
+                    [
+                        grid(l.g0, shape.c0, shape.b0),
+                        grid(l.g1, shape.c1, shape.b1),
+                    ]
+                })
+                .collect();
         let widths: Vec<u32> = std::iter::once(ntc_format::input_len(shape.c0, shape.c1))
             .chain(shape.hidden.iter().map(|&h| h as u32))
             .chain(std::iter::once(data.channel_count() as u32))
@@ -158,8 +158,8 @@ impl Options {
         ntc_format::bppc(bytes, data.width, data.height, data.channel_count())
     }
 
-    /// The shape to train for `data`: fitted to the rate (`bppc`, or the profile's name)
-    /// within [`RATE_TOLERANCE`] by [`fit_rate`]; the profile's table shape where manual
+    /// The shape to train for `data`: fitted to the rate by [`fit_rate`] (`bppc` within
+    /// [`RATE_TOLERANCE`], or the profile's name within [`PROFILE_RATE_TOLERANCE`]); the profile's table shape where manual
     /// shape options set the grids, or where the set is too small for the profile's rate.
     ///
     /// # Errors
@@ -176,7 +176,12 @@ impl Options {
             return Ok(table_choice("manual shape options".to_string()));
         }
         let target = self.bppc.unwrap_or(self.profile.bppc());
-        match fit_rate(target, RATE_TOLERANCE, &table.hidden, |s| {
+        let tolerance = if self.bppc.is_some() {
+            RATE_TOLERANCE
+        } else {
+            PROFILE_RATE_TOLERANCE
+        };
+        match fit_rate(target, tolerance, &table.hidden, |s| {
             self.shape_bppc(s, data)
         }) {
             Ok(f) => Ok(ChosenShape {
@@ -231,6 +236,12 @@ impl Options {
                 "--bppc chooses the grids itself: give it without --g0-divisor, --c0, --b0, --c1 and --b1"
             );
         }
+        if self.target.is_some() {
+            ensure!(
+                !self.grids_overridden(),
+                "a quality target chooses the rate: give it without --g0-divisor, --c0, --b0, --c1 and --b1"
+            );
+        }
         self.shape().map(drop)
     }
 }
@@ -262,6 +273,8 @@ pub enum Event<'a> {
     },
     /// The shape to train is chosen (after loading, before training).
     Shape(&'a ChosenShape),
+    /// A quality target's trial run finished (the last one is the file's).
+    Trial(&'a crate::target::Trial),
     /// A training step finished (a few times a second at most is what a reporter shows).
     Training(&'a Progress),
 }
@@ -277,8 +290,10 @@ pub struct Compressed {
     pub quality: Quality,
     /// The training run.
     pub training: TrainReport,
-    /// Wall time of training and packing.
+    /// Wall time of training and packing (with a quality target: of every trial).
     pub seconds: f64,
+    /// With a quality target: every run made to find the rate, the last one this file.
+    pub trials: Vec<crate::target::Trial>,
 }
 
 impl Compressed {
@@ -306,8 +321,7 @@ pub fn compress(
     options.check()?;
     let specs = load::discover(input, &options.load)?;
     let data = load_specs(&specs, options, &mut progress)?;
-    progress(Event::Shape(&options.choose_shape(&data)?));
-    compress_set(&data, options, |p| progress(Event::Training(p)))
+    compress_set(&data, options, progress)
 }
 
 /// [`compress`], then writes the material to `output` atomically. The output may not be
@@ -336,8 +350,7 @@ pub fn compress_to_path(
         bail!("the output {} is the input manifest", output.display());
     }
     let data = load_specs(&specs, options, &mut progress)?;
-    progress(Event::Shape(&options.choose_shape(&data)?));
-    let compressed = compress_set(&data, options, |p| progress(Event::Training(p)))?;
+    let compressed = compress_set(&data, options, progress)?;
     compressed
         .material
         .write_to_path(output)
@@ -361,20 +374,40 @@ fn load_specs(
 }
 
 /// Trains, packs and measures a material for the loaded set `data`. Its metadata records
-/// the encoder, profile, steps, batch, seed, threads, weight precision and PSNR.
+/// the encoder, profile, steps, batch, seed, threads, weight precision and PSNR. With a
+/// quality target ([`Options::target`]), the smallest file that reaches it
+/// ([`crate::target`]: short trial runs, then one run at the predicted rate).
 ///
 /// # Errors
 /// Bad options or a training failure.
 pub fn compress_set(
     data: &TextureSetData,
     options: &Options,
-    progress: impl FnMut(&Progress),
+    mut progress: impl FnMut(Event<'_>),
 ) -> Result<Compressed> {
     options.check()?;
-    let shape = options.choose_shape(data)?.shape;
+    match &options.target {
+        Some(target) => crate::target::compress_to_target(data, options, target, progress),
+        None => {
+            let chosen = options.choose_shape(data)?;
+            progress(Event::Shape(&chosen));
+            train_and_pack(data, options, &chosen.shape, |p| {
+                progress(Event::Training(p))
+            })
+        }
+    }
+}
+
+/// One training run of `shape`, packed and measured.
+pub(crate) fn train_and_pack(
+    data: &TextureSetData,
+    options: &Options,
+    shape: &Shape,
+    progress: impl FnMut(&Progress),
+) -> Result<Compressed> {
     let config = &options.train;
     let start = Instant::now();
-    let mut model = train::init_model(data, &shape, config.seed);
+    let mut model = train::init_model(data, shape, config.seed);
     model.addressing = options.addressing;
     let training = train::train(&mut model, data, config, progress)?;
     let metadata = options.metadata(training.steps);
@@ -397,6 +430,7 @@ pub fn compress_set(
         quality,
         training,
         seconds,
+        trials: Vec::new(),
     })
 }
 

@@ -65,11 +65,12 @@ pub mod profile;
 #[cfg(feature = "report")]
 pub mod report;
 pub mod rng;
+pub mod target;
 pub mod train;
 
 pub use compress::{
-    ChosenShape, Compressed, Event, Options, RATE_TOLERANCE, compress, compress_set,
-    compress_to_path,
+    ChosenShape, Compressed, Event, Options, PROFILE_RATE_TOLERANCE, RATE_TOLERANCE, compress,
+    compress_set, compress_to_path,
 };
 pub use kernels::Kernel;
 pub use model::material_from_model;

@@ -17,19 +17,7 @@ pub struct Shape {
     pub b1: u8,
     /// Hidden layer widths of the MLP.
     pub hidden: Vec<usize>,
-    /// Grid sizes relative to the divisor's, in 1/1024ths ([`GRID_SCALE_ONE`]: the paper's
-    /// sizes, W / 2^g0_shift): the fine knob of [`fit_rate`], which moves it within
-    /// [`GRID_SCALES`].
-    pub grid_scale: u32,
 }
-
-/// [`Shape::grid_scale`] of the paper's grid sizes.
-pub const GRID_SCALE_ONE: u32 = 1024;
-
-/// The grid scales [`fit_rate`] chooses from: 0.8 to 1.25 of the paper's sizes per axis (an
-/// area of 0.64 to 1.56 times), less than half an octave either way, so a fitted shape stays
-/// close to the design it starts from.
-pub const GRID_SCALES: std::ops::RangeInclusive<u32> = 820..=1280;
 
 /// The reference profiles (the paper's Table 2), named by their approximate BPPC.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -73,7 +61,6 @@ impl Profile {
             c1,
             b1,
             hidden: vec![64, 64],
-            grid_scale: GRID_SCALE_ONE,
         }
     }
 
@@ -271,23 +258,12 @@ pub struct LevelLayout {
 /// size is G0's or half of it; level 0 also takes all finer mips, and the last level all
 /// coarser ones once a further level's G0 would be under 2 cells. For a 1024^2 set at
 /// `g0_shift = 2` this is the paper's Table 1 (256/128 -> mips 0-3, 64/32 -> 4-5,
-/// 16/8 -> 6-7, 4/2 -> 8-10). A `grid_scale` other than [`GRID_SCALE_ONE`] scales every
-/// grid's sides by `grid_scale / 1024` (rounded down, at least 1 cell); which mips each level
-/// predicts stays the same.
-pub fn level_layout(
-    width: u32,
-    height: u32,
-    mip_count: u32,
-    g0_shift: u32,
-    grid_scale: u32,
-) -> Vec<LevelLayout> {
-    let side = |n: u32, shift: u32| -> u32 {
-        // floor(n * grid_scale / 2^(10 + shift)): `n >> shift` at the paper's scale.
-        let d = 10 + u64::from(shift.min(40));
-        let v = (u64::from(n) * u64::from(grid_scale)) >> d;
-        v.clamp(1, u64::from(ntc_format::MAX_DIMENSION)) as u32
+/// 16/8 -> 6-7, 4/2 -> 8-10).
+pub fn level_layout(width: u32, height: u32, mip_count: u32, g0_shift: u32) -> Vec<LevelLayout> {
+    let size = |shift: u32| {
+        let s = shift.min(31);
+        ((width >> s).max(1), (height >> s).max(1))
     };
-    let size = |shift: u32| (side(width, shift), side(height, shift));
     let longest = width.max(height);
     let mut levels = Vec::new();
     let mut first = 0;
@@ -320,9 +296,38 @@ pub struct Fitted {
     pub shape: Shape,
     /// The rate it gives, in BPPC (by the caller's measure).
     pub bppc: f64,
-    /// The reference profile whose design it follows (grid divisor, bit depths, the ratio
-    /// of G1 to G0 channels).
+    /// The reference profile whose design it follows (grid divisor, bit depths).
     pub family: Profile,
+}
+
+/// The shapes of `family`'s design with `hidden` layers and `c0` G0 channels: every G1
+/// channel count the decoders run with it, fewest first (so rising in rate).
+fn designs(family: Profile, hidden: &[usize], c0: u32) -> Vec<Shape> {
+    (1..=ntc_format::MAX_GRID_CHANNELS)
+        .map(|c1| Shape {
+            c0,
+            c1,
+            hidden: hidden.to_vec(),
+            ..family.shape()
+        })
+        .filter(|s| s.check().is_ok())
+        .collect()
+}
+
+/// The lowest and highest rates [`fit_rate`]'s shapes give for the set `bppc` measures
+/// (not every rate between them lands within a tolerance on a small set).
+pub fn rate_range(hidden: &[usize], bppc: impl Fn(&Shape) -> f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for family in Profile::ALL {
+        for c0 in 1..=ntc_format::MAX_GRID_CHANNELS {
+            let d = designs(family, hidden, c0);
+            if let (Some(first), Some(last)) = (d.first(), d.last()) {
+                lo = lo.min(bppc(first));
+                hi = hi.max(bppc(last));
+            }
+        }
+    }
+    (lo, hi)
 }
 
 /// The shape that lands within `tolerance` (relative) of `target` BPPC, where `bppc(shape)`
@@ -330,13 +335,13 @@ pub struct Fitted {
 /// whole size, network and headers included, e.g. from [`ntc_format::encoded_len`]).
 ///
 /// The design follows the reference profile nearest the target (by ratio): its grid
-/// divisor, bit depths and ratio of G1 to G0 channels, with `hidden` layers. Its channel
-/// counts are scaled to the rate (so a set of more channels gets more latent channels), and
-/// the grid sizes ([`Shape::grid_scale`], within [`GRID_SCALES`]) take up the rest, down
-/// to the granularity of whole cells. Among the channel counts that land, the one whose
-/// grids stay closest to the paper's sizes is taken; when the nearest profile's design
-/// cannot land (a small set, where the network outweighs the latents), the next nearest is
-/// tried.
+/// divisor (the grids stay at the paper's sizes: a G0 not aligned with the texels, W/2.02
+/// say, measured 2.8 dB worse at equal time) and bit depths, with `hidden` layers. Its two
+/// channel counts are chosen to land on the rate, so a set of more channels gets more latent
+/// channels; of the pairs that land, the one nearest the profile's ratio of G1 to G0
+/// channels is taken. When the nearest profile's design cannot land (a small set, where the
+/// network outweighs the latents; or a rate its channel steps jump over), the next nearest
+/// is tried.
 ///
 /// # Errors
 /// No design lands within the tolerance (naming the rates that are reachable), or a
@@ -351,78 +356,69 @@ pub fn fit_rate(
         target.is_finite() && target > 0.0,
         "the rate must be a positive number of bits per pixel per channel, not {target}"
     );
-    let (lo_ok, hi_ok) = (target * (1.0 - tolerance), target * (1.0 + tolerance));
     let mut families = Profile::ALL.to_vec();
     families.sort_by(|a, b| {
         let d = |p: &Profile| (p.bppc() / target).ln().abs();
         d(a).total_cmp(&d(b))
     });
-    let (scale_lo, scale_hi) = (*GRID_SCALES.start(), *GRID_SCALES.end());
-    let (mut reach_lo, mut reach_hi) = (f64::INFINITY, 0.0f64);
-    for family in families {
-        let base = Shape {
-            hidden: hidden.to_vec(),
-            ..family.shape()
-        };
-        let mut best: Option<(u32, Fitted)> = None;
+    for &family in &families {
+        let reference = family.shape();
+        let ratio = f64::from(reference.c1) / f64::from(reference.c0);
+        let mut best: Option<(f64, Fitted)> = None;
         for c0 in 1..=ntc_format::MAX_GRID_CHANNELS {
-            let c1 = ((f64::from(c0) * f64::from(base.c1) / f64::from(base.c0)).round() as u32)
-                .clamp(1, ntc_format::MAX_GRID_CHANNELS);
-            let shape = Shape {
-                c0,
-                c1,
-                ..base.clone()
-            };
-            if shape.check().is_err() {
-                continue;
-            }
-            let at = |grid_scale: u32| {
-                let s = Shape {
-                    grid_scale,
-                    ..shape.clone()
-                };
-                let r = bppc(&s);
-                (s, r)
-            };
-            let (lowest, highest) = (at(scale_lo).1, at(scale_hi).1);
-            reach_lo = reach_lo.min(lowest);
-            reach_hi = reach_hi.max(highest);
-            if lowest > hi_ok || highest < lo_ok {
-                continue;
-            }
-            // The rate grows with the scale: the first scale at or above the target, or the
-            // one below it, whichever lands nearer.
-            let (mut a, mut b) = (scale_lo, scale_hi);
-            while a < b {
-                let m = (a + b) / 2;
-                if at(m).1 >= target { b = m } else { a = m + 1 }
-            }
-            let (s, r) = [a.saturating_sub(1).max(scale_lo), a]
-                .into_iter()
-                .map(at)
-                .min_by(|x, y| (x.1 - target).abs().total_cmp(&(y.1 - target).abs()))
-                .expect("two candidates");
-            if r < lo_ok || r > hi_ok {
-                continue;
-            }
-            let cost = s.grid_scale.abs_diff(GRID_SCALE_ONE);
-            if best.as_ref().is_none_or(|(c, _)| cost < *c) {
-                best = Some((
-                    cost,
-                    Fitted {
-                        shape: s,
-                        bppc: r,
-                        family,
-                    },
-                ));
+            let d = designs(family, hidden, c0);
+            // The rate rises with c1: the first at or above the target, or the one below.
+            let at = d.partition_point(|s| bppc(s) < target);
+            for s in [at.checked_sub(1), Some(at)].into_iter().flatten() {
+                let Some(shape) = d.get(s) else { continue };
+                let r = bppc(shape);
+                if (r / target - 1.0).abs() > tolerance {
+                    continue;
+                }
+                let cost = (f64::from(shape.c1) / f64::from(shape.c0) / ratio)
+                    .ln()
+                    .abs();
+                if best.as_ref().is_none_or(|(c, _)| cost < *c) {
+                    best = Some((
+                        cost,
+                        Fitted {
+                            shape: shape.clone(),
+                            bppc: r,
+                            family,
+                        },
+                    ));
+                }
             }
         }
         if let Some((_, fitted)) = best {
             return Ok(fitted);
         }
     }
+    let (lo, hi) = rate_range(hidden, &bppc);
+    if target < lo || target > hi {
+        bail!(
+            "no shape lands within {:.0}% of {target} BPPC for this set: its shapes run from {lo:.3} to {hi:.3} BPPC (network and headers included)",
+            tolerance * 100.0
+        )
+    }
+    // Between two channel steps: the nearest rates on either side, of the nearest design.
+    let family = families[0];
+    let rates: Vec<f64> = (1..=ntc_format::MAX_GRID_CHANNELS)
+        .flat_map(|c0| designs(family, hidden, c0))
+        .map(|s| bppc(&s))
+        .collect();
+    let below = rates
+        .iter()
+        .copied()
+        .filter(|&r| r < target)
+        .fold(lo, f64::max);
+    let above = rates
+        .iter()
+        .copied()
+        .filter(|&r| r > target)
+        .fold(hi, f64::min);
     bail!(
-        "no shape lands within {:.0}% of {target} BPPC for this set: the shapes it can take run from {reach_lo:.3} to {reach_hi:.3} BPPC (network and headers included)",
+        "no shape lands within {:.0}% of {target} BPPC for this set (one latent channel more or less is a larger step at this rate): the nearest are {below:.3} and {above:.3} BPPC",
         tolerance * 100.0
     )
 }
@@ -433,7 +429,7 @@ mod tests {
 
     #[test]
     fn table_1_of_the_paper() {
-        let l = level_layout(1024, 1024, 11, 2, GRID_SCALE_ONE);
+        let l = level_layout(1024, 1024, 11, 2);
         let got: Vec<_> = l
             .iter()
             .map(|l| (l.g0.0, l.g1.0, l.first_mip, l.last_mip))
@@ -461,7 +457,7 @@ mod tests {
         ] {
             for shift in [1, 2] {
                 let m = ntc_format::full_mip_count(w, h);
-                let l = level_layout(w, h, m, shift, GRID_SCALE_ONE);
+                let l = level_layout(w, h, m, shift);
                 assert_eq!(l[0].first_mip, 0);
                 assert_eq!(l.last().unwrap().last_mip, m - 1);
                 for pair in l.windows(2) {

@@ -237,37 +237,31 @@ pub fn init_model(data: &TextureSetData, shape: &Shape, seed: u64) -> Model {
     let mip_count = data.mips.len() as u32;
     let mut rng = Rng::stream(seed, 0x1417, 0);
     let init = 0.1f32;
-    let levels = level_layout(
-        data.width,
-        data.height,
-        mip_count,
-        shape.g0_shift,
-        shape.grid_scale,
-    )
-    .into_iter()
-    .map(|l| {
-        let mut grid = |(w, h): (u32, u32), channels: u32, bits: u8| {
-            let mut g = LatentGrid {
-                width: w,
-                height: h,
-                channels,
-                bits,
-                values: Vec::new(),
+    let levels = level_layout(data.width, data.height, mip_count, shape.g0_shift)
+        .into_iter()
+        .map(|l| {
+            let mut grid = |(w, h): (u32, u32), channels: u32, bits: u8| {
+                let mut g = LatentGrid {
+                    width: w,
+                    height: h,
+                    channels,
+                    bits,
+                    values: Vec::new(),
+                };
+                let (lo, hi) = g.range();
+                g.values = (0..w as usize * h as usize * channels as usize)
+                    .map(|_| rng.uniform(-init, init).clamp(lo, hi))
+                    .collect();
+                g
             };
-            let (lo, hi) = g.range();
-            g.values = (0..w as usize * h as usize * channels as usize)
-                .map(|_| rng.uniform(-init, init).clamp(lo, hi))
-                .collect();
-            g
-        };
-        ModelLevel {
-            first_mip: l.first_mip,
-            last_mip: l.last_mip,
-            g0: grid(l.g0, shape.c0, shape.b0),
-            g1: grid(l.g1, shape.c1, shape.b1),
-        }
-    })
-    .collect();
+            ModelLevel {
+                first_mip: l.first_mip,
+                last_mip: l.last_mip,
+                g0: grid(l.g0, shape.c0, shape.b0),
+                g1: grid(l.g1, shape.c1, shape.b1),
+            }
+        })
+        .collect();
     let c = data.channel_count();
     let mut model = Model::new(
         data.width,

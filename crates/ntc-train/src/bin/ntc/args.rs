@@ -75,6 +75,17 @@ fn bppc(s: &str) -> Result<f64, String> {
     }
 }
 
+/// `--target-psnr-channel NAME=DB`.
+fn channel_target(s: &str) -> Result<(String, f64), String> {
+    let (name, db) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?}: give NAME=DB, e.g. normal=38"))?;
+    let db: f64 = db
+        .parse()
+        .map_err(|_| format!("{s:?}: {db:?} is not a number of dB"))?;
+    Ok((name.to_string(), db))
+}
+
 /// `--threads`: at least 1.
 fn threads(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
@@ -102,6 +113,15 @@ pub struct CompressArgs {
     #[arg(long, value_name = "BPPC", value_parser = bppc,
           conflicts_with_all = ["g0_divisor", "c0", "b0", "c1", "b1"])]
     pub bppc: Option<f64>,
+    /// Experimental: find the smallest file whose pooled PSNR reaches this many dB (three
+    /// short trials, then one run at the predicted rate: about 1.6 times one run's time
+    /// budget; it may overshoot the target, docs/TRAINING.md "Rate control").
+    #[arg(long, value_name = "DB", help_heading = "Rate control")]
+    pub target_psnr: Option<f64>,
+    /// A channel (normal.x) or a map (normal: each of its channels) that must reach DB too;
+    /// repeatable.
+    #[arg(long, value_name = "NAME=DB", value_parser = channel_target, help_heading = "Rate control")]
+    pub target_psnr_channel: Vec<(String, f64)>,
     /// Training steps: alone, exactly this many (reproducible); with --time-budget, at most
     /// this many.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -206,6 +226,12 @@ impl CompressArgs {
                 ..TrainConfig::default()
             },
             addressing: self.addressing.into(),
+            target: (self.target_psnr.is_some() || !self.target_psnr_channel.is_empty()).then(
+                || ntc_train::target::QualityTarget {
+                    psnr: self.target_psnr,
+                    channels: self.target_psnr_channel.clone(),
+                },
+            ),
         }
     }
 }

@@ -35,10 +35,35 @@ pub fn run(args: &CompressArgs) -> Result<()> {
             }
             Event::Shape(chosen) => eprintln!("{}", describe_shape(chosen)),
             Event::Training(p) => reporter.update(p),
+            Event::Trial(t) => {
+                reporter.finish();
+                eprintln!(
+                    "trial: {:.3} BPPC for {} of the run's length: PSNR {:.2} dB, {:+.2} dB from the target ({:.0} s)",
+                    t.bppc,
+                    share(t.length),
+                    t.psnr,
+                    t.margin,
+                    t.seconds
+                );
+                reporter = Reporter::new();
+            }
             _ => {}
         },
     )?;
     reporter.finish();
+    if let Some(last) = c.trials.last() {
+        let verdict = if last.margin >= 0.0 {
+            format!("reached, {:+.2} dB", last.margin)
+        } else {
+            format!("missed by {:.2} dB", -last.margin)
+        };
+        println!(
+            "target {verdict}: {} runs in {:.0} s, the last at {:.3} BPPC",
+            c.trials.len(),
+            c.seconds,
+            last.bppc
+        );
+    }
     let secs = c.training.elapsed.as_secs_f64();
     println!(
         "{}: PSNR {:.2} dB, {:.3} BPPC, {} bytes; {} steps x {} texels in {:.1} s ({:.2} M texel-samples/s, {} threads)",
@@ -55,15 +80,19 @@ pub fn run(args: &CompressArgs) -> Result<()> {
     Ok(())
 }
 
+/// A share of a run: "1/8", "1/4", "all".
+fn share(length: f64) -> String {
+    if length >= 1.0 {
+        "all".to_string()
+    } else {
+        format!("1/{:.0}", 1.0 / length)
+    }
+}
+
 /// One line on the shape to train: grids, channels, bits, network, and its rate.
 fn describe_shape(c: &ntc_train::ChosenShape) -> String {
     let s = &c.shape;
-    let scale = f64::from(s.grid_scale) / f64::from(ntc_train::profile::GRID_SCALE_ONE);
-    let grids = if s.grid_scale == ntc_train::profile::GRID_SCALE_ONE {
-        format!("G0 at W/{}", 1 << s.g0_shift)
-    } else {
-        format!("G0 at W/{} x {scale:.3}", 1 << s.g0_shift)
-    };
+    let grids = format!("G0 at W/{}", 1 << s.g0_shift);
     let hidden: Vec<String> = s.hidden.iter().map(|h| h.to_string()).collect();
     let why = match (&c.target, &c.note) {
         (Some(t), _) => format!("aimed at {t:.3}"),
