@@ -115,37 +115,13 @@ impl Options {
     /// The rate, in BPPC, of the file `shape` makes for `data`: its whole encoded length
     /// ([`ntc_format::encoded_len`]: latents, network, headers, metadata).
     pub fn shape_bppc(&self, shape: &Shape, data: &TextureSetData) -> f64 {
+        self.rate_of(data)(shape)
+    }
+
+    /// [`Options::shape_bppc`] for many shapes of one set: the parts that do not depend on
+    /// the shape (texture set, metadata, precision) are made once.
+    pub fn rate_of<'a>(&'a self, data: &'a TextureSetData) -> impl Fn(&Shape) -> f64 + 'a {
         let mips = data.mips.len() as u32;
-        let levels: Vec<[GridShape; 2]> =
-            level_layout(data.width, data.height, mips, shape.g0_shift)
-                .iter()
-                .map(|l| {
-                    let grid = |(width, height): (u32, u32), channels, bits| GridShape {
-                        width,
-                        height,
-                        channels,
-                        bits,
-                    };
-                    [
-                        grid(l.g0, shape.c0, shape.b0),
-                        grid(l.g1, shape.c1, shape.b1),
-                    ]
-                })
-                .collect();
-        let widths: Vec<u32> = std::iter::once(ntc_format::input_len(shape.c0, shape.c1))
-            .chain(shape.hidden.iter().map(|&h| h as u32))
-            .chain(std::iter::once(data.channel_count() as u32))
-            .collect();
-        // int8 networks keep the first layer's last input (the LOD) in f32 (`train.rs`).
-        let layers: Vec<LayerShape> = widths
-            .windows(2)
-            .enumerate()
-            .map(|(l, w)| LayerShape {
-                inputs: w[0],
-                outputs: w[1],
-                float_inputs: u32::from(self.train.int8 && l == 0),
-            })
-            .collect();
         let precision = if self.train.int8 {
             WeightPrecision::Int8
         } else {
@@ -154,13 +130,47 @@ impl Options {
         let mut metadata = self.metadata(100_000);
         metadata.push(("psnr".to_string(), "00.000".to_string()));
         let texture_set = crate::model::texture_set_of(data, mips, self.addressing);
-        let bytes = ntc_format::encoded_len(&texture_set, &levels, precision, &layers, &metadata);
-        ntc_format::bppc(bytes, data.width, data.height, data.channel_count())
+        move |shape: &Shape| {
+            let levels: Vec<[GridShape; 2]> =
+                level_layout(data.width, data.height, mips, shape.g0_shift)
+                    .iter()
+                    .map(|l| {
+                        let grid = |(width, height): (u32, u32), channels, bits| GridShape {
+                            width,
+                            height,
+                            channels,
+                            bits,
+                        };
+                        [
+                            grid(l.g0, shape.c0, shape.b0),
+                            grid(l.g1, shape.c1, shape.b1),
+                        ]
+                    })
+                    .collect();
+            let widths: Vec<u32> = std::iter::once(ntc_format::input_len(shape.c0, shape.c1))
+                .chain(shape.hidden.iter().map(|&h| h as u32))
+                .chain(std::iter::once(data.channel_count() as u32))
+                .collect();
+            // int8 networks keep the first layer's last input (the LOD) in f32 (`train.rs`).
+            let layers: Vec<LayerShape> = widths
+                .windows(2)
+                .enumerate()
+                .map(|(l, w)| LayerShape {
+                    inputs: w[0],
+                    outputs: w[1],
+                    float_inputs: u32::from(self.train.int8 && l == 0),
+                })
+                .collect();
+            let bytes =
+                ntc_format::encoded_len(&texture_set, &levels, precision, &layers, &metadata);
+            ntc_format::bppc(bytes, data.width, data.height, data.channel_count())
+        }
     }
 
     /// The shape to train for `data`: fitted to the rate by [`fit_rate`] (`bppc` within
-    /// [`RATE_TOLERANCE`], or the profile's name within [`PROFILE_RATE_TOLERANCE`]); the profile's table shape where manual
-    /// shape options set the grids, or where the set is too small for the profile's rate.
+    /// [`RATE_TOLERANCE`], or the profile's name within [`PROFILE_RATE_TOLERANCE`]); the
+    /// profile's table shape where manual shape options set the grids, or where the set is
+    /// too small for the profile's rate.
     ///
     /// # Errors
     /// An override the format cannot store; a `bppc` no shape reaches for this set.
@@ -181,9 +191,7 @@ impl Options {
         } else {
             PROFILE_RATE_TOLERANCE
         };
-        match fit_rate(target, tolerance, &table.hidden, |s| {
-            self.shape_bppc(s, data)
-        }) {
+        match fit_rate(target, tolerance, &table.hidden, self.rate_of(data)) {
             Ok(f) => Ok(ChosenShape {
                 shape: f.shape,
                 bppc: f.bppc,
@@ -231,15 +239,16 @@ impl Options {
                 x.is_finite() && x > 0.0,
                 "--bppc must be a positive number of bits per pixel per channel, not {x}"
             );
-            ensure!(
-                !self.grids_overridden(),
-                "--bppc chooses the grids itself: give it without --g0-divisor, --c0, --b0, --c1 and --b1"
-            );
         }
-        if self.target.is_some() {
+        let chooser = match (self.bppc, &self.target) {
+            (Some(_), _) => Some("--bppc"),
+            (None, Some(_)) => Some("a quality target"),
+            (None, None) => None,
+        };
+        if let Some(who) = chooser {
             ensure!(
                 !self.grids_overridden(),
-                "a quality target chooses the rate: give it without --g0-divisor, --c0, --b0, --c1 and --b1"
+                "{who} chooses the grids itself: give it without --g0-divisor, --c0, --b0, --c1 and --b1"
             );
         }
         self.shape().map(drop)

@@ -120,7 +120,7 @@ pub(crate) fn compress_to_target(
     target.check(data)?;
     let total = std::time::Instant::now();
     let hidden = options.shape()?.hidden;
-    let (lo, hi) = rate_range(&hidden, |s| options.shape_bppc(s, data));
+    let (lo, hi) = rate_range(&hidden, options.rate_of(data));
     ensure!(
         lo < hi,
         "the set is too small for a rate search: no shape lands on a rate of its own"

@@ -103,8 +103,8 @@ pub struct CompressArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// Quality profile, named for its rate in bits per pixel per channel: 0.2, 0.5, 1.0 or
-    /// 2.25. The grids and channels are fitted to that rate (within 2%) for the set's size
-    /// and channel count; a set too small for it gets the profile's own shape.
+    /// 2.25. The latent channel counts are fitted to that rate (within 5%) for the set's
+    /// size and channel count; a set too small for it gets the profile's own shape.
     #[arg(long, default_value = "1.0")]
     pub profile: Profile,
     /// Aim at this rate instead, in bits per pixel per channel (the whole file over width x
