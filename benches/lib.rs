@@ -70,6 +70,7 @@ pub fn synthetic_material(width: u32, height: u32, channels: u32, c0: u32, c1: u
             source: None,
             component: 0,
             mapping: OutputMapping::default(),
+            derived: None,
         })
         .collect();
     Material {

@@ -35,12 +35,14 @@ struct NtcLevel {
 struct NtcMaterial {
     // (width, height, mip count, addressing: 0 wrap, 1 clamp)
     size: vec4<u32>,
-    // (feature level count, channel count, 0, 0)
+    // (feature level count, channel count, network channel count = first derived channel, 0)
     counts: vec4<u32>,
     // The feature level of mip m is level_of_mip[m / 4][m % 4].
     level_of_mip: array<vec4<u32>, 4>,
     levels: array<NtcLevel, 16>,
-    // (scale, offset, 0, 0) of each channel's output mapping; zero past the channel count.
+    // (scale, offset, derivation kind, x + 16 y) of each channel: the output mapping, and for
+    // a derived channel (format 1.2; kind 1 = unit-normal z) the channels it is computed
+    // from. Zero past the channel count.
     mapping: array<vec4<f32>, 16>,
 }
 
@@ -228,6 +230,18 @@ fn ntc_decode_texel(mip_in: u32, xy_in: vec2<u32>) -> NtcTexel {
             let m = ntc_material.mapping[c4 * 4u + r];
             t.v[c4][r] = clamp(f32(x[c4][r]) * m.x + m.y, 0.0, 1.0);
         }
+    }
+    // Derived channels come after the network's (the loop above filled them with unused
+    // values): a unit normal's z from its x and y, docs/FORMAT.md section 6.5.
+    for (var c = ntc_material.counts.z; c < NTC_CHANNELS; c++) {
+        let m = ntc_material.mapping[c];
+        let inputs = u32(m.w);
+        let cx = inputs % 16u;
+        let cy = inputs / 16u;
+        let u = t.v[cx / 4u][cx % 4u] * 2.0 - 1.0;
+        let w = t.v[cy / 4u][cy % 4u] * 2.0 - 1.0;
+        let z = sqrt(max(1.0 - (u * u + w * w), 0.0));
+        t.v[c / 4u][c % 4u] = clamp(z * m.x + m.y, 0.0, 1.0);
     }
     return t;
 }

@@ -7,7 +7,7 @@
 use ntc_format::{
     Addressing, ColorSpace, Limits, Material, ReferenceDecoder, SampleFormat, Semantic, SourceMap,
 };
-use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_PATH};
+use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_DERIVED_PATH, GOLDEN_PATH};
 use ntc_train::Kernel;
 use ntc_train::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
 use ntc_train::model::Model;
@@ -27,6 +27,12 @@ fn read(path: &str) -> Material {
 /// A small material trained here: 19x11 (odd sizes), 3 channels, a few steps, clamp; with
 /// `int8`, trained for and stored with int8 weights.
 fn trained(int8: bool) -> Material {
+    trained_with(int8, false)
+}
+
+/// [`trained`], with `derived`: its third channel a unit-normal z of the first two (format
+/// 1.2), so the network is trained on two outputs.
+fn trained_with(int8: bool, derived: bool) -> Material {
     let (w, h, c) = (19u32, 11u32, 3usize);
     let data: Vec<f32> = (0..w * h)
         .flat_map(|i| {
@@ -40,11 +46,16 @@ fn trained(int8: bool) -> Material {
         color_space: ColorSpace::Linear,
         source: 0,
         component: i,
+        derived: None,
     };
+    let mut channels: Vec<ChannelInfo> = (0..c as u8).map(channel).collect();
+    if derived {
+        channels[2].derived = Some(ntc_format::Derivation::NormalZ { x: 0, y: 1 });
+    }
     let set = TextureSetData {
         width: w,
         height: h,
-        channels: (0..c as u8).map(channel).collect(),
+        channels,
         sources: vec![SourceMap {
             name: "t.png".into(),
             components: 3,
@@ -124,6 +135,22 @@ fn check(name: &str, material: &Material) {
 fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_the_golden_files() {
     check("golden.ntc", &read(GOLDEN_PATH));
     check("golden_clamp.ntc", &read(GOLDEN_CLAMP_PATH));
+    check("golden_derived.ntc", &read(GOLDEN_DERIVED_PATH));
+}
+
+/// Derived channels (§6.5) are the same scalar steps after the network on every decoder.
+#[test]
+fn every_cpu_decoder_matches_the_reference_bit_for_bit_on_derived_channels() {
+    let m = trained_with(false, true);
+    assert_eq!(m.texture_set.network_channels(), 2);
+    assert_eq!(m.network.layers.last().unwrap().outputs, 2);
+    check("a small trained material with a derived channel", &m);
+    let m = trained_with(true, true);
+    check("the same trained for int8", &m);
+    check(
+        "golden_derived.ntc as int8",
+        &ntc_tests::to_int8(&read(GOLDEN_DERIVED_PATH)),
+    );
 }
 
 #[test]

@@ -4,8 +4,9 @@
 
 use ntc_format::{Limits, Material, ReferenceDecoder};
 use ntc_tests::{
-    GOLDEN_CLAMP_PATH, GOLDEN_INT8_PATH, GOLDEN_PATH, RawSection, build_container,
-    golden_clamp_material, golden_int8_material, golden_material, split_sections,
+    GOLDEN_CLAMP_PATH, GOLDEN_DERIVED_PATH, GOLDEN_INT8_PATH, GOLDEN_PATH, RawSection,
+    build_container, golden_clamp_material, golden_derived_material, golden_int8_material,
+    golden_material, split_sections,
 };
 
 /// Largest difference allowed between the f32 reference decoder and the f64 decoder below,
@@ -34,6 +35,37 @@ fn golden_int8_file_decodes_as_the_spec_says() {
     let bytes = std::fs::read(GOLDEN_INT8_PATH).expect("golden int8 file");
     assert_eq!(u16::from_le_bytes([bytes[10], bytes[11]]), 1, "format 1.1");
     compare_all_texels(&bytes);
+}
+
+#[test]
+fn golden_derived_file_is_reproducible() {
+    check_reproducible(GOLDEN_DERIVED_PATH, &golden_derived_material());
+}
+
+#[test]
+fn golden_derived_file_decodes_as_the_spec_says() {
+    let bytes = std::fs::read(GOLDEN_DERIVED_PATH).expect("golden derived file");
+    assert_eq!(u16::from_le_bytes([bytes[10], bytes[11]]), 2, "format 1.2");
+    let (_, _, sections) = split_sections(&bytes);
+    let derv = sections
+        .iter()
+        .find(|s| &s.tag == b"DERV")
+        .expect("a DERV section");
+    assert_eq!(
+        derv.flags, 1,
+        "DERV is required: an older reader must refuse the file"
+    );
+    assert_eq!(derv.payload, [1, 0, 0, 0, 1, 3, 4, 0]);
+    compare_all_texels(&bytes);
+    // Both branches of the derivation occur: x^2 + y^2 past 1 (z = 0, stored 0.5) and not.
+    let material = Material::from_bytes(&bytes, &Limits::default()).unwrap();
+    let decoder = ReferenceDecoder::new(&material).unwrap();
+    let z: Vec<f32> = (0..material.texture_set.mip_count)
+        .flat_map(|m| decoder.decode_mip(m, &Limits::default()).unwrap().data)
+        .skip(6)
+        .step_by(7)
+        .collect();
+    assert!(z.contains(&0.5) && z.iter().any(|&v| v > 0.6), "{z:?}");
 }
 
 fn check_reproducible(path: &str, material: &Material) {
@@ -83,7 +115,7 @@ fn compare_all_texels(bytes: &[u8]) {
     let spec = SpecDecoder::parse(bytes);
     let material = Material::from_bytes(bytes, &Limits::default()).expect("file reads");
     let decoder = ReferenceDecoder::new(&material).unwrap();
-    let mut texel = vec![0.0f32; spec.scale.len()];
+    let mut texel = vec![0.0f32; spec.scale.len() + spec.derived.len()];
     let mut worst = 0.0f64;
     let mut count = 0;
     for mip in 0..spec.mips {
@@ -95,13 +127,22 @@ fn compare_all_texels(bytes: &[u8]) {
                 let expected = spec.decode(mip, x, y);
                 decoder.decode_texel(mip, x, y, &mut texel);
                 assert_eq!(image.texel(x, y), &texel[..], "decode_mip == decode_texel");
+                assert_eq!(expected.len(), texel.len());
                 for (c, (&got, &want)) in texel.iter().zip(&expected).enumerate() {
                     let err = (f64::from(got) - want).abs();
-                    worst = worst.max(err);
+                    // A derived z is sqrt(s): an error d in s (at most 8 TOLERANCE from
+                    // x and y) moves it by at most min(sqrt(d), d / z), halved by its mapping.
+                    let tolerance = if c < spec.scale.len() {
+                        worst = worst.max(err);
+                        TOLERANCE
+                    } else {
+                        let (d, z) = (8.0 * TOLERANCE, 2.0 * want - 1.0);
+                        TOLERANCE + 0.5 * d.sqrt().min(d / z.max(1e-12))
+                    };
                     assert!(
-                        err <= TOLERANCE,
+                        err <= tolerance,
                         "mip {mip} texel ({x}, {y}) channel {c}: reference decoder {got}, \
-                         spec {want}, |diff| {err:e} > {TOLERANCE:e}"
+                         spec {want}, |diff| {err:e} > {tolerance:e}"
                     );
                 }
                 count += 1;
@@ -138,8 +179,11 @@ struct SpecDecoder {
     height: u32,
     mips: u32,
     clamp: bool,
+    /// The network channels' mappings.
     scale: Vec<f64>,
     offset: Vec<f64>,
+    /// Derived channels (1.2), after the network's: (x, y, scale, offset) of each.
+    derived: Vec<(usize, usize, f64, f64)>,
     /// (first mip, last mip, [g0, g1]) per level.
     levels: Vec<(u32, u32, [SpecGrid; 2])>,
     layers: Vec<SpecLayer>,
@@ -229,6 +273,22 @@ impl SpecDecoder {
             t.take(4);
             scale.push(t.f32());
             offset.push(t.f32());
+        }
+        // DERV (1.2): the last D channels are derived; the network outputs the others.
+        let mut derived = Vec::new();
+        if let Some(d) = sections.iter().find(|s| &s.tag == b"DERV") {
+            let mut d = Bytes(&d.payload);
+            let count = usize::from(d.u8());
+            d.take(3);
+            let first = scale.len() - count;
+            for k in 0..count {
+                assert_eq!(d.u8(), 1, "unit-normal z");
+                let (x, y) = (usize::from(d.u8()), usize::from(d.u8()));
+                d.take(1);
+                derived.push((x, y, scale[first + k], offset[first + k]));
+            }
+            scale.truncate(first);
+            offset.truncate(first);
         }
 
         let mut l = Bytes(&find(b"LATN").payload);
@@ -334,6 +394,7 @@ impl SpecDecoder {
             clamp,
             scale,
             offset,
+            derived,
             levels,
             layers,
         }
@@ -431,10 +492,18 @@ impl SpecDecoder {
                 })
                 .collect();
         }
-        a.iter()
+        let mut out: Vec<f64> = a
+            .iter()
             .enumerate()
             .map(|(c, y)| (self.scale[c] * y + self.offset[c]).clamp(0.0, 1.0))
-            .collect()
+            .collect();
+        // Derived: the unit-normal z of two stored values mapped back to [-1, 1].
+        for &(x, y, scale, offset) in &self.derived {
+            let (u, w) = (2.0 * out[x] - 1.0, 2.0 * out[y] - 1.0);
+            let z = (1.0 - u * u - w * w).max(0.0).sqrt();
+            out.push((scale * z + offset).clamp(0.0, 1.0));
+        }
+        out
     }
 }
 

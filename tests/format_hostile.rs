@@ -580,3 +580,72 @@ fn int8_layers_wider_than_512_inputs_are_refused() {
         "{err}"
     );
 }
+
+/// `golden_derived.ntc` (format 1.2) with its `DERV` payload edited, or the section
+/// dropped, and checksums fixed.
+fn edit_derv(edit: impl FnOnce(&mut Vec<RawSection>)) -> Vec<u8> {
+    let bytes = std::fs::read(ntc_tests::GOLDEN_DERIVED_PATH).expect("golden derived file");
+    let (major, minor, mut sections) = split_sections(&bytes);
+    edit(&mut sections);
+    build_container(major, minor, &sections)
+}
+
+#[test]
+fn derived_channel_sections_with_bad_values_are_refused() {
+    let payload = |edit: fn(&mut Vec<u8>)| {
+        edit_derv(move |s| edit(&mut s.iter_mut().find(|s| &s.tag == b"DERV").unwrap().payload))
+    };
+    read_bounded(&payload(|_| {})).expect("the derived golden material reads");
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("count 0", payload(|p| p[0] = 0), "derived channel count"),
+        // All 7 channels derived: no network channel is left.
+        ("count 7", payload(|p| p[0] = 7), "derived channel count"),
+        // Two derivations declared, one present.
+        ("count 2", payload(|p| p[0] = 2), "derivation"),
+        ("a reserved byte", payload(|p| p[1] = 1), "reserved"),
+        ("kind 2", payload(|p| p[4] = 2), "derivation kind"),
+        ("kind 0", payload(|p| p[4] = 0), "derivation kind"),
+        // Channel 6 is the derived one itself, past the 6 network channels.
+        ("input x 6", payload(|p| p[5] = 6), "derivation input x"),
+        ("input y 200", payload(|p| p[6] = 200), "derivation input y"),
+        ("x equal to y", payload(|p| p[6] = 3), "x and y must differ"),
+        ("the last reserved byte", payload(|p| p[7] = 1), "reserved"),
+        ("a byte more", payload(|p| p.push(0)), "unused bytes"),
+        (
+            "a byte less",
+            payload(|p| {
+                p.pop();
+            }),
+            "truncated",
+        ),
+        // Without DERV the 7 channels are all network outputs, and the network has 6.
+        (
+            "no DERV section",
+            edit_derv(|s| s.retain(|s| &s.tag != b"DERV")),
+            "6 outputs",
+        ),
+    ];
+    for (what, bytes, names) in cases {
+        let err = expect_err(&bytes, what);
+        assert!(err.to_string().contains(names), "{what}: {err}");
+    }
+    // Derived channels must come last, whatever the file says (validate on a material).
+    let mut m = ntc_tests::golden_derived_material();
+    m.texture_set.channels.swap(5, 6);
+    let err = m.to_bytes().unwrap_err().to_string();
+    assert!(err.contains("derived channels come last"), "{err}");
+}
+
+#[test]
+fn a_reader_without_derived_channels_refuses_them_by_name() {
+    // What a 1.1 reader sees: DERV is a section with the required flag that it does not
+    // know. Renaming the tag gives this reader the same view.
+    let bytes = edit_derv(|s| {
+        s.iter_mut().find(|s| &s.tag == b"DERV").unwrap().tag = *b"DERX";
+    });
+    let err = expect_err(&bytes, "unknown required DERX");
+    assert!(
+        matches!(err, Error::UnknownRequiredSection { .. }) && err.to_string().contains("DERX"),
+        "{err}"
+    );
+}

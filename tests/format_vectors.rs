@@ -2,7 +2,7 @@
 //! and code cannot drift) and checked bit for bit against `ReferenceDecoder`.
 
 use ntc_format::{Limits, Material, ReferenceDecoder};
-use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_INT8_PATH, GOLDEN_PATH};
+use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_DERIVED_PATH, GOLDEN_INT8_PATH, GOLDEN_PATH};
 
 const FORMAT_MD: &str = include_str!("../docs/FORMAT.md");
 
@@ -22,10 +22,11 @@ const TEXELS: [(u32, u32, u32); 11] = [
     (0, 1, 5),
 ];
 
-const FILES: [(&str, &str); 3] = [
+const FILES: [(&str, &str); 4] = [
     ("golden.ntc", GOLDEN_PATH),
     ("golden_clamp.ntc", GOLDEN_CLAMP_PATH),
     ("golden_int8.ntc", GOLDEN_INT8_PATH),
+    ("golden_derived.ntc", GOLDEN_DERIVED_PATH),
 ];
 
 /// One row of the page's table: file, mip, x, y and the decoded values as f32 bit patterns.

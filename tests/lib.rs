@@ -17,6 +17,10 @@ pub const GOLDEN_CLAMP_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/g
 /// Path of the checked-in int8 twin of the golden file (format 1.1).
 pub const GOLDEN_INT8_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/golden_int8.ntc");
 
+/// Path of the checked-in twin of the golden file with a derived normal z (format 1.2).
+pub const GOLDEN_DERIVED_PATH: &str =
+    concat!(env!("CARGO_MANIFEST_DIR"), "/data/golden_derived.ntc");
+
 /// SplitMix64: a tiny, fully specified PRNG (Steele, Lea, Flood 2014), so the golden file
 /// can be regenerated bit for bit by anyone.
 #[derive(Debug, Clone)]
@@ -116,6 +120,7 @@ pub fn golden_material() -> Material {
             scale: 0.25 + 0.05 * f32::from(component),
             offset: 0.5,
         },
+        derived: None,
     };
     Material {
         texture_set: TextureSet {
@@ -185,6 +190,27 @@ pub fn golden_clamp_material() -> Material {
 /// quantized by [`to_int8`], everything else the same.
 pub fn golden_int8_material() -> Material {
     to_int8(&golden_material())
+}
+
+/// The twin of [`golden_material`] with a derived channel (`golden_derived.ntc`, format
+/// 1.2): a seventh channel, `normal.z` from component 2 of `golden_normal.png`, the
+/// unit-normal z of channels 3 and 4 (normal x, y) with mapping `(0.5, 0.5)`. The network
+/// is the same, with its 6 outputs.
+pub fn golden_derived_material() -> Material {
+    let mut m = golden_material();
+    m.texture_set.channels.push(Channel {
+        name: "normal.z".into(),
+        semantic: Semantic::Normal,
+        color_space: ColorSpace::Linear,
+        source: Some(1),
+        component: 2,
+        mapping: OutputMapping {
+            scale: 0.5,
+            offset: 0.5,
+        },
+        derived: Some(Derivation::NormalZ { x: 3, y: 4 }),
+    });
+    m
 }
 
 /// One section as laid out in a file.

@@ -39,6 +39,15 @@ const F16_MEAN: f64 = 5e-4;
 const INT8_MAX: f32 = 4e-3;
 const INT8_MEAN: f64 = 5e-5;
 
+/// A derived channel (format 1.2, `docs/FORMAT.md` §6.6): the error `e` of its inputs,
+/// through the square root, whose slope grows without bound as `z` goes to 0, plus 1e-6
+/// for the GPU's square root itself. `stored` is the reference's stored value.
+fn derived_bound(e: f32, stored: f32) -> f32 {
+    let z = 2.0 * stored - 1.0;
+    let d = 8.0 * e;
+    e + 0.5 * d.sqrt().min(d / z.max(1e-12)) + 1e-6
+}
+
 fn runtime(precision: Precision) -> Runtime {
     let g = gpu();
     block_on(Runtime::new(
@@ -77,6 +86,12 @@ fn compare_on(
         assert_eq!(gpu_material.precision(), precision);
         let mut worst = 0f32;
         let (mut sum, mut n) = (0f64, 0usize);
+        // Derived channels (the last ones) have their own bound and are reported apart.
+        let (channels, network) = (
+            m.texture_set.channels.len(),
+            m.texture_set.network_channels(),
+        );
+        let mut worst_derived = 0f32;
         for (mip, want) in reference_mips(&m).iter().enumerate() {
             let got = block_on(rt.read_mip(&gpu_material, mip as u32))?;
             assert_eq!(
@@ -85,6 +100,14 @@ fn compare_on(
             );
             for (i, (a, b)) in got.data.iter().zip(&want.data).enumerate() {
                 let d = (a - b).abs();
+                if i % channels >= network {
+                    assert!(
+                        d <= derived_bound(max_bound, *b),
+                        "{name}, {precision:?}: mip {mip} derived value {i} is {a}, reference {b}"
+                    );
+                    worst_derived = worst_derived.max(d);
+                    continue;
+                }
                 assert!(
                     d <= max_bound,
                     "{name}, {precision:?}: mip {mip} value {i} is {a}, reference {b}"
@@ -95,8 +118,13 @@ fn compare_on(
             }
         }
         let mean = sum / n as f64;
+        let derived = if network < channels {
+            format!("; derived channels max {worst_derived:.3e}")
+        } else {
+            String::new()
+        };
         eprintln!(
-            "{precision:?} on {}, {name}: max |gpu - reference| {worst:.3e}, mean {mean:.3e} over {n} values",
+            "{precision:?} on {}, {name}: max |gpu - reference| {worst:.3e}, mean {mean:.3e} over {n} values{derived}",
             gpu().name
         );
         assert!(mean <= mean_bound, "{name}: mean error {mean:e}");

@@ -109,5 +109,9 @@ pub fn all() -> Vec<(&'static str, Material)> {
         ("trained 37x64 profile 1.0, 9 channels, clamp", p1),
         ("golden 13x7 (bits 1/2/4/8), wrap", golden),
         ("golden 13x7, clamp", golden_clamp),
+        (
+            "golden 13x7 with a derived normal z (1.2)",
+            ntc_tests::golden_derived_material(),
+        ),
     ]
 }

@@ -196,6 +196,11 @@ impl<'m> ReferenceDecoder<'m> {
         self.material.texture_set.channels.len()
     }
 
+    /// Outputs of the network: the channels that are not derived (the first ones).
+    pub fn output_count(&self) -> usize {
+        self.material.texture_set.network_channels()
+    }
+
     /// Length of the network input vector, `4*C0 + C1 + 13`.
     pub fn input_len(&self) -> usize {
         let l0 = &self.material.latents.levels[0];
@@ -272,10 +277,10 @@ impl<'m> ReferenceDecoder<'m> {
     /// t)`, a product then a sum (`docs/FORMAT.md` §6.4).
     ///
     /// # Panics
-    /// If `input.len() != self.input_len()` or `out.len() != self.channel_count()`.
+    /// If `input.len() != self.input_len()` or `out.len() != self.output_count()`.
     pub fn evaluate_network(&self, input: &[f32], out: &mut [f32]) {
         assert_eq!(input.len(), self.input_len());
-        assert_eq!(out.len(), self.channel_count());
+        assert_eq!(out.len(), self.output_count());
         let mut a = [0.0f32; MAX_LAYER_WIDTH as usize];
         let mut b = [0.0f32; MAX_LAYER_WIDTH as usize];
         let mut q = [0i32; MAX_LAYER_WIDTH as usize];
@@ -333,10 +338,13 @@ impl<'m> ReferenceDecoder<'m> {
         let mut input = [0.0f32; MAX_LAYER_WIDTH as usize];
         let input = &mut input[..self.input_len()];
         self.network_input(mip, x, y, input);
-        self.evaluate_network(input, out);
-        for (v, ch) in out.iter_mut().zip(&self.material.texture_set.channels) {
+        let t = &self.material.texture_set;
+        let n = t.network_channels();
+        self.evaluate_network(input, &mut out[..n]);
+        for (v, ch) in out.iter_mut().zip(&t.channels[..n]) {
             *v = ch.mapping.apply(*v);
         }
+        t.derive(out);
     }
 
     /// Decodes every texel of `mip`.

@@ -19,6 +19,8 @@ impl Tag {
     pub const NETWORK: Tag = Tag(*b"MLPW");
     /// The optional metadata section: UTF-8 key/value pairs.
     pub const METADATA: Tag = Tag(*b"META");
+    /// The derived-channel section (version 1.2): channels computed from other channels.
+    pub const DERIVED: Tag = Tag(*b"DERV");
 }
 
 impl fmt::Display for Tag {

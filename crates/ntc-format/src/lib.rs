@@ -27,7 +27,7 @@
 //!         width: 4, height: 4, mip_count: 3, addressing: Addressing::Wrap,
 //!         channels: vec![Channel {
 //!             name: "height".into(), semantic: Semantic::Height, color_space: ColorSpace::Linear,
-//!             source: None, component: 0, mapping: OutputMapping { scale: 1.0, offset: 0.5 },
+//!             source: None, component: 0, mapping: OutputMapping { scale: 1.0, offset: 0.5 }, derived: None,
 //!         }],
 //!         sources: vec![],
 //!     },

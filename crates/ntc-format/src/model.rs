@@ -27,7 +27,8 @@ pub struct TextureSet {
     pub mip_count: u32,
     /// How texel addresses outside the texture are resolved when sampling the grids.
     pub addressing: Addressing,
-    /// The channels, `1..=16`, in network-output order.
+    /// The channels, `1..=16`: the network's outputs in order, then the derived channels
+    /// ([`Channel::derived`], version 1.2), which always come last.
     pub channels: Vec<Channel>,
     /// The source image files the channels were taken from, `0..=16`.
     pub sources: Vec<SourceMap>,
@@ -37,6 +38,24 @@ impl TextureSet {
     /// Width and height of `mip`: `max(1, width >> mip)` by `max(1, height >> mip)`.
     pub fn mip_size(&self, mip: u32) -> (u32, u32) {
         mip_size(self.width, self.height, mip)
+    }
+
+    /// Channels the network outputs: those not [derived](Channel::derived), which come
+    /// first.
+    pub fn network_channels(&self) -> usize {
+        self.channels.iter().filter(|c| c.derived.is_none()).count()
+    }
+
+    /// Fills the derived channels of one decoded texel (`texel.len()` is the channel count)
+    /// from its network channels, which must already hold their stored values
+    /// (`docs/FORMAT.md` §6.5).
+    #[inline]
+    pub fn derive(&self, texel: &mut [f32]) {
+        for (c, ch) in self.channels.iter().enumerate() {
+            if let Some(d) = ch.derived {
+                texel[c] = ch.mapping.apply(d.value(texel));
+            }
+        }
     }
 }
 
@@ -166,8 +185,68 @@ pub struct Channel {
     pub source: Option<u8>,
     /// Component (0 = R ... 3 = A) of that source file.
     pub component: u8,
-    /// Maps the network output `y` to the stored value `clamp(y * scale + offset, 0, 1)`.
+    /// Maps the network output `y` to the stored value `clamp(y * scale + offset, 0, 1)`;
+    /// for a derived channel, maps the derived value the same way.
     pub mapping: OutputMapping,
+    /// `Some` for a channel that is not a network output but computed from other channels
+    /// of the same texel (version 1.2, section `DERV`): e.g. a normal map's z from its x
+    /// and y. Derived channels come after every network channel.
+    pub derived: Option<Derivation>,
+}
+
+/// How a derived channel is computed from the stored values of network channels
+/// (`docs/FORMAT.md` §2.1, §6.5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Derivation {
+    /// The z of a unit tangent-space normal from its x and y (kind 1):
+    /// `sqrt(max(0, 1 - X^2 - Y^2))` with `X = 2 v_x - 1`, `Y = 2 v_y - 1` from the stored
+    /// values `v_x`, `v_y` of channels `x` and `y`. With mapping `(0.5, 0.5)` it is stored
+    /// as normals are, `z * 0.5 + 0.5`.
+    NormalZ {
+        /// Index of the channel holding the normal's x (a network channel).
+        x: u8,
+        /// Index of the channel holding the normal's y (a network channel).
+        y: u8,
+    },
+}
+
+impl Derivation {
+    /// The code of the kind in the `DERV` section.
+    pub fn code(self) -> u8 {
+        match self {
+            Derivation::NormalZ { .. } => 1,
+        }
+    }
+
+    /// The channels it reads.
+    pub fn inputs(self) -> [u8; 2] {
+        match self {
+            Derivation::NormalZ { x, y } => [x, y],
+        }
+    }
+
+    /// The derived value, before the channel's mapping, from the stored values of `texel`
+    /// (indexed by channel), in the f32 order `docs/FORMAT.md` §6.5 fixes.
+    ///
+    /// ```
+    /// use ntc_format::Derivation;
+    /// let d = Derivation::NormalZ { x: 0, y: 1 };
+    /// assert_eq!(d.value(&[0.5, 0.5]), 1.0); // a flat normal
+    /// assert_eq!(d.value(&[1.0, 0.5]), 0.0); // lying in the surface
+    /// assert_eq!(d.value(&[1.0, 1.0]), 0.0); // past the unit circle: clamped
+    /// ```
+    #[inline]
+    pub fn value(self, texel: &[f32]) -> f32 {
+        match self {
+            Derivation::NormalZ { x, y } => {
+                let u = texel[usize::from(x)] * 2.0 - 1.0;
+                let w = texel[usize::from(y)] * 2.0 - 1.0;
+                let t = u * u + w * w;
+                (1.0 - t).max(0.0).sqrt()
+            }
+        }
+    }
 }
 
 /// The affine map from a network output to a channel's stored value in `[0, 1]`.

@@ -362,6 +362,7 @@ mod tests {
                 color_space: ColorSpace::Linear,
                 source,
                 component,
+                derived: None,
             })
             .collect();
         let source = |name: &str, components| SourceMap {
@@ -469,6 +470,7 @@ mod tests {
                 color_space: ColorSpace::Linear,
                 source: 0,
                 component: 0,
+                derived: None,
             }],
             sources: vec![],
             mips: mip_chain(

@@ -47,6 +47,7 @@ pub fn synthetic_set(w: u32, h: u32, c: usize) -> TextureSetData {
             color_space: ntc_format::ColorSpace::Linear,
             source: 0,
             component: i as u8,
+            derived: None,
         })
         .collect();
     TextureSetData {

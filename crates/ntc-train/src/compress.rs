@@ -149,7 +149,7 @@ impl Options {
                     .collect();
             let widths: Vec<u32> = std::iter::once(ntc_format::input_len(shape.c0, shape.c1))
                 .chain(shape.hidden.iter().map(|&h| h as u32))
-                .chain(std::iter::once(data.channel_count() as u32))
+                .chain(std::iter::once(data.network_channels() as u32))
                 .collect();
             // int8 networks keep the first layer's last input (the LOD) in f32 (`train.rs`).
             let layers: Vec<LayerShape> = widths

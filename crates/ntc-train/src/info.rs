@@ -19,6 +19,12 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
     // Writing to a String cannot fail.
     let _ = writeln!(
         s,
+        "format        .ntc {}.{} (the oldest version that holds it)",
+        ntc_format::VERSION_MAJOR,
+        material.minor_version()
+    );
+    let _ = writeln!(
+        s,
         "texture set   {} x {}, {} mips, {c} channels, {:?} addressing",
         t.width, t.height, t.mip_count, t.addressing
     );
@@ -53,9 +59,18 @@ pub fn describe(material: &Material, file_bytes: u64) -> Result<String> {
             }
             None => "-".to_string(),
         };
+        // A derived channel's y is computed from other channels, not a network output.
+        let derived = match ch.derived {
+            Some(d @ ntc_format::Derivation::NormalZ { .. }) => {
+                let [x, y] = d.inputs();
+                format!("   y = unit-normal z of channels {x}, {y} (derived, 1.2)")
+            }
+            Some(d) => format!("   derived (kind {})", d.code()),
+            None => String::new(),
+        };
         let _ = writeln!(
             s,
-            "  {i:>2} {:<14} {:<12} {:<8} from {source:<24} scale {} offset {}",
+            "  {i:>2} {:<14} {:<12} {:<8} from {source:<24} scale {} offset {}{derived}",
             ch.name,
             format!("{:?}", ch.semantic).to_lowercase(),
             format!("{:?}", ch.color_space).to_lowercase(),

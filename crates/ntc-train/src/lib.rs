@@ -35,7 +35,7 @@
 //! let data: Vec<f32> = (0..16 * 16).flat_map(|i| [(i % 16) as f32 / 15.0, 0.5]).collect();
 //! let channel = |i: u8| ntc_train::load::ChannelInfo {
 //!     name: format!("c{i}"), semantic: ntc_format::Semantic::Other,
-//!     color_space: ntc_format::ColorSpace::Linear, source: 0, component: i,
+//!     color_space: ntc_format::ColorSpace::Linear, source: 0, component: i, derived: None,
 //! };
 //! let set = ntc_train::load::TextureSetData {
 //!     width: 16, height: 16, channels: vec![channel(0), channel(1)], sources: vec![],

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result, bail, ensure};
-use ntc_format::{ColorSpace, SampleFormat, Semantic, SourceMap};
+use ntc_format::{ColorSpace, Derivation, SampleFormat, Semantic, SourceMap};
 
 /// What a map of a material is, as recognised from its file name or declared in a manifest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -131,6 +131,111 @@ pub struct LoadOptions {
     pub resize: bool,
     /// Downsample the set (Lanczos 3, aspect kept) so that its longer side is at most this.
     pub max_size: Option<u32>,
+    /// Whether a normal map's z is a network channel or derived from its x and y.
+    pub normal_z: NormalZ,
+}
+
+/// Whether the z of a three-component normal map is trained as a channel or derived from x
+/// and y by the decoder (`sqrt(1 - x^2 - y^2)`, format 1.2). Either way z stays a channel of
+/// the texture set: BPPC counts it and `eval` scores it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum NormalZ {
+    /// Derived where the source normals are unit length, that is where z derived from the
+    /// source's own x and y scores at least [`DERIVED_Z_MIN_PSNR`] against its z (pooled
+    /// over the mips `eval` scores): then the derivation costs far less than training's
+    /// error and frees a network output. Stored otherwise (many published normal maps are
+    /// not unit length, and their z is scored as authored).
+    #[default]
+    Auto,
+    /// Always a network channel.
+    Stored,
+    /// Always derived (an error for a set without a three-component normal map).
+    Derived,
+}
+
+/// The PSNR at and above which [`NormalZ::Auto`] derives a normal map's z: its MSE is then
+/// at most 1e-5, a small fraction of what training leaves (35-45 dB, MSE 3e-5..3e-4).
+pub const DERIVED_Z_MIN_PSNR: f64 = 50.0;
+
+/// The PSNR of z derived from x and y against z itself, for channels `x`, `y`, `z` of
+/// `data` (stored values `n * 0.5 + 0.5`), pooled over the mips `eval` scores: how far
+/// from unit length the set's normals are.
+pub fn derived_z_psnr(data: &TextureSetData, x: usize, y: usize, z: usize) -> f64 {
+    let c = data.channel_count();
+    let d = Derivation::NormalZ {
+        x: x as u8,
+        y: y as u8,
+    };
+    let (mut sum, mut n) = (0.0f64, 0u64);
+    for (m, mip) in data.mips.iter().enumerate() {
+        if !crate::eval::counts_for_psnr(m, mip) {
+            continue;
+        }
+        for t in mip.data.chunks_exact(c) {
+            let v = (d.value(t) * 0.5 + 0.5).clamp(0.0, 1.0);
+            sum += f64::from(v - t[z]).powi(2);
+            n += 1;
+        }
+    }
+    crate::eval::psnr(sum / n.max(1) as f64)
+}
+
+/// Marks the z of each three-component normal map of `specs` as derived, as `mode` says,
+/// and moves it after the other channels (derived channels come last in the format).
+fn derive_normal_z(data: &mut TextureSetData, specs: &[MapSpec], mode: NormalZ) -> Result<()> {
+    let find = |s: usize, component: u8| {
+        data.channels
+            .iter()
+            .position(|ch| ch.source == s && ch.component == component)
+    };
+    let mut derived = Vec::new();
+    for (s, spec) in specs.iter().enumerate() {
+        if spec.kind != MapKind::Normal || spec.channels < 3 {
+            continue;
+        }
+        let (Some(x), Some(y), Some(z)) = (find(s, 0), find(s, 1), find(s, 2)) else {
+            continue;
+        };
+        let derive = match mode {
+            NormalZ::Stored => false,
+            NormalZ::Derived => true,
+            NormalZ::Auto => derived_z_psnr(data, x, y, z) >= DERIVED_Z_MIN_PSNR,
+        };
+        if derive {
+            derived.push((x, y, z));
+        }
+    }
+    if mode == NormalZ::Derived && derived.is_empty() {
+        bail!("a derived normal z needs a normal map with three components, and the set has none");
+    }
+    if derived.is_empty() {
+        return Ok(());
+    }
+    // The new order: every stored channel as it was, then the derived z's.
+    let c = data.channel_count();
+    let is_z = |i: usize| derived.iter().any(|&(_, _, z)| z == i);
+    let order: Vec<usize> = (0..c)
+        .filter(|&i| !is_z(i))
+        .chain(derived.iter().map(|d| d.2))
+        .collect();
+    let new_index = |old: usize| order.iter().position(|&i| i == old).unwrap_or(old) as u8;
+    let mut channels: Vec<ChannelInfo> = order.iter().map(|&i| data.channels[i].clone()).collect();
+    for (k, &(x, y, _)) in derived.iter().enumerate() {
+        channels[c - derived.len() + k].derived = Some(Derivation::NormalZ {
+            x: new_index(x),
+            y: new_index(y),
+        });
+    }
+    data.channels = channels;
+    for mip in &mut data.mips {
+        mip.data = mip
+            .data
+            .chunks_exact(c)
+            .flat_map(|t| order.iter().map(move |&i| t[i]))
+            .collect();
+    }
+    Ok(())
 }
 
 /// One map to load: where it is and how to read it.
@@ -174,6 +279,10 @@ pub struct ChannelInfo {
     pub source: usize,
     /// Component of that source map.
     pub component: u8,
+    /// `Some` for a channel the material computes from others instead of storing (a
+    /// normal's z from x and y: [`NormalZ`]); derived channels come last, and the network
+    /// is trained on the others only.
+    pub derived: Option<Derivation>,
 }
 
 /// A loaded texture set with its mip chain.
@@ -192,9 +301,43 @@ pub struct TextureSetData {
 }
 
 impl TextureSetData {
-    /// Number of channels.
+    /// Number of channels, derived ones included (what BPPC and PSNR count).
     pub fn channel_count(&self) -> usize {
         self.channels.len()
+    }
+
+    /// Channels the network outputs: those not derived, which come first.
+    pub fn network_channels(&self) -> usize {
+        self.channels.iter().filter(|c| c.derived.is_none()).count()
+    }
+
+    /// The set of the network's channels only: `self` where no channel is derived, else a
+    /// copy without the derived channels (what the trainer fits).
+    pub fn network_view(&self) -> std::borrow::Cow<'_, TextureSetData> {
+        let (n, c) = (self.network_channels(), self.channel_count());
+        if n == c {
+            return std::borrow::Cow::Borrowed(self);
+        }
+        std::borrow::Cow::Owned(TextureSetData {
+            width: self.width,
+            height: self.height,
+            channels: self.channels[..n].to_vec(),
+            sources: self.sources.clone(),
+            mips: self
+                .mips
+                .iter()
+                .map(|m| Mip {
+                    width: m.width,
+                    height: m.height,
+                    data: m
+                        .data
+                        .chunks_exact(c)
+                        .flat_map(|t| &t[..n])
+                        .copied()
+                        .collect(),
+                })
+                .collect(),
+        })
     }
 }
 
@@ -521,6 +664,7 @@ pub fn load(specs: &[MapSpec], options: &LoadOptions) -> Result<TextureSetData> 
                 color_space: spec.color_space,
                 source: s,
                 component: c as u8,
+                derived: None,
             });
         }
     }
@@ -554,13 +698,15 @@ pub fn load(specs: &[MapSpec], options: &LoadOptions) -> Result<TextureSetData> 
         },
         channel_count,
     );
-    Ok(TextureSetData {
+    let mut set = TextureSetData {
         width,
         height,
         channels,
         sources,
         mips,
-    })
+    };
+    derive_normal_z(&mut set, specs, options.normal_z)?;
+    Ok(set)
 }
 
 /// The full mip chain of `base` down to 1x1 by the 2x2 box filter of `docs/FORMAT.md` §2:
@@ -684,6 +830,7 @@ pub fn load_reference(material: &ntc_format::Material, input: &Path) -> Result<T
             color_space: ch.color_space,
             source: usize::from(ch.source.unwrap_or(0)),
             component: ch.component,
+            derived: ch.derived,
         })
         .collect();
     Ok(TextureSetData {

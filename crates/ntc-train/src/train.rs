@@ -232,8 +232,10 @@ fn adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], lr: f32, 
 
 /// A fresh model of `shape` for `data`, initialised from `seed`: latents uniform in
 /// `±1/4 Q`-ish small values, PyTorch-style network weights, and output biases at each
-/// channel's mean so training starts from the average material.
+/// channel's mean so training starts from the average material. Its outputs are the set's
+/// network channels (derived channels are not trained).
 pub fn init_model(data: &TextureSetData, shape: &Shape, seed: u64) -> Model {
+    let data = &*data.network_view();
     let mip_count = data.mips.len() as u32;
     let mut rng = Rng::stream(seed, 0x1417, 0);
     let init = 0.1f32;
@@ -354,9 +356,11 @@ pub fn train(
     config: &TrainConfig,
     mut progress: impl FnMut(&Progress),
 ) -> Result<TrainReport> {
+    // Derived channels are the decoder's: the network is fitted to the others.
+    let data = &*data.network_view();
     ensure!(
         model.channels() == data.channel_count(),
-        "model has {} outputs, the texture set {} channels",
+        "model has {} outputs, the texture set {} network channels",
         model.channels(),
         data.channel_count()
     );

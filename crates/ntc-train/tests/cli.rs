@@ -753,6 +753,7 @@ fn image_regressions_load_cleanly() {
             normal_y_down: how & 8 != 0,
             resize: false,
             max_size: (how & 0x80 != 0).then_some(5),
+            ..LoadOptions::default()
         };
         if let Ok(set) = load(&[spec], &options) {
             for mip in &set.mips {

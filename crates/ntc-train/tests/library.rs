@@ -326,3 +326,98 @@ fn a_quality_target_searches_the_rate_in_trials() {
         .to_string();
     assert!(e.contains("\"normal\"") && e.contains("c0, c1"), "{e}");
 }
+
+/// A 48x48 material folder of a colour map and a normal map whose vectors are unit length,
+/// or (`unit = false`) 0.8 of that; `normal = false` leaves the normal map out.
+fn normal_set(name: &str, unit: bool, normal: bool) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ntc-library-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let n = 48u32;
+    let color = image::RgbImage::from_fn(n, n, |x, y| {
+        image::Rgb([(x * 5) as u8, (y * 5) as u8, ((x + y) * 2) as u8])
+    });
+    color.save(dir.join("Set_color.png")).unwrap();
+    if normal {
+        let length = if unit { 1.0 } else { 0.8 };
+        let map = image::ImageBuffer::<image::Rgb<u16>, _>::from_fn(n, n, |x, y| {
+            let (a, b) = (x as f32 * 0.2, y as f32 * 0.15);
+            let v = [0.4 * a.sin(), 0.4 * b.cos(), 1.0];
+            let len = (v[0] * v[0] + v[1] * v[1] + 1.0).sqrt() / length;
+            image::Rgb(v.map(|c| ((c / len * 0.5 + 0.5) * 65535.0).round() as u16))
+        });
+        map.save(dir.join("Set_normal.png")).unwrap();
+    }
+    dir
+}
+
+#[test]
+fn a_normal_z_is_derived_where_the_source_normals_are_unit_length() {
+    use ntc_train::load::{self, LoadOptions, NormalZ};
+    let loaded = |dir: &PathBuf, normal_z| {
+        let options = LoadOptions {
+            normal_z,
+            ..LoadOptions::default()
+        };
+        load::load(&load::discover(dir, &options).unwrap(), &options)
+    };
+    let unit = normal_set("unit", true, true);
+    let short = normal_set("short", false, true);
+    let none = normal_set("none", true, false);
+
+    // Auto derives the unit normals' z and moves it last, naming its inputs.
+    let data = loaded(&unit, NormalZ::Auto).unwrap();
+    let names: Vec<&str> = data.channels.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "color.r", "color.g", "color.b", "normal.x", "normal.y", "normal.z"
+        ]
+    );
+    assert_eq!(
+        data.channels[5].derived,
+        Some(ntc_format::Derivation::NormalZ { x: 3, y: 4 })
+    );
+    assert_eq!(data.network_channels(), 5);
+    assert!(load::derived_z_psnr(&data, 3, 4, 5) >= load::DERIVED_Z_MIN_PSNR);
+    // The values moved with their channel: z is the source's z.
+    let stored = loaded(&unit, NormalZ::Stored).unwrap();
+    assert!(stored.channels.iter().all(|c| c.derived.is_none()));
+    assert_eq!(stored.channels[5].name, "normal.z");
+    assert_eq!(stored.mips[0].data, data.mips[0].data);
+
+    // Normals 0.8 long: z from x and y would be far off, so auto stores it; derived obeys.
+    let data = loaded(&short, NormalZ::Auto).unwrap();
+    assert!(data.channels.iter().all(|c| c.derived.is_none()));
+    let psnr = load::derived_z_psnr(&data, 3, 4, 5);
+    assert!(psnr < 30.0, "{psnr}");
+    let forced = loaded(&short, NormalZ::Derived).unwrap();
+    assert!(forced.channels[5].derived.is_some());
+
+    // Derived without a normal map is a clear error; auto does nothing.
+    let err = loaded(&none, NormalZ::Derived).unwrap_err().to_string();
+    assert!(err.contains("normal map"), "{err}");
+    assert_eq!(loaded(&none, NormalZ::Auto).unwrap().network_channels(), 3);
+
+    // A compressed material: format 1.2, a network of 5 outputs, 6 channels scored (here
+    // and from the files, the same figures), z derived by every decoder.
+    let mut o = quick();
+    o.load = LoadOptions::default();
+    let c = ntc_train::compress(&unit, &o, |_| {}).unwrap();
+    let t = &c.material.texture_set;
+    assert_eq!((t.channels.len(), t.network_channels()), (6, 5));
+    assert_eq!(c.material.network.layers.last().unwrap().outputs, 5);
+    assert_eq!(c.material.minor_version(), 2);
+    assert_eq!(c.quality.psnr_per_channel.len(), 6);
+    let from_files =
+        ntc_train::eval::measure_material("unit", &c.material, c.bytes, &unit).unwrap();
+    assert_eq!(from_files.psnr, c.quality.psnr);
+    // The bits count every channel: the rate is over 6, not 5.
+    assert_eq!(
+        c.material.bppc().unwrap(),
+        ntc_format::bppc(c.bytes, 48, 48, 6)
+    );
+    for dir in [unit, short, none] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

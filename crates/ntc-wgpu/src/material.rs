@@ -27,13 +27,16 @@ pub struct LevelUniform {
 pub struct MaterialUniform {
     /// Width, height, mip count, addressing (0 wrap, 1 clamp).
     pub size: [u32; 4],
-    /// Feature level count, channel count, 0, 0.
+    /// Feature level count, channel count, network channel count (the first derived
+    /// channel), 0.
     pub counts: [u32; 4],
     /// The feature level of mip `m` is `level_of_mip[m / 4][m % 4]`.
     pub level_of_mip: [[u32; 4]; 4],
     /// The feature levels (zero past the level count).
     pub levels: [LevelUniform; MAX_GPU_LEVELS],
-    /// Scale, offset, 0, 0 of each channel's output mapping (zero past the channel count).
+    /// Scale, offset, derivation kind (0 for a network channel, 1 for a unit-normal z) and
+    /// its input channels `x + 16 y` (as an f32) of each channel (zero past the channel
+    /// count).
     pub mapping: [[f32; 4]; MAX_CHANNELS],
 }
 
@@ -51,6 +54,7 @@ impl MaterialUniform {
         ];
         u.counts[0] = material.latents.levels.len() as u32;
         u.counts[1] = t.channels.len() as u32;
+        u.counts[2] = t.network_channels() as u32;
         for (j, level) in material.latents.levels.iter().enumerate() {
             for m in level.first_mip..=level.last_mip {
                 u.level_of_mip[m as usize / 4][m as usize % 4] = j as u32;
@@ -70,7 +74,19 @@ impl MaterialUniform {
             };
         }
         for (c, ch) in t.channels.iter().enumerate() {
-            u.mapping[c] = [ch.mapping.scale, ch.mapping.offset, 0.0, 0.0];
+            let (kind, inputs) = match ch.derived {
+                Some(d) => {
+                    let [x, y] = d.inputs();
+                    (d.code(), u32::from(x) + 16 * u32::from(y))
+                }
+                None => (0, 0),
+            };
+            u.mapping[c] = [
+                ch.mapping.scale,
+                ch.mapping.offset,
+                f32::from(kind),
+                inputs as f32,
+            ];
         }
         u
     }

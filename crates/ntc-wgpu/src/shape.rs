@@ -110,6 +110,7 @@ impl NetworkShape {
         self.layers
             .iter()
             .map(|l| l.inputs.max(l.outputs))
+            .chain(std::iter::once(self.channels))
             .max()
             .unwrap_or(1)
             .div_ceil(4)

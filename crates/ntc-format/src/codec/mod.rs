@@ -26,10 +26,11 @@ use crate::error::Tag;
 pub const MAGIC: [u8; 8] = [0x89, b'N', b'T', b'C', b'\r', b'\n', 0x1a, b'\n'];
 /// The major version this crate reads and writes. Files with another major are refused.
 pub const VERSION_MAJOR: u16 = 1;
-/// The newest minor version this crate reads and writes (1.1 adds int8 weights). A file is
-/// written with the oldest minor that holds it ([`crate::Material::minor_version`]), so
-/// files without int8 stay 1.0. Readers accept any minor of their major.
-pub const VERSION_MINOR: u16 = 1;
+/// The newest minor version this crate reads and writes (1.1 adds int8 weights, 1.2 derived
+/// channels). A file is written with the oldest minor that holds it
+/// ([`crate::Material::minor_version`]), so files without either stay 1.0. Readers accept
+/// any minor of their major.
+pub const VERSION_MINOR: u16 = 2;
 
 /// Bytes of the file header: magic, major, minor, section count, header CRC.
 const HEADER_LEN: usize = 20;
@@ -41,8 +42,15 @@ const SECTION_CRC_LEN: usize = 4;
 const MAX_SECTIONS: u32 = 256;
 /// Section flag bit 0: a reader that does not know the tag must refuse the file.
 const FLAG_REQUIRED: u32 = 1;
-/// The sections version 1.0 defines; any other tag is skipped, or refused if required.
-const KNOWN_SECTIONS: [Tag; 4] = [Tag::TEXTURE_SET, Tag::LATENTS, Tag::NETWORK, Tag::METADATA];
+/// The sections this version defines (1.0's four, and `DERV` from 1.2); any other tag is
+/// skipped, or refused if required.
+const KNOWN_SECTIONS: [Tag; 5] = [
+    Tag::TEXTURE_SET,
+    Tag::LATENTS,
+    Tag::NETWORK,
+    Tag::METADATA,
+    Tag::DERIVED,
+];
 /// Longest string (a name, a metadata key or value) in bytes.
 const MAX_NAME_LEN: usize = 1024;
 

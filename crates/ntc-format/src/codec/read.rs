@@ -291,6 +291,7 @@ fn read_texture_set(
             source,
             component,
             mapping: OutputMapping { scale, offset },
+            derived: None,
         });
     }
     c.finish()?;
@@ -568,6 +569,40 @@ fn read_network(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Network> {
     })
 }
 
+/// `DERV` (version 1.2): marks the last `D` channels of `channels` as derived.
+fn read_derived(c: &mut Cursor<'_>, channels: &mut [Channel]) -> Result<()> {
+    let count = usize::from(c.u8("derived channel count")?);
+    c.reserved(3, "derived section reserved bytes")?;
+    if !(1..channels.len()).contains(&count) {
+        return Err(Error::invalid(
+            "derived channel count",
+            count,
+            format!(
+                "1..={} (fewer than the {} channels)",
+                channels.len() - 1,
+                channels.len()
+            ),
+        ));
+    }
+    let first = channels.len() - count;
+    for ch in &mut channels[first..] {
+        let kind = c.u8("derivation kind")?;
+        let x = c.u8("derivation input x")?;
+        let y = c.u8("derivation input y")?;
+        c.reserved(1, "derivation reserved byte")?;
+        ch.derived = Some(match kind {
+            1 => Derivation::NormalZ { x, y },
+            other => {
+                return Err(Error::Unsupported {
+                    feature: "derivation kind",
+                    value: other.into(),
+                });
+            }
+        });
+    }
+    c.finish()
+}
+
 fn read_metadata(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Vec<(String, String)>> {
     let count = c.u32("metadata entry count")?;
     // Each entry takes at least 4 bytes (two string lengths): bound the count by the data.
@@ -605,7 +640,11 @@ impl Material {
         let required = |tag| -> Result<Cursor<'_>> {
             cursor(&sections, tag).ok_or(Error::MissingSection { tag })
         };
-        let texture_set = read_texture_set(&mut required(Tag::TEXTURE_SET)?, limits, &mut budget)?;
+        let mut texture_set =
+            read_texture_set(&mut required(Tag::TEXTURE_SET)?, limits, &mut budget)?;
+        if let Some(mut c) = cursor(&sections, Tag::DERIVED) {
+            read_derived(&mut c, &mut texture_set.channels)?;
+        }
         let latents = read_latents(&mut required(Tag::LATENTS)?, limits, &mut budget)?;
         let network = read_network(&mut required(Tag::NETWORK)?, &mut budget)?;
         let metadata = match cursor(&sections, Tag::METADATA) {

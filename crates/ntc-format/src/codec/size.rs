@@ -93,7 +93,13 @@ pub fn encoded_len(
                 .sum::<u64>(),
         )
     };
-    HEADER_LEN as u64 + section(tset) + section(latn) + section(mlpw) + meta
+    let derived = texture_set.channels.len() - texture_set.network_channels();
+    let derv = if derived == 0 {
+        0
+    } else {
+        section(4 + 4 * derived as u64)
+    };
+    HEADER_LEN as u64 + section(tset) + section(latn) + section(mlpw) + derv + meta
 }
 
 impl Material {

@@ -29,7 +29,7 @@ pub fn validate(m: &Material, limits: &Limits) -> Result<()> {
     validate_network(
         &m.network,
         input_len(levels[0].g0.channels, levels[0].g1.channels),
-        t.channels.len(),
+        t.network_channels(),
     )?;
     validate_metadata(&m.metadata)
 }
@@ -71,6 +71,7 @@ fn validate_texture_set(t: &TextureSet, limits: &Limits) -> Result<()> {
             ));
         }
     }
+    validate_derived(t)?;
     let mut used = [[false; 4]; MAX_SOURCES];
     for (i, ch) in t.channels.iter().enumerate() {
         check_name_len(&format!("name of channel {i}"), ch.name.len())?;
@@ -114,6 +115,47 @@ fn validate_texture_set(t: &TextureSet, limits: &Limits) -> Result<()> {
                 ch.component,
                 "0",
             ));
+        }
+    }
+    Ok(())
+}
+
+/// Derived channels (1.2): after every network channel, at least one network channel, and
+/// each reading two distinct network channels.
+fn validate_derived(t: &TextureSet) -> Result<()> {
+    let n = t.network_channels();
+    if n == 0 {
+        return Err(Error::Inconsistent(
+            "every channel is derived: at least one must be a network output".into(),
+        ));
+    }
+    for (i, ch) in t.channels.iter().enumerate() {
+        match ch.derived {
+            None if i >= n => {
+                return Err(Error::Inconsistent(format!(
+                    "channel {i} ({}) is a network output after a derived channel: derived channels come last",
+                    ch.name
+                )));
+            }
+            None => {}
+            Some(d) => {
+                let [x, y] = d.inputs();
+                for (what, v) in [("x", x), ("y", y)] {
+                    if usize::from(v) >= n {
+                        return Err(Error::invalid(
+                            format!("derivation input {what} of channel {i} ({})", ch.name),
+                            v,
+                            format!("a network channel, below {n}"),
+                        ));
+                    }
+                }
+                if x == y {
+                    return Err(Error::Inconsistent(format!(
+                        "channel {i} ({}) derives from channel {x} twice: x and y must differ",
+                        ch.name
+                    )));
+                }
+            }
         }
     }
     Ok(())
@@ -303,7 +345,7 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
     }
     if expected_inputs as usize != channels {
         return Err(Error::Inconsistent(format!(
-            "the network has {expected_inputs} outputs, the texture set {channels} channels"
+            "the network has {expected_inputs} outputs, the texture set {channels} network (not derived) channels"
         )));
     }
     Ok(())

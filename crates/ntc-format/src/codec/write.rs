@@ -106,6 +106,17 @@ fn write_network(n: &Network) -> Vec<u8> {
     out
 }
 
+/// `DERV`: the derivations of the last channels (the caller checked there is one).
+fn write_derived(t: &TextureSet) -> Vec<u8> {
+    let derived: Vec<Derivation> = t.channels.iter().filter_map(|c| c.derived).collect();
+    let mut out = vec![derived.len() as u8, 0, 0, 0];
+    for d in derived {
+        let [x, y] = d.inputs();
+        out.extend_from_slice(&[d.code(), x, y, 0]);
+    }
+    out
+}
+
 fn write_metadata(entries: &[(String, String)]) -> Vec<u8> {
     let mut out = (entries.len() as u32).to_le_bytes().to_vec();
     for (k, v) in entries {
@@ -116,12 +127,21 @@ fn write_metadata(entries: &[(String, String)]) -> Vec<u8> {
 }
 
 impl Material {
-    /// The oldest minor version of format 1 that holds this material: 1 if its weights are
-    /// int8 (added in 1.1), else 0. [`Material::to_bytes`] writes it.
+    /// The oldest minor version of format 1 that holds this material: 2 if it has derived
+    /// channels (added in 1.2), else 1 if its weights are int8 (added in 1.1), else 0.
+    /// [`Material::to_bytes`] writes it.
     pub fn minor_version(&self) -> u16 {
-        match self.network.precision {
-            WeightPrecision::Int8 => 1,
-            _ => 0,
+        if self
+            .texture_set
+            .channels
+            .iter()
+            .any(|c| c.derived.is_some())
+        {
+            2
+        } else if self.network.precision == WeightPrecision::Int8 {
+            1
+        } else {
+            0
         }
     }
 
@@ -140,6 +160,10 @@ impl Material {
             (Tag::LATENTS, true, write_latents(&self.latents)),
             (Tag::NETWORK, true, write_network(&self.network)),
         ];
+        if self.texture_set.network_channels() < self.texture_set.channels.len() {
+            // Required: a reader without 1.2 must refuse the file, not decode it wrongly.
+            sections.push((Tag::DERIVED, true, write_derived(&self.texture_set)));
+        }
         if !self.metadata.is_empty() {
             sections.push((Tag::METADATA, false, write_metadata(&self.metadata)));
         }

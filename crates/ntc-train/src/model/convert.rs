@@ -148,7 +148,17 @@ impl Model {
                     dense
                 })
                 .collect(),
-            mapping: t.channels.iter().map(|c| c.mapping).collect(),
+            mapping: t
+                .channels
+                .iter()
+                .filter(|c| c.derived.is_none())
+                .map(|c| c.mapping)
+                .collect(),
+            derived: t
+                .channels
+                .iter()
+                .filter_map(|c| Some((c.derived?, c.mapping)))
+                .collect(),
             // Decoding must match the reference decoder: an FP32 kernel, never a bf16 one.
             kernel: Kernel::detect().exact(),
         };
@@ -190,7 +200,16 @@ pub fn texture_set_of(data: &TextureSetData, mip_count: u32, addressing: Address
                 color_space: c.color_space,
                 source: Some(c.source as u8),
                 component: c.component,
-                mapping: OutputMapping::default(),
+                // The network learns stored values (identity); a derived normal z is a
+                // unit-vector component, stored as normals are.
+                mapping: match c.derived {
+                    None => OutputMapping::default(),
+                    Some(_) => OutputMapping {
+                        scale: 0.5,
+                        offset: 0.5,
+                    },
+                },
+                derived: c.derived,
             })
             .collect(),
         sources: data.sources.clone(),

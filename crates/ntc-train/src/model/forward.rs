@@ -177,24 +177,39 @@ impl Model {
         self.sync_transposed();
     }
 
-    /// Decodes every texel of `mip` (stored values, mapped and clamped), on all threads of
-    /// the current rayon pool.
+    /// Decodes every texel of `mip` (stored values, mapped and clamped, then the derived
+    /// channels), on all threads of the current rayon pool.
     pub fn decode_mip(&self, mip: u32) -> Vec<f32> {
         use rayon::prelude::*;
         let (w, h) = self.mip_size(mip);
-        let c = self.channels();
+        let n = self.channels();
+        let c = n + self.derived.len();
         let mut out = vec![0.0f32; w as usize * h as usize * c];
         out.par_chunks_mut(w as usize * c)
             .enumerate()
             .for_each_init(
-                || (self.tile_work(), Vec::with_capacity(w as usize)),
-                |(work, texels), (y, row)| {
+                || {
+                    let outputs = vec![0.0f32; if c == n { 0 } else { w as usize * n }];
+                    (self.tile_work(), Vec::with_capacity(w as usize), outputs)
+                },
+                |(work, texels, outputs), (y, row)| {
                     texels.clear();
                     texels.extend((0..w).map(|x| (x, y as u32)));
-                    self.forward(mip, texels, work, row);
+                    if c == n {
+                        self.forward(mip, texels, work, row);
+                    } else {
+                        self.forward(mip, texels, work, outputs);
+                        for (texel, o) in row.chunks_exact_mut(c).zip(outputs.chunks_exact(n)) {
+                            texel[..n].copy_from_slice(o);
+                        }
+                    }
                     for texel in row.chunks_exact_mut(c) {
                         for (v, m) in texel.iter_mut().zip(&self.mapping) {
                             *v = m.apply(*v);
+                        }
+                        // The same scalar step as the reference decoder (`TextureSet::derive`).
+                        for (k, (d, m)) in self.derived.iter().enumerate() {
+                            texel[n + k] = m.apply(d.value(texel));
                         }
                     }
                 },

@@ -161,6 +161,7 @@ impl Model {
             levels,
             layers,
             mapping: vec![OutputMapping::default(); channels],
+            derived: Vec::new(),
             kernel: Kernel::detect(),
         };
         model.sync_transposed();

@@ -188,5 +188,8 @@ pub struct Model {
     pub layers: Vec<Dense>,
     /// Per-channel output mapping (identity while training).
     pub mapping: Vec<OutputMapping>,
+    /// The derived channels that follow the network's outputs in a decoded texel (format
+    /// 1.2), with their mappings; empty while training (the trainer fits network channels).
+    pub derived: Vec<(ntc_format::Derivation, OutputMapping)>,
     pub(super) kernel: Kernel,
 }

@@ -164,6 +164,11 @@ pub struct CompressArgs {
     /// flipped back by `decompress`.
     #[arg(long)]
     pub normal_y_down: bool,
+    /// A normal map's z: derived from x and y by the decoder (format 1.2; z still counts in
+    /// BPPC and is scored), stored as a trained channel, or auto: derived where the source
+    /// normals are unit length (z from x and y within 50 dB of the source's z)
+    #[arg(long, value_enum, default_value_t = NormalZArg::Auto)]
+    pub normal_z: NormalZArg,
     /// Resample maps of different sizes to the largest instead of failing.
     #[arg(long)]
     pub resize: bool,
@@ -211,6 +216,7 @@ impl CompressArgs {
                 normal_y_down: self.normal_y_down,
                 resize: self.resize,
                 max_size: self.max_size,
+                normal_z: self.normal_z.into(),
             },
             train: TrainConfig {
                 steps: self.steps,
@@ -246,6 +252,24 @@ pub fn all_cores() -> usize {
 pub enum WeightsArg {
     F16,
     Int8,
+}
+
+/// `--normal-z`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum NormalZArg {
+    Auto,
+    Stored,
+    Derived,
+}
+
+impl From<NormalZArg> for ntc_train::load::NormalZ {
+    fn from(a: NormalZArg) -> Self {
+        match a {
+            NormalZArg::Auto => Self::Auto,
+            NormalZArg::Stored => Self::Stored,
+            NormalZArg::Derived => Self::Derived,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]

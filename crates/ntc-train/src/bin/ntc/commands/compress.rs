@@ -32,6 +32,17 @@ pub fn run(args: &CompressArgs) -> Result<()> {
                     data.mips.len(),
                     ntc_train::Kernel::detect()
                 );
+                for ch in &data.channels {
+                    if let Some(d) = ch.derived {
+                        let [x, y] = d
+                            .inputs()
+                            .map(|i| data.channels[usize::from(i)].name.as_str());
+                        eprintln!(
+                            "{}: derived from {x} and {y} by the decoder, not trained (--normal-z)",
+                            ch.name
+                        );
+                    }
+                }
             }
             Event::Shape(chosen) => eprintln!("{}", describe_shape(chosen)),
             Event::Training(p) => reporter.update(p),
