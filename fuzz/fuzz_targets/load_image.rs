@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use libfuzzer_sys::fuzz_target;
 use ntc_format::ColorSpace;
-use ntc_train::load::{LoadOptions, MapKind, MapSpec, load};
+use ntc_train::load::{LoadOptions, MapKind, MapSpec, NormalZ, load};
 
 fuzz_target!(|data: &[u8]| {
     // The first byte picks how the map is read; the rest is the file. Bits 0-1: channels
@@ -33,6 +33,8 @@ fuzz_target!(|data: &[u8]| {
         normal_y_down: how & 8 != 0,
         resize: false,
         max_size: (how & 0x80 != 0).then_some(5),
+        // A three-channel normal map gets its z derived (and moved last) under this bit.
+        normal_z: if how & 0x10 != 0 { NormalZ::Derived } else { NormalZ::Stored },
     };
     if let Ok(set) = load(&[spec.clone()], &options) {
         assert_eq!(set.channel_count(), spec.channels);

@@ -138,29 +138,27 @@ pub struct LoadOptions {
 /// Whether the z of a three-component normal map is trained as a channel or derived from x
 /// and y by the decoder (`sqrt(1 - x^2 - y^2)`, format 1.2). Either way z stays a channel of
 /// the texture set: BPPC counts it and `eval` scores it.
+///
+/// Stored is the default because it scores higher: at equal training time, deriving z lost
+/// 0.01-0.6 dB on every shared set tried, even with normals made unit length, since the
+/// box-filtered mips that `eval` scores hold shorter normals whose z a unit vector misses
+/// (`docs/TRAINING.md`, "Derived normal z").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum NormalZ {
-    /// Derived where the source normals are unit length, that is where z derived from the
-    /// source's own x and y scores at least [`DERIVED_Z_MIN_PSNR`] against its z (pooled
-    /// over the mips `eval` scores): then the derivation costs far less than training's
-    /// error and frees a network output. Stored otherwise (many published normal maps are
-    /// not unit length, and their z is scored as authored).
+    /// A network channel, trained like any other.
     #[default]
-    Auto,
-    /// Always a network channel.
     Stored,
-    /// Always derived (an error for a set without a three-component normal map).
+    /// Derived by the decoder from the decoded x and y, as engines do with two-channel
+    /// (BC5) normal maps; the network has one output fewer (an error for a set without a
+    /// three-component normal map).
     Derived,
 }
 
-/// The PSNR at and above which [`NormalZ::Auto`] derives a normal map's z: its MSE is then
-/// at most 1e-5, a small fraction of what training leaves (35-45 dB, MSE 3e-5..3e-4).
-pub const DERIVED_Z_MIN_PSNR: f64 = 50.0;
-
 /// The PSNR of z derived from x and y against z itself, for channels `x`, `y`, `z` of
-/// `data` (stored values `n * 0.5 + 0.5`), pooled over the mips `eval` scores: how far
-/// from unit length the set's normals are.
+/// `data` (stored values `n * 0.5 + 0.5`), pooled over the mips `eval` scores: what a
+/// derived z costs at best (with x and y exact), that is how far from unit length the
+/// set's normals and their mips are.
 pub fn derived_z_psnr(data: &TextureSetData, x: usize, y: usize, z: usize) -> f64 {
     let c = data.channel_count();
     let d = Derivation::NormalZ {
@@ -181,8 +179,9 @@ pub fn derived_z_psnr(data: &TextureSetData, x: usize, y: usize, z: usize) -> f6
     crate::eval::psnr(sum / n.max(1) as f64)
 }
 
-/// Marks the z of each three-component normal map of `specs` as derived, as `mode` says,
-/// and moves it after the other channels (derived channels come last in the format).
+/// With [`NormalZ::Derived`], marks the z of each three-component normal map of `specs` as
+/// derived and moves it after the other channels (derived channels come last in the
+/// format).
 fn derive_normal_z(data: &mut TextureSetData, specs: &[MapSpec], mode: NormalZ) -> Result<()> {
     let find = |s: usize, component: u8| {
         data.channels
@@ -197,12 +196,7 @@ fn derive_normal_z(data: &mut TextureSetData, specs: &[MapSpec], mode: NormalZ) 
         let (Some(x), Some(y), Some(z)) = (find(s, 0), find(s, 1), find(s, 2)) else {
             continue;
         };
-        let derive = match mode {
-            NormalZ::Stored => false,
-            NormalZ::Derived => true,
-            NormalZ::Auto => derived_z_psnr(data, x, y, z) >= DERIVED_Z_MIN_PSNR,
-        };
-        if derive {
+        if mode == NormalZ::Derived {
             derived.push((x, y, z));
         }
     }

@@ -220,6 +220,68 @@ fn compress_info_decompress_eval_end_to_end() {
     assert!(dec.join("Test_height.exr").is_file());
 }
 
+/// `--normal-z derived` (format 1.2): z is not trained but computed by the decoder, the CLI
+/// says what it costs at best, `info` shows it, `eval` scores it and `decompress` writes it.
+#[test]
+fn a_derived_normal_z_is_reported_scored_and_written_back() {
+    let t = TempDir::new("derived");
+    let mat = t.path("mat");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 32);
+    let out = t.s("mat.ntc");
+    let args = |mode: &'static str| {
+        vec![
+            "compress".to_string(),
+            mat.display().to_string(),
+            "-o".into(),
+            out.clone(),
+            "--steps".into(),
+            "30".into(),
+            "--batch".into(),
+            "256".into(),
+            "--normal-y-down".into(),
+            "--normal-z".into(),
+            mode.into(),
+        ]
+    };
+    let run = |a: Vec<String>| ntc(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = run(args("derived"));
+    assert!(o.status.success(), "compress failed: {}", stderr(&o));
+    assert!(
+        stderr(&o).contains("normal.z: derived from normal.x and normal.y")
+            && stderr(&o).contains("dB (its best)"),
+        "{}",
+        stderr(&o)
+    );
+    let info = stdout(&ntc(&["info", &out]));
+    assert!(
+        info.contains(".ntc 1.2") && info.contains("unit-normal z of channels 3, 4"),
+        "{info}"
+    );
+    let o = ntc(&["eval", &out, mat.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(json["psnr_per_channel"]["normal.z"].as_f64().unwrap() > 10.0);
+    assert_eq!(json["psnr_per_channel"].as_object().unwrap().len(), 8);
+    let dec = t.path("dec");
+    let o = ntc(&["decompress", &out, "-o", dec.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The source's blue is 255 (a flat z); the derived z of mostly small x, y is near it.
+    let back = image::open(dec.join("Test_normal.png")).unwrap().to_rgb8();
+    let mean_blue = back.pixels().map(|p| f64::from(p[2])).sum::<f64>() / 1024.0;
+    assert!(
+        mean_blue > 200.0,
+        "derived z written back as blue {mean_blue}"
+    );
+    // The default stores z as a trained channel (format 1.0).
+    let o = run(args("stored"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&ntc(&["info", &out])).contains(".ntc 1.0"));
+    // A set without a normal map cannot derive one.
+    std::fs::remove_file(mat.join("Test_normal.png")).unwrap();
+    assert_fails(&run(args("derived")), "normal map");
+}
+
 #[test]
 fn manifests_declare_maps_explicitly() {
     let t = TempDir::new("manifest");

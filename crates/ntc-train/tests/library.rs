@@ -327,8 +327,9 @@ fn a_quality_target_searches_the_rate_in_trials() {
     assert!(e.contains("\"normal\"") && e.contains("c0, c1"), "{e}");
 }
 
-/// A 48x48 material folder of a colour map and a normal map whose vectors are unit length,
-/// or (`unit = false`) 0.8 of that; `normal = false` leaves the normal map out.
+/// A 48x48 material folder of a colour map, a normal map whose vectors are unit length (or,
+/// `unit = false`, 0.8 of that) and a roughness map; `normal = false` leaves the normal map
+/// out.
 fn normal_set(name: &str, unit: bool, normal: bool) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ntc-library-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -338,6 +339,8 @@ fn normal_set(name: &str, unit: bool, normal: bool) -> PathBuf {
         image::Rgb([(x * 5) as u8, (y * 5) as u8, ((x + y) * 2) as u8])
     });
     color.save(dir.join("Set_color.png")).unwrap();
+    let rough = image::GrayImage::from_fn(n, n, |x, y| image::Luma([((x * y) % 251) as u8]));
+    rough.save(dir.join("Set_roughness.png")).unwrap();
     if normal {
         let length = if unit { 1.0 } else { 0.8 };
         let map = image::ImageBuffer::<image::Rgb<u16>, _>::from_fn(n, n, |x, y| {
@@ -352,7 +355,7 @@ fn normal_set(name: &str, unit: bool, normal: bool) -> PathBuf {
 }
 
 #[test]
-fn a_normal_z_is_derived_where_the_source_normals_are_unit_length() {
+fn a_derived_normal_z_comes_last_is_not_trained_and_is_still_scored() {
     use ntc_train::load::{self, LoadOptions, NormalZ};
     let loaded = |dir: &PathBuf, normal_z| {
         let options = LoadOptions {
@@ -364,58 +367,88 @@ fn a_normal_z_is_derived_where_the_source_normals_are_unit_length() {
     let unit = normal_set("unit", true, true);
     let short = normal_set("short", false, true);
     let none = normal_set("none", true, false);
+    let names = |d: &load::TextureSetData| -> Vec<String> {
+        d.channels.iter().map(|c| c.name.clone()).collect()
+    };
 
-    // Auto derives the unit normals' z and moves it last, naming its inputs.
-    let data = loaded(&unit, NormalZ::Auto).unwrap();
-    let names: Vec<&str> = data.channels.iter().map(|c| c.name.as_str()).collect();
+    // Stored (the default): the maps' order, nothing derived.
+    let stored = loaded(&unit, NormalZ::default()).unwrap();
     assert_eq!(
-        names,
+        names(&stored),
         [
-            "color.r", "color.g", "color.b", "normal.x", "normal.y", "normal.z"
+            "color.r",
+            "color.g",
+            "color.b",
+            "normal.x",
+            "normal.y",
+            "normal.z",
+            "roughness"
+        ]
+    );
+    assert!(stored.channels.iter().all(|c| c.derived.is_none()));
+    // Derived: z moves last, naming its inputs, and its values move with it.
+    let data = loaded(&unit, NormalZ::Derived).unwrap();
+    assert_eq!(
+        names(&data),
+        [
+            "color.r",
+            "color.g",
+            "color.b",
+            "normal.x",
+            "normal.y",
+            "roughness",
+            "normal.z"
         ]
     );
     assert_eq!(
-        data.channels[5].derived,
+        data.channels[6].derived,
         Some(ntc_format::Derivation::NormalZ { x: 3, y: 4 })
     );
-    assert_eq!(data.network_channels(), 5);
-    assert!(load::derived_z_psnr(&data, 3, 4, 5) >= load::DERIVED_Z_MIN_PSNR);
-    // The values moved with their channel: z is the source's z.
-    let stored = loaded(&unit, NormalZ::Stored).unwrap();
-    assert!(stored.channels.iter().all(|c| c.derived.is_none()));
-    assert_eq!(stored.channels[5].name, "normal.z");
-    assert_eq!(stored.mips[0].data, data.mips[0].data);
+    assert_eq!(data.network_channels(), 6);
+    for (a, b) in data.mips[2]
+        .data
+        .chunks(7)
+        .zip(stored.mips[2].data.chunks(7))
+    {
+        assert_eq!(
+            [a[0], a[3], a[4], a[5], a[6]],
+            [b[0], b[3], b[4], b[6], b[5]]
+        );
+    }
+    assert_eq!(data.network_view().channel_count(), 6);
+    // What a derived z costs at best: small for unit normals, large for short ones.
+    let unit_psnr = load::derived_z_psnr(&data, 3, 4, 6);
+    let short_psnr = load::derived_z_psnr(&loaded(&short, NormalZ::Derived).unwrap(), 3, 4, 6);
+    assert!(
+        unit_psnr > 45.0 && short_psnr < 30.0,
+        "{unit_psnr} {short_psnr}"
+    );
 
-    // Normals 0.8 long: z from x and y would be far off, so auto stores it; derived obeys.
-    let data = loaded(&short, NormalZ::Auto).unwrap();
-    assert!(data.channels.iter().all(|c| c.derived.is_none()));
-    let psnr = load::derived_z_psnr(&data, 3, 4, 5);
-    assert!(psnr < 30.0, "{psnr}");
-    let forced = loaded(&short, NormalZ::Derived).unwrap();
-    assert!(forced.channels[5].derived.is_some());
-
-    // Derived without a normal map is a clear error; auto does nothing.
+    // Derived without a normal map is a clear error.
     let err = loaded(&none, NormalZ::Derived).unwrap_err().to_string();
     assert!(err.contains("normal map"), "{err}");
-    assert_eq!(loaded(&none, NormalZ::Auto).unwrap().network_channels(), 3);
 
-    // A compressed material: format 1.2, a network of 5 outputs, 6 channels scored (here
+    // A compressed material: format 1.2, a network of 6 outputs, 7 channels scored (here
     // and from the files, the same figures), z derived by every decoder.
     let mut o = quick();
-    o.load = LoadOptions::default();
+    o.load = LoadOptions {
+        normal_z: NormalZ::Derived,
+        ..LoadOptions::default()
+    };
     let c = ntc_train::compress(&unit, &o, |_| {}).unwrap();
     let t = &c.material.texture_set;
-    assert_eq!((t.channels.len(), t.network_channels()), (6, 5));
-    assert_eq!(c.material.network.layers.last().unwrap().outputs, 5);
+    assert_eq!((t.channels.len(), t.network_channels()), (7, 6));
+    assert_eq!(c.material.network.layers.last().unwrap().outputs, 6);
     assert_eq!(c.material.minor_version(), 2);
-    assert_eq!(c.quality.psnr_per_channel.len(), 6);
+    assert_eq!(c.quality.psnr_per_channel.len(), 7);
     let from_files =
         ntc_train::eval::measure_material("unit", &c.material, c.bytes, &unit).unwrap();
     assert_eq!(from_files.psnr, c.quality.psnr);
-    // The bits count every channel: the rate is over 6, not 5.
+    assert_eq!(from_files.psnr_per_channel[6].0, "normal.z");
+    // The bits count every channel: the rate is over 7, not 6.
     assert_eq!(
         c.material.bppc().unwrap(),
-        ntc_format::bppc(c.bytes, 48, 48, 6)
+        ntc_format::bppc(c.bytes, 48, 48, 7)
     );
     for dir in [unit, short, none] {
         let _ = std::fs::remove_dir_all(dir);

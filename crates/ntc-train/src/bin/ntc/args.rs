@@ -164,10 +164,10 @@ pub struct CompressArgs {
     /// flipped back by `decompress`.
     #[arg(long)]
     pub normal_y_down: bool,
-    /// A normal map's z: derived from x and y by the decoder (format 1.2; z still counts in
-    /// BPPC and is scored), stored as a trained channel, or auto: derived where the source
-    /// normals are unit length (z from x and y within 50 dB of the source's z)
-    #[arg(long, value_enum, default_value_t = NormalZArg::Auto)]
+    /// A normal map's z: stored as a trained channel, or derived from x and y by the decoder
+    /// (format 1.2, as engines do with BC5 normals; z still counts in BPPC and is scored
+    /// against the source's z, so sets whose normals are not unit length lose)
+    #[arg(long, value_enum, default_value_t = NormalZArg::Stored)]
     pub normal_z: NormalZArg,
     /// Resample maps of different sizes to the largest instead of failing.
     #[arg(long)]
@@ -257,7 +257,6 @@ pub enum WeightsArg {
 /// `--normal-z`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum NormalZArg {
-    Auto,
     Stored,
     Derived,
 }
@@ -265,7 +264,6 @@ pub enum NormalZArg {
 impl From<NormalZArg> for ntc_train::load::NormalZ {
     fn from(a: NormalZArg) -> Self {
         match a {
-            NormalZArg::Auto => Self::Auto,
             NormalZArg::Stored => Self::Stored,
             NormalZArg::Derived => Self::Derived,
         }

@@ -32,14 +32,15 @@ pub fn run(args: &CompressArgs) -> Result<()> {
                     data.mips.len(),
                     ntc_train::Kernel::detect()
                 );
-                for ch in &data.channels {
+                for (c, ch) in data.channels.iter().enumerate() {
                     if let Some(d) = ch.derived {
-                        let [x, y] = d
-                            .inputs()
-                            .map(|i| data.channels[usize::from(i)].name.as_str());
+                        let [x, y] = d.inputs().map(usize::from);
                         eprintln!(
-                            "{}: derived from {x} and {y} by the decoder, not trained (--normal-z)",
-                            ch.name
+                            "{}: derived from {} and {} by the decoder, not trained; from the source's own x and y it scores {:.1} dB (its best)",
+                            ch.name,
+                            data.channels[x].name,
+                            data.channels[y].name,
+                            ntc_train::load::derived_z_psnr(data, x, y, c)
                         );
                     }
                 }
