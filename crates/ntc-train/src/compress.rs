@@ -418,6 +418,9 @@ pub(crate) fn train_and_pack(
     let start = Instant::now();
     let mut model = train::init_model(data, shape, config.seed);
     model.addressing = options.addressing;
+    if config.latent_init == train::LatentInit::Pca {
+        train::latents_from_data(&mut model, &data.network_view());
+    }
     let training = train::train(&mut model, data, config, progress)?;
     let metadata = options.metadata(training.steps);
     let mut material = crate::material_from_model(&model, data, metadata);

@@ -12,7 +12,21 @@ use crate::model::{Grads, LatentGrad, LatentGrid, Model, ModelLevel, TileWork};
 use crate::profile::{Shape, level_layout};
 use crate::rng::Rng;
 
+mod init;
 mod sparse;
+
+pub use init::latents_from_data;
+
+/// How the latents start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum LatentInit {
+    /// Uniform noise in +-0.1 ([`init_model`]).
+    #[default]
+    Uniform,
+    /// The principal components of the texels each cell covers ([`latents_from_data`]).
+    Pca,
+}
 
 /// Settings of one training run.
 #[derive(Clone, Debug)]
@@ -57,6 +71,8 @@ pub struct TrainConfig {
     /// with every layer's inputs and weights rounded to int8 in the forward pass
     /// ([`crate::model::Quant::Simulated`]), and the model exports as an int8 network.
     pub int8: bool,
+    /// How `compress` starts the latents (applied after [`init_model`]).
+    pub latent_init: LatentInit,
 }
 
 impl Default for TrainConfig {
@@ -74,6 +90,7 @@ impl Default for TrainConfig {
             sparse_latents: false,
             time_budget: None,
             int8: false,
+            latent_init: LatentInit::Uniform,
         }
     }
 }

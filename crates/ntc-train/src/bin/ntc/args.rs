@@ -169,6 +169,10 @@ pub struct CompressArgs {
     /// against the source's z, so sets whose normals are not unit length lose)
     #[arg(long, value_enum, default_value_t = NormalZArg::Stored)]
     pub normal_z: NormalZArg,
+    /// How the latents start: uniform noise, or the principal components of the texels
+    /// each grid cell covers
+    #[arg(long, value_enum, default_value_t = LatentInitArg::Uniform)]
+    pub latent_init: LatentInitArg,
     /// Resample maps of different sizes to the largest instead of failing.
     #[arg(long)]
     pub resize: bool,
@@ -229,6 +233,10 @@ impl CompressArgs {
                 sparse_latents: self.sparse_latents,
                 time_budget: self.time_budget,
                 int8: self.weights == WeightsArg::Int8,
+                latent_init: match self.latent_init {
+                    LatentInitArg::Uniform => ntc_train::train::LatentInit::Uniform,
+                    LatentInitArg::Pca => ntc_train::train::LatentInit::Pca,
+                },
                 ..TrainConfig::default()
             },
             addressing: self.addressing.into(),
@@ -252,6 +260,13 @@ pub fn all_cores() -> usize {
 pub enum WeightsArg {
     F16,
     Int8,
+}
+
+/// `--latent-init`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LatentInitArg {
+    Uniform,
+    Pca,
 }
 
 /// `--normal-z`.
