@@ -416,12 +416,15 @@ pub(crate) fn train_and_pack(
 ) -> Result<Compressed> {
     let config = &options.train;
     let start = Instant::now();
-    let mut model = train::init_model(data, shape, config.seed);
+    // The network's channels, copied once when some are derived (the calls below then
+    // borrow it as it is).
+    let fit = data.network_view();
+    let mut model = train::init_model(&fit, shape, config.seed);
     model.addressing = options.addressing;
     if config.latent_init == train::LatentInit::Pca {
-        train::latents_from_data(&mut model, &data.network_view());
+        train::latents_from_data(&mut model, &fit);
     }
-    let training = train::train(&mut model, data, config, progress)?;
+    let training = train::train(&mut model, &fit, config, progress)?;
     let metadata = options.metadata(training.steps);
     let mut material = crate::material_from_model(&model, data, metadata);
     // The shape was checked before training; this also covers the level count.

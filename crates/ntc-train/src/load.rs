@@ -183,6 +183,9 @@ pub fn derived_z_psnr(data: &TextureSetData, x: usize, y: usize, z: usize) -> f6
 /// derived and moves it after the other channels (derived channels come last in the
 /// format).
 fn derive_normal_z(data: &mut TextureSetData, specs: &[MapSpec], mode: NormalZ) -> Result<()> {
+    if mode != NormalZ::Derived {
+        return Ok(());
+    }
     let find = |s: usize, component: u8| {
         data.channels
             .iter()
@@ -193,18 +196,12 @@ fn derive_normal_z(data: &mut TextureSetData, specs: &[MapSpec], mode: NormalZ) 
         if spec.kind != MapKind::Normal || spec.channels < 3 {
             continue;
         }
-        let (Some(x), Some(y), Some(z)) = (find(s, 0), find(s, 1), find(s, 2)) else {
-            continue;
-        };
-        if mode == NormalZ::Derived {
+        if let (Some(x), Some(y), Some(z)) = (find(s, 0), find(s, 1), find(s, 2)) {
             derived.push((x, y, z));
         }
     }
-    if mode == NormalZ::Derived && derived.is_empty() {
-        bail!("a derived normal z needs a normal map with three components, and the set has none");
-    }
     if derived.is_empty() {
-        return Ok(());
+        bail!("a derived normal z needs a normal map with three components, and the set has none");
     }
     // The new order: every stored channel as it was, then the derived z's.
     let c = data.channel_count();
@@ -222,13 +219,7 @@ fn derive_normal_z(data: &mut TextureSetData, specs: &[MapSpec], mode: NormalZ) 
         });
     }
     data.channels = channels;
-    for mip in &mut data.mips {
-        mip.data = mip
-            .data
-            .chunks_exact(c)
-            .flat_map(|t| order.iter().map(move |&i| t[i]))
-            .collect();
-    }
+    data.mips = select_channels(&data.mips, c, &order);
     Ok(())
 }
 
@@ -317,22 +308,25 @@ impl TextureSetData {
             height: self.height,
             channels: self.channels[..n].to_vec(),
             sources: self.sources.clone(),
-            mips: self
-                .mips
-                .iter()
-                .map(|m| Mip {
-                    width: m.width,
-                    height: m.height,
-                    data: m
-                        .data
-                        .chunks_exact(c)
-                        .flat_map(|t| &t[..n])
-                        .copied()
-                        .collect(),
-                })
-                .collect(),
+            mips: select_channels(&self.mips, c, &(0..n).collect::<Vec<_>>()),
         })
     }
+}
+
+/// `mips` (texels of `stride` channels) with only the channels `columns` of each texel, in
+/// that order.
+fn select_channels(mips: &[Mip], stride: usize, columns: &[usize]) -> Vec<Mip> {
+    mips.iter()
+        .map(|m| Mip {
+            width: m.width,
+            height: m.height,
+            data: m
+                .data
+                .chunks_exact(stride)
+                .flat_map(|texel| columns.iter().map(move |&c| texel[c]))
+                .collect(),
+        })
+        .collect()
 }
 
 /// The maps of a material folder (`<Set>_<map>.<ext>`) or manifest (`*.toml`).
@@ -801,20 +795,7 @@ pub fn load_reference(material: &ntc_format::Material, input: &Path) -> Result<T
         columns
             .push(specs[..s].iter().map(|m| m.channels).sum::<usize>() + usize::from(ch.component));
     }
-    let n = loaded.channel_count();
-    let mips = loaded
-        .mips
-        .iter()
-        .map(|m| Mip {
-            width: m.width,
-            height: m.height,
-            data: m
-                .data
-                .chunks_exact(n)
-                .flat_map(|texel| columns.iter().map(move |&c| texel[c]))
-                .collect(),
-        })
-        .collect();
+    let mips = select_channels(&loaded.mips, loaded.channel_count(), &columns);
     let channels = t
         .channels
         .iter()
