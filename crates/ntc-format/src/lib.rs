@@ -60,6 +60,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod bc;
 mod codec;
 mod decode;
 mod error;

@@ -2,15 +2,9 @@
 //! BCn texture per source map and per mip, so that NTC figures have a peer measured by the
 //! same definitions (`docs/MODEL.md`, "How we measure").
 //!
-//! The two profiles are the paper's (section 6.1):
-//!
-//! | map | [`BcProfile::Medium`] | [`BcProfile::High`] |
-//! |---|---|---|
-//! | 1 channel (roughness, AO, height...) | BC4 | BC4 |
-//! | 2 channels | BC5 | BC5 |
-//! | 3 channels, normal | BC7 | BC7 |
-//! | 3 channels, colour or packed | BC1 | BC7 |
-//! | 4 channels | BC3 | BC7 |
+//! The profiles and the format each map gets are the table in [`ntc_format::bc`], shared
+//! with the runtime's transcode on load and the files `ntc decompress --format ktx2|dds`
+//! writes.
 //!
 //! The encoder is the pure-Rust `block_compression` crate (a port of Intel's ISPC texture
 //! compressor; BC7 at its "basic" quality). Every mip of the reference chain is encoded on
@@ -22,108 +16,24 @@
 use block_compression::decode::decompress_blocks_as_rgba8;
 use block_compression::encode::compress_rgba8;
 use block_compression::{BC7Settings, CompressionVariant};
-use ntc_format::Semantic;
+use ntc_format::TextureSet;
+use ntc_format::bc::{BcChannel, bc_layout};
 use rayon::prelude::*;
 
 use crate::eval::{self, Codec, Measurement, TextureBytes};
 use crate::load::TextureSetData;
 
-/// One of the paper's two BC baselines.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum BcProfile {
-    /// BC1 for colour and packed maps, BC7 for normals, BC4 for single channels.
-    Medium,
-    /// BC7 for three- and four-channel maps, BC4 for single channels.
-    High,
-}
+pub use ntc_format::bc::{BcFormat, BcProfile};
 
-impl std::str::FromStr for BcProfile {
-    type Err = anyhow::Error;
-
-    fn from_str(s: &str) -> anyhow::Result<BcProfile> {
-        BcProfile::ALL
-            .into_iter()
-            .find(|p| p.name() == s)
-            .ok_or_else(|| anyhow::anyhow!("unknown baseline {s:?}: choose bc-medium or bc-high"))
-    }
-}
-
-impl std::fmt::Display for BcProfile {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl BcProfile {
-    /// Both profiles, cheaper first.
-    pub const ALL: [BcProfile; 2] = [BcProfile::Medium, BcProfile::High];
-
-    /// `bc-medium` or `bc-high`, as the command line spells it.
-    pub fn name(self) -> &'static str {
-        match self {
-            BcProfile::Medium => "bc-medium",
-            BcProfile::High => "bc-high",
-        }
-    }
-
-    /// The format this profile gives a map of `components` channels (1..=4) that means
-    /// `semantic`.
-    pub fn format_for(self, semantic: Semantic, components: usize) -> BcFormat {
-        match (components, self) {
-            (1, _) => BcFormat::Bc4,
-            (2, _) => BcFormat::Bc5,
-            (3, BcProfile::Medium) if semantic != Semantic::Normal => BcFormat::Bc1,
-            (3, _) => BcFormat::Bc7,
-            (_, BcProfile::Medium) => BcFormat::Bc3,
-            (_, BcProfile::High) => BcFormat::Bc7,
-        }
-    }
-}
-
-/// A block format the baseline uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum BcFormat {
-    /// RGB endpoints 5:6:5, 2-bit indices: 4 bits per texel.
-    Bc1,
-    /// BC1 colour plus a BC4 alpha: 8 bits per texel.
-    Bc3,
-    /// One channel, 8-bit endpoints, 3-bit indices: 4 bits per texel.
-    Bc4,
-    /// Two BC4 channels: 8 bits per texel.
-    Bc5,
-    /// Eight modes, partitions, up to 7-bit endpoints: 8 bits per texel.
-    Bc7,
-}
-
-impl BcFormat {
-    /// Bytes per 4x4 block.
-    pub fn block_bytes(self) -> usize {
-        match self {
-            BcFormat::Bc1 | BcFormat::Bc4 => 8,
-            BcFormat::Bc3 | BcFormat::Bc5 | BcFormat::Bc7 => 16,
-        }
-    }
-
-    /// `BC1` ... `BC7`.
-    pub fn name(self) -> &'static str {
-        match self {
-            BcFormat::Bc1 => "BC1",
-            BcFormat::Bc3 => "BC3",
-            BcFormat::Bc4 => "BC4",
-            BcFormat::Bc5 => "BC5",
-            BcFormat::Bc7 => "BC7",
-        }
-    }
-
-    fn variant(self, components: usize) -> CompressionVariant {
-        match self {
-            BcFormat::Bc1 => CompressionVariant::BC1,
-            BcFormat::Bc3 => CompressionVariant::BC3,
-            BcFormat::Bc4 => CompressionVariant::BC4,
-            BcFormat::Bc5 => CompressionVariant::BC5,
-            BcFormat::Bc7 if components == 4 => CompressionVariant::BC7(BC7Settings::alpha_basic()),
-            BcFormat::Bc7 => CompressionVariant::BC7(BC7Settings::opaque_basic()),
-        }
+/// The encoder's variant for `format` storing `components` channels.
+fn variant(format: BcFormat, components: usize) -> CompressionVariant {
+    match format {
+        BcFormat::Bc1 => CompressionVariant::BC1,
+        BcFormat::Bc3 => CompressionVariant::BC3,
+        BcFormat::Bc4 => CompressionVariant::BC4,
+        BcFormat::Bc5 => CompressionVariant::BC5,
+        BcFormat::Bc7 if components == 4 => CompressionVariant::BC7(BC7Settings::alpha_basic()),
+        BcFormat::Bc7 => CompressionVariant::BC7(BC7Settings::opaque_basic()),
     }
 }
 
@@ -135,6 +45,8 @@ pub struct BcTexture {
     pub name: String,
     /// Its format.
     pub format: BcFormat,
+    /// Whether it is sRGB colour (the format's sRGB form).
+    pub srgb: bool,
     /// The set's channels it stores, in component order.
     pub channels: Vec<usize>,
     /// The encoded blocks of each mip, mip 0 first, rows of blocks top to bottom.
@@ -171,35 +83,6 @@ impl BcEncoded {
     }
 }
 
-/// Groups the set's channels into BC textures: by source map, in component order, at most
-/// four per texture.
-fn texture_layout(set: &TextureSetData) -> Vec<(String, Vec<usize>)> {
-    let mut sources: Vec<usize> = set.channels.iter().map(|c| c.source).collect();
-    sources.sort_unstable();
-    sources.dedup();
-    let mut out = Vec::new();
-    for s in sources {
-        let mut channels: Vec<usize> = (0..set.channel_count())
-            .filter(|&i| set.channels[i].source == s)
-            .collect();
-        channels.sort_by_key(|&i| set.channels[i].component);
-        let name = set
-            .sources
-            .get(s)
-            .map_or_else(|| format!("source {s}"), |m| m.name.clone());
-        let split = channels.len() > 4;
-        for (k, group) in channels.chunks(4).enumerate() {
-            let name = if split {
-                format!("{name}[{}..]", 4 * k)
-            } else {
-                name.clone()
-            };
-            out.push((name, group.to_vec()));
-        }
-    }
-    out
-}
-
 /// Encodes `set` with `profile` and measures it (PSNR, bytes, BPPC, each texture's format
 /// and bytes, the encode time), on the threads of the current rayon pool.
 pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile) -> Measurement {
@@ -227,16 +110,34 @@ pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile
 
 /// Encodes every mip of `set` with `profile`, on the threads of the current rayon pool.
 pub fn encode(set: &TextureSetData, profile: BcProfile) -> BcEncoded {
-    let c = set.channel_count();
-    let mut decoded: Vec<Vec<f32>> = set.mips.iter().map(|m| vec![0.0; m.data.len()]).collect();
+    let texture_set = crate::model::texture_set_of(set, set.mips.len() as u32, Default::default());
+    let mips: Vec<(u32, u32, &[f32])> = set
+        .mips
+        .iter()
+        .map(|m| (m.width, m.height, &m.data[..]))
+        .collect();
+    encode_mips(&texture_set, &mips, profile)
+}
+
+/// Encodes mips of `texture_set`'s channels (`(width, height, texels)`, channel-interleaved,
+/// mip 0 first: a source set's reference chain or a material's decoded one) as `profile`'s
+/// textures ([`ntc_format::bc::bc_layout`]), on the threads of the current rayon pool. The
+/// decoded values recompute derived channels from the decoded ones they derive from, as a
+/// renderer sampling the BC textures would.
+pub fn encode_mips(
+    texture_set: &TextureSet,
+    mips: &[(u32, u32, &[f32])],
+    profile: BcProfile,
+) -> BcEncoded {
+    let c = texture_set.channels.len();
+    let channels: Vec<BcChannel> = texture_set.channels.iter().map(BcChannel::from).collect();
+    let mut decoded: Vec<Vec<f32>> = mips.iter().map(|m| vec![0.0; m.2.len()]).collect();
     let mut textures = Vec::new();
-    for (name, channels) in texture_layout(set) {
-        let semantic = set.channels[channels[0]].semantic;
-        let format = profile.format_for(semantic, channels.len());
-        let variant = format.variant(channels.len());
-        let mut mips = Vec::with_capacity(set.mips.len());
-        for (mip, out) in set.mips.iter().zip(&mut decoded) {
-            let (w, h) = (mip.width as usize, mip.height as usize);
+    for plan in bc_layout(profile, &channels, &texture_set.sources) {
+        let variant = variant(plan.format, plan.channels.len());
+        let mut encoded = Vec::with_capacity(mips.len());
+        for (&(w, h, data), out) in mips.iter().zip(&mut decoded) {
+            let (w, h) = (w as usize, h as usize);
             let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
             // RGBA8 of this texture's channels, edge texels repeated into the padding;
             // absent components are 0 (alpha 255).
@@ -246,9 +147,9 @@ pub fn encode(set: &TextureSetData, profile: BcProfile) -> BcEncoded {
                 .for_each(|(y, row)| {
                     let src_row = y.min(h - 1) * w;
                     for (x, px) in row.chunks_exact_mut(4).enumerate() {
-                        let texel = &mip.data[(src_row + x.min(w - 1)) * c..][..c];
+                        let texel = &data[(src_row + x.min(w - 1)) * c..][..c];
                         px[3] = 255;
-                        for (k, &ch) in channels.iter().enumerate() {
+                        for (k, &ch) in plan.channels.iter().enumerate() {
                             px[k] = (texel[ch].clamp(0.0, 1.0) * 255.0).round() as u8;
                         }
                     }
@@ -259,19 +160,26 @@ pub fn encode(set: &TextureSetData, profile: BcProfile) -> BcEncoded {
             out.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
                 for (x, texel) in row.chunks_exact_mut(c).enumerate() {
                     let px = &back[(y * pw + x) * 4..][..4];
-                    for (k, &ch) in channels.iter().enumerate() {
+                    for (k, &ch) in plan.channels.iter().enumerate() {
                         texel[ch] = f32::from(px[k]) / 255.0;
                     }
                 }
             });
-            mips.push(blocks);
+            encoded.push(blocks);
         }
         textures.push(BcTexture {
-            name,
-            format,
-            channels,
-            mips,
+            name: plan.name,
+            format: plan.format,
+            srgb: plan.srgb,
+            channels: plan.channels,
+            mips: encoded,
         });
+    }
+    if texture_set.channels.iter().any(|ch| ch.derived.is_some()) {
+        for out in &mut decoded {
+            out.par_chunks_mut(c)
+                .for_each(|texel| texture_set.derive(texel));
+        }
     }
     BcEncoded {
         profile,
@@ -312,7 +220,7 @@ mod tests {
     use crate::bench::synthetic_set;
     use crate::eval;
     use crate::load::{ChannelInfo, Mip, mip_chain};
-    use ntc_format::{ColorSpace, SampleFormat, SourceMap};
+    use ntc_format::{ColorSpace, SampleFormat, Semantic, SourceMap};
 
     /// A `w x h` set like a real material: correlated colour (3), the normal map of a
     /// smooth height field (3), and roughness (1).
@@ -384,22 +292,6 @@ mod tests {
 
     fn blocks(w: u32, h: u32) -> u64 {
         u64::from(w.div_ceil(4) * h.div_ceil(4))
-    }
-
-    #[test]
-    fn profiles_choose_the_papers_formats() {
-        use BcFormat::*;
-        let m = BcProfile::Medium;
-        let h = BcProfile::High;
-        assert_eq!(m.format_for(Semantic::Albedo, 3), Bc1);
-        assert_eq!(m.format_for(Semantic::Normal, 3), Bc7);
-        assert_eq!(m.format_for(Semantic::Roughness, 1), Bc4);
-        assert_eq!(m.format_for(Semantic::Albedo, 4), Bc3);
-        assert_eq!(h.format_for(Semantic::Albedo, 3), Bc7);
-        assert_eq!(h.format_for(Semantic::Normal, 3), Bc7);
-        assert_eq!(h.format_for(Semantic::Albedo, 4), Bc7);
-        assert_eq!(h.format_for(Semantic::Height, 1), Bc4);
-        assert_eq!(h.format_for(Semantic::Other, 2), Bc5);
     }
 
     #[test]

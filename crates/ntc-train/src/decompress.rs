@@ -14,6 +14,17 @@ pub enum OutputFormat {
     Png,
     /// OpenEXR, 32-bit float RGB(A); grey maps are written as RGB with equal components.
     Exr,
+    /// KTX2 of BCn blocks, every mip in one file ([`bc_files`]).
+    Ktx2,
+    /// DDS of BCn blocks, every mip in one file ([`bc_files`]).
+    Dds,
+}
+
+impl OutputFormat {
+    /// Whether it is a block-compressed container (written by [`bc_files`], not [`images`]).
+    pub fn is_block_compressed(self) -> bool {
+        matches!(self, OutputFormat::Ktx2 | OutputFormat::Dds)
+    }
 }
 
 impl std::str::FromStr for OutputFormat {
@@ -23,7 +34,9 @@ impl std::str::FromStr for OutputFormat {
         match s {
             "png" => Ok(OutputFormat::Png),
             "exr" => Ok(OutputFormat::Exr),
-            _ => bail!("unknown image format {s:?}: choose png or exr"),
+            "ktx2" => Ok(OutputFormat::Ktx2),
+            "dds" => Ok(OutputFormat::Dds),
+            _ => bail!("unknown image format {s:?}: choose png, exr, ktx2 or dds"),
         }
     }
 }
@@ -33,6 +46,8 @@ impl std::fmt::Display for OutputFormat {
         f.write_str(match self {
             OutputFormat::Png => "png",
             OutputFormat::Exr => "exr",
+            OutputFormat::Ktx2 => "ktx2",
+            OutputFormat::Dds => "dds",
         })
     }
 }
@@ -136,6 +151,10 @@ pub fn images(
         !t.sources.is_empty(),
         "the material records no source maps, so there are no files to rebuild"
     );
+    ensure!(
+        !format.is_block_compressed(),
+        "{format} files are written by bc_files"
+    );
     let c = t.channels.len();
     let mut out = Vec::new();
     for (s, source) in t.sources.iter().enumerate() {
@@ -169,10 +188,7 @@ pub fn images(
                 }
             }
             let image = to_image(w, h, n, &values, source.sample_format, format)?;
-            let ext = match format {
-                OutputFormat::Png => "png",
-                OutputFormat::Exr => "exr",
-            };
+            let ext = format.to_string();
             let name = if m == 0 {
                 format!("{stem}.{ext}")
             } else {
@@ -181,7 +197,7 @@ pub fn images(
             let mut bytes = Cursor::new(Vec::new());
             let image_format = match format {
                 OutputFormat::Png => ImageFormat::Png,
-                OutputFormat::Exr => ImageFormat::OpenExr,
+                _ => ImageFormat::OpenExr,
             };
             image
                 .write_to(&mut bytes, image_format)
@@ -193,6 +209,95 @@ pub fn images(
         }
     }
     Ok(out)
+}
+
+/// The block-compressed files of `material` for its decoded mips (`decoded[m]`
+/// channel-interleaved, every mip): one `<map>.ktx2` or `.dds` per BC texture of `profile`'s
+/// layout ([`ntc_format::bc::bc_layout`]), with its whole mip chain, in the sRGB form of its
+/// format where the map is sRGB colour. Components are written as the source map stored
+/// them (inverted where its mask says so, as [`images`] does); a derived channel is not
+/// written (a normal map whose z is derived becomes a BC5 file of x and y). Returns the
+/// files and the encoded textures.
+///
+/// # Errors
+/// A `format` that is not KTX2 or DDS, mips missing from `decoded`.
+#[cfg(feature = "baseline")]
+pub fn bc_files(
+    material: &Material,
+    decoded: &[Vec<f32>],
+    dir: &Path,
+    format: OutputFormat,
+    profile: ntc_format::bc::BcProfile,
+) -> Result<(Vec<OutputImage>, crate::baseline::BcEncoded)> {
+    use crate::bcfile::Container;
+    let container = match format {
+        OutputFormat::Ktx2 => Container::Ktx2,
+        OutputFormat::Dds => Container::Dds,
+        _ => bail!("{format} is not a block-compressed container: choose ktx2 or dds"),
+    };
+    let t = &material.texture_set;
+    ensure!(
+        decoded.len() == t.mip_count as usize,
+        "{} of {} mips decoded: block-compressed files hold every mip",
+        decoded.len(),
+        t.mip_count
+    );
+    // Stored values, inverted back where the source map stored 1 - v.
+    let c = t.channels.len();
+    let flips: Vec<usize> = (0..c)
+        .filter(|&i| {
+            let ch = &t.channels[i];
+            ch.derived.is_none()
+                && ch
+                    .source
+                    .and_then(|s| t.sources.get(usize::from(s)))
+                    .is_some_and(|s| s.inverted >> ch.component & 1 == 1)
+        })
+        .collect();
+    let values: Vec<Vec<f32>> = decoded
+        .iter()
+        .map(|m| {
+            let mut m = m.clone();
+            if !flips.is_empty() {
+                for texel in m.chunks_exact_mut(c) {
+                    for &i in &flips {
+                        texel[i] = 1.0 - texel[i];
+                    }
+                }
+            }
+            m
+        })
+        .collect();
+    let mips: Vec<(u32, u32, &[f32])> = values
+        .iter()
+        .enumerate()
+        .map(|(m, data)| {
+            let (w, h) = t.mip_size(m as u32);
+            (w, h, &data[..])
+        })
+        .collect();
+    let encoded = crate::baseline::encode_mips(t, &mips, profile);
+    let mut out = Vec::new();
+    for texture in &encoded.textures {
+        // "Bricks_color.png" -> "Bricks_color"; a split map "set.png[4..]" -> "set_4".
+        let (file, part) = match texture.name.split_once('[') {
+            Some((file, rest)) => (file, Some(rest.trim_end_matches("..]"))),
+            None => (texture.name.as_str(), None),
+        };
+        let stem = Path::new(file).file_stem().map_or_else(
+            || "channels".to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        );
+        let name = match part {
+            Some(k) => format!("{stem}_{k}.{}", container.extension()),
+            None => format!("{stem}.{}", container.extension()),
+        };
+        out.push(OutputImage {
+            path: dir.join(name),
+            bytes: container.bytes(texture, t.width, t.height)?,
+        });
+    }
+    Ok((out, encoded))
 }
 
 fn to_image(
@@ -207,6 +312,7 @@ fn to_image(
     let q16 = |v: &f32| (v * 65535.0).round() as u16;
     let bad = || anyhow::anyhow!("internal error: image buffer size");
     Ok(match format {
+        OutputFormat::Ktx2 | OutputFormat::Dds => bail!("{format} is block-compressed"),
         OutputFormat::Exr => {
             let rgba: Vec<f32> = values
                 .chunks_exact(n)

@@ -22,7 +22,8 @@
 //! computes, with the same summation order, on the [`Kernel`] chosen at run time; tests
 //! check it, and check every gradient against finite differences.
 //!
-//! Features: `baseline` (the BC1/BC4/BC5/BC7 baseline, [`baseline`]), `report` (the
+//! Features: `baseline` (the BC1/BC3/BC4/BC5/BC7 baseline, [`baseline`], and KTX2/DDS files,
+//! [`bcfile`]), `report` (the
 //! rate-distortion report and its plot), `cli` (the `ntc` binary; on by default). With
 //! `default-features = false` the library compiles none of their dependencies.
 //!
@@ -52,6 +53,8 @@
 
 #[cfg(feature = "baseline")]
 pub mod baseline;
+#[cfg(feature = "baseline")]
+pub mod bcfile;
 pub mod bench;
 pub mod compress;
 pub mod decompress;

@@ -282,6 +282,124 @@ fn a_derived_normal_z_is_reported_scored_and_written_back() {
     assert_fails(&run(args("derived")), "normal map");
 }
 
+/// `decompress --format ktx2|dds`: one block-compressed file per source map with its whole
+/// mip chain, in the format the BC table gives it, holding the blocks of the in-memory encode.
+#[test]
+fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
+    use ntc_train::baseline::BcProfile;
+    use ntc_train::decompress::OutputFormat;
+    let t = TempDir::new("bcfiles");
+    let mat = t.path("mat");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 32);
+    let out = t.s("mat.ntc");
+    let o = ntc(&[
+        "compress",
+        mat.to_str().unwrap(),
+        "-o",
+        &out,
+        "--steps",
+        "30",
+        "--batch",
+        "256",
+    ]);
+    assert!(o.status.success(), "compress failed: {}", stderr(&o));
+    let material = ntc_format::Material::read_from_path(&out, &Default::default()).unwrap();
+    let decoded = ntc_train::decode_all(&material);
+    let dir = t.path("bc");
+    for (format, bc, color) in [("ktx2", "medium", 132), ("dds", "high", 99)] {
+        let o = ntc(&[
+            "decompress",
+            &out,
+            "-o",
+            dir.to_str().unwrap(),
+            "--format",
+            format,
+            "--bc",
+            bc,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stdout(&o).contains(&format!("bc-{bc}: ")), "{}", stdout(&o));
+        let profile: BcProfile = bc.parse().unwrap();
+        let (files, encoded) = ntc_train::decompress::bc_files(
+            &material,
+            &decoded,
+            &dir,
+            format.parse::<OutputFormat>().unwrap(),
+            profile,
+        )
+        .unwrap();
+        let names: Vec<String> = files
+            .iter()
+            .map(|f| f.path.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        let ext = format;
+        assert_eq!(
+            names,
+            ["color", "normal", "roughness", "height"].map(|m| format!("Test_{m}.{ext}"))
+        );
+        for (file, texture) in files.iter().zip(&encoded.textures) {
+            let bytes = std::fs::read(&file.path).unwrap();
+            assert_eq!(bytes, file.bytes, "{}", file.path.display());
+            let (value, levels, blocks) = if format == "ktx2" {
+                let r = ktx2::Reader::new(&bytes[..]).unwrap();
+                let h = r.header();
+                assert_eq!((h.pixel_width, h.pixel_height), (32, 32));
+                let blocks: Vec<u8> = r.levels().flat_map(|l| l.data.to_vec()).collect();
+                (h.format.unwrap().value(), h.level_count, blocks)
+            } else {
+                let d = ddsfile::Dds::read(&bytes[..]).unwrap();
+                assert_eq!((d.get_width(), d.get_height()), (32, 32));
+                let format = d.get_dxgi_format().unwrap() as u32;
+                (
+                    format,
+                    d.get_num_mipmap_levels(),
+                    d.get_data(0).unwrap().to_vec(),
+                )
+            };
+            assert_eq!(levels, 6, "{}", file.path.display());
+            assert_eq!(blocks, texture.mips.concat(), "{}", file.path.display());
+            if texture.name == "Test_color.png" {
+                assert_eq!(value, color);
+            }
+        }
+        // Nothing on disk is replaced without --force.
+        let o = ntc(&[
+            "decompress",
+            &out,
+            "-o",
+            dir.to_str().unwrap(),
+            "--format",
+            format,
+        ]);
+        assert_fails(&o, "already exists");
+    }
+    assert_fails(
+        &ntc(&[
+            "decompress",
+            &out,
+            "-o",
+            dir.to_str().unwrap(),
+            "--bc",
+            "high",
+        ]),
+        "--format ktx2 or dds",
+    );
+    assert_fails(
+        &ntc(&[
+            "decompress",
+            &out,
+            "-o",
+            dir.to_str().unwrap(),
+            "--format",
+            "ktx2",
+            "--bc",
+            "ultra",
+        ]),
+        "bc-medium or bc-high",
+    );
+}
+
 #[test]
 fn manifests_declare_maps_explicitly() {
     let t = TempDir::new("manifest");

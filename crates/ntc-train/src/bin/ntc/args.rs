@@ -310,16 +310,26 @@ pub struct DecompressArgs {
     /// Also write mips 1.. as `<map>_mipN.<ext>`.
     #[arg(long)]
     pub all_mips: bool,
-    /// Image format: png (8-bit where the source was 8-bit, 16-bit otherwise) or exr (32-bit
-    /// float; sRGB channels stay sRGB-encoded, as stored).
+    /// File format: png (8-bit where the source was 8-bit, 16-bit otherwise), exr (32-bit
+    /// float; sRGB channels stay sRGB-encoded, as stored), or ktx2 / dds (BCn blocks with
+    /// every mip, the format from --bc; sRGB maps in the format's sRGB form).
     #[arg(long, default_value_t = OutputFormat::Png)]
     pub format: OutputFormat,
+    /// With --format ktx2|dds: the BC profile, high (BC7 for 3-4 channel maps) or medium
+    /// (BC1 colour, BC3 for 4 channels); both BC4 for one channel and BC5 for two (a normal
+    /// map whose z is derived is written as BC5 x, y).
+    #[arg(long, value_parser = parse_bc)]
+    pub bc: Option<BcProfile>,
     /// Replace files that already exist in the output folder.
     #[arg(long)]
     pub force: bool,
     /// Worker threads (default: all cores).
     #[arg(long, value_parser = threads)]
     pub threads: Option<usize>,
+}
+
+fn parse_bc(s: &str) -> Result<BcProfile, String> {
+    s.parse()
 }
 
 #[derive(Args, Debug)]

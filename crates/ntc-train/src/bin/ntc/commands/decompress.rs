@@ -1,17 +1,28 @@
 //! `ntc decompress`: decode on all cores, rebuild the source maps, write them.
 
-use anyhow::{Context as _, Result};
+use anyhow::{Context as _, Result, bail};
+use ntc_train::baseline::BcProfile;
 use ntc_train::decompress;
 
 use super::{read_material, with_threads};
 use crate::args::DecompressArgs;
 
 pub fn run(args: &DecompressArgs) -> Result<()> {
-    let (material, _) = read_material(&args.file)?;
+    let block_compressed = args.format.is_block_compressed();
+    if args.bc.is_some() && !block_compressed {
+        bail!("--bc chooses the block format of ktx2 and dds files: add --format ktx2 or dds");
+    }
+    if args.all_mips && block_compressed {
+        bail!(
+            "--all-mips is for png and exr: {} files always hold every mip",
+            args.format
+        );
+    }
+    let (material, file_bytes) = read_material(&args.file)?;
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("cannot create output folder {}", args.output.display()))?;
     let (decoded, s) = with_threads(args.threads, || {
-        decompress::decode(&material, args.all_mips)
+        decompress::decode(&material, args.all_mips || block_compressed)
     })?;
     println!(
         "decoded {} texels ({} mips) in {:.2} s: {:.2} M texels/s, {:?} kernel, {} threads",
@@ -22,10 +33,50 @@ pub fn run(args: &DecompressArgs) -> Result<()> {
         s.kernel,
         s.threads
     );
+    if block_compressed {
+        return write_bc(args, &material, file_bytes, decoded);
+    }
     let images = decompress::images(&material, &decoded, &args.output, args.format)?;
     decompress::write_images(&images, &args.file, args.force)?;
     for image in &images {
         println!("wrote {}", image.path.display());
     }
+    Ok(())
+}
+
+/// `--format ktx2|dds`: every mip encoded to BC on the CPU, one file per BC texture.
+fn write_bc(
+    args: &DecompressArgs,
+    material: &ntc_format::Material,
+    file_bytes: u64,
+    decoded: Vec<Option<Vec<f32>>>,
+) -> Result<()> {
+    let profile = args.bc.unwrap_or(BcProfile::High);
+    let decoded: Vec<Vec<f32>> = decoded.into_iter().flatten().collect();
+    let start = std::time::Instant::now();
+    let (files, encoded) = with_threads(args.threads, || {
+        decompress::bc_files(material, &decoded, &args.output, args.format, profile)
+    })??;
+    let seconds = start.elapsed().as_secs_f64();
+    decompress::write_images(&files, &args.file, args.force)?;
+    let t = &material.texture_set;
+    for (file, texture) in files.iter().zip(&encoded.textures) {
+        println!(
+            "wrote {}: {}{} {}x{}, {} mips, {} bytes of blocks",
+            file.path.display(),
+            texture.format.name(),
+            if texture.srgb { " sRGB" } else { "" },
+            t.width,
+            t.height,
+            texture.mips.len(),
+            texture.bytes()
+        );
+    }
+    let bc_bytes = encoded.bytes();
+    println!(
+        "{profile}: {bc_bytes} bytes of blocks ({:.2} BPPC) from a {file_bytes}-byte .ntc ({:.2}x), encoded in {seconds:.2} s",
+        ntc_format::bppc(bc_bytes, t.width, t.height, t.channels.len()),
+        bc_bytes as f64 / file_bytes.max(1) as f64
+    );
     Ok(())
 }

@@ -1,0 +1,362 @@
+//! Block compression choices: which BCn format each map of a texture set becomes.
+//!
+//! One table, shared by the trainer's BC baseline (`ntc eval --baseline`), the runtime's
+//! transcode on load (`ntc-wgpu`) and the files `ntc decompress --format ktx2|dds` writes,
+//! so that what is measured is what ships. The two profiles are the paper's (section 6.1),
+//! plus two rules of our own:
+//!
+//! | map | [`BcProfile::Medium`] | [`BcProfile::High`] |
+//! |---|---|---|
+//! | 1 channel (roughness, AO, height...) | BC4 | BC4 |
+//! | 2 channels (and a normal whose z is derived) | BC5 | BC5 |
+//! | 3 channels, normal | BC7 | BC7 |
+//! | 3 channels, colour or packed | BC1 | BC7 |
+//! | 4 channels | BC3 | BC7 |
+//! | 1-2 channels of sRGB colour | BC7 | BC7 |
+//!
+//! - A channel the material derives ([`crate::Derivation`], a normal's z) is not stored: the
+//!   map keeps its other channels, so a normal map whose z is derived becomes BC5 (x, y) and
+//!   the renderer reconstructs z, as engines do with BC5 normals.
+//! - BC4 and BC5 have no sRGB form, so sRGB maps of one or two channels use BC7 (sampled
+//!   through its sRGB view) rather than handing a renderer sRGB-encoded values as linear.
+//!
+//! Maps are grouped as the files were: the channels of one source map, in component order,
+//! at most four per texture (a map of more channels is split); channels without a source map
+//! are grouped four at a time.
+
+use crate::{Channel, ColorSpace, Semantic, SourceMap};
+
+/// One of the paper's two BC profiles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BcProfile {
+    /// BC1 for colour and packed maps, BC7 for normals, BC4 for single channels.
+    Medium,
+    /// BC7 for three- and four-channel maps, BC4 for single channels.
+    High,
+}
+
+impl std::str::FromStr for BcProfile {
+    type Err = String;
+
+    /// `bc-medium` or `bc-high` (or `medium`, `high`).
+    fn from_str(s: &str) -> Result<BcProfile, String> {
+        BcProfile::ALL
+            .into_iter()
+            .find(|p| p.name() == s || p.name().strip_prefix("bc-") == Some(s))
+            .ok_or_else(|| format!("unknown BC profile {s:?}: choose bc-medium or bc-high"))
+    }
+}
+
+impl std::fmt::Display for BcProfile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl BcProfile {
+    /// Both profiles, cheaper first.
+    pub const ALL: [BcProfile; 2] = [BcProfile::Medium, BcProfile::High];
+
+    /// `bc-medium` or `bc-high`, as the command line spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            BcProfile::Medium => "bc-medium",
+            BcProfile::High => "bc-high",
+        }
+    }
+
+    /// The format this profile gives a map of `components` stored channels (1..=4) that
+    /// means `semantic`, sRGB-encoded if `srgb`.
+    pub fn format_for(self, semantic: Semantic, components: usize, srgb: bool) -> BcFormat {
+        match (components, self) {
+            (1 | 2, _) if srgb => BcFormat::Bc7,
+            (1, _) => BcFormat::Bc4,
+            (2, _) => BcFormat::Bc5,
+            (3, BcProfile::Medium) if semantic != Semantic::Normal => BcFormat::Bc1,
+            (3, _) => BcFormat::Bc7,
+            (_, BcProfile::Medium) => BcFormat::Bc3,
+            (_, BcProfile::High) => BcFormat::Bc7,
+        }
+    }
+}
+
+/// A block format of the table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BcFormat {
+    /// RGB endpoints 5:6:5, 2-bit indices, no alpha: 4 bits per texel.
+    Bc1,
+    /// BC1 colour plus a BC4 alpha: 8 bits per texel.
+    Bc3,
+    /// One channel, 8-bit endpoints, 3-bit indices: 4 bits per texel.
+    Bc4,
+    /// Two BC4 channels: 8 bits per texel.
+    Bc5,
+    /// Eight modes, partitions, up to 7-bit endpoints: 8 bits per texel.
+    Bc7,
+}
+
+impl BcFormat {
+    /// Bytes per 4x4 block.
+    pub fn block_bytes(self) -> usize {
+        match self {
+            BcFormat::Bc1 | BcFormat::Bc4 => 8,
+            BcFormat::Bc3 | BcFormat::Bc5 | BcFormat::Bc7 => 16,
+        }
+    }
+
+    /// Bytes of a `width x height` image: whole 4x4 blocks, rows of blocks top to bottom.
+    pub fn image_bytes(self, width: u32, height: u32) -> u64 {
+        u64::from(width.div_ceil(4)) * u64::from(height.div_ceil(4)) * self.block_bytes() as u64
+    }
+
+    /// Components it stores (BC1 without alpha).
+    pub fn components(self) -> usize {
+        match self {
+            BcFormat::Bc4 => 1,
+            BcFormat::Bc5 => 2,
+            BcFormat::Bc1 => 3,
+            BcFormat::Bc3 | BcFormat::Bc7 => 4,
+        }
+    }
+
+    /// Whether it has an sRGB form (BC1, BC3, BC7).
+    pub fn has_srgb(self) -> bool {
+        !matches!(self, BcFormat::Bc4 | BcFormat::Bc5)
+    }
+
+    /// `BC1` ... `BC7`.
+    pub fn name(self) -> &'static str {
+        match self {
+            BcFormat::Bc1 => "BC1",
+            BcFormat::Bc3 => "BC3",
+            BcFormat::Bc4 => "BC4",
+            BcFormat::Bc5 => "BC5",
+            BcFormat::Bc7 => "BC7",
+        }
+    }
+
+    /// Its `VkFormat` (the value KTX2 files name), sRGB where `srgb` and the format has one.
+    pub fn vk_format(self, srgb: bool) -> u32 {
+        let srgb = srgb && self.has_srgb();
+        match self {
+            // VK_FORMAT_BC1_RGB_UNORM_BLOCK = 131, _SRGB_BLOCK = 132.
+            BcFormat::Bc1 => 131 + u32::from(srgb),
+            // VK_FORMAT_BC3_UNORM_BLOCK = 137, _SRGB_BLOCK = 138.
+            BcFormat::Bc3 => 137 + u32::from(srgb),
+            // VK_FORMAT_BC4_UNORM_BLOCK = 139.
+            BcFormat::Bc4 => 139,
+            // VK_FORMAT_BC5_UNORM_BLOCK = 141.
+            BcFormat::Bc5 => 141,
+            // VK_FORMAT_BC7_UNORM_BLOCK = 145, _SRGB_BLOCK = 146.
+            BcFormat::Bc7 => 145 + u32::from(srgb),
+        }
+    }
+
+    /// Its `DXGI_FORMAT` (the value DDS files name), sRGB where `srgb` and the format has
+    /// one.
+    pub fn dxgi_format(self, srgb: bool) -> u32 {
+        let srgb = srgb && self.has_srgb();
+        match self {
+            // DXGI_FORMAT_BC1_UNORM = 71, _SRGB = 72.
+            BcFormat::Bc1 => 71 + u32::from(srgb),
+            // DXGI_FORMAT_BC3_UNORM = 77, _SRGB = 78.
+            BcFormat::Bc3 => 77 + u32::from(srgb),
+            // DXGI_FORMAT_BC4_UNORM = 80.
+            BcFormat::Bc4 => 80,
+            // DXGI_FORMAT_BC5_UNORM = 83.
+            BcFormat::Bc5 => 83,
+            // DXGI_FORMAT_BC7_UNORM = 98, _SRGB = 99.
+            BcFormat::Bc7 => 98 + u32::from(srgb),
+        }
+    }
+}
+
+/// What the table needs to know of a channel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BcChannel {
+    /// Index of its source map, if it has one.
+    pub source: Option<usize>,
+    /// Component of that source map.
+    pub component: u8,
+    /// What it means.
+    pub semantic: Semantic,
+    /// Whether it is sRGB-encoded colour.
+    pub srgb: bool,
+    /// Whether the material derives it from other channels (then it is not stored).
+    pub derived: bool,
+}
+
+impl From<&Channel> for BcChannel {
+    fn from(c: &Channel) -> BcChannel {
+        BcChannel {
+            source: c.source.map(usize::from),
+            component: c.component,
+            semantic: c.semantic,
+            srgb: c.color_space == ColorSpace::Srgb,
+            derived: c.derived.is_some(),
+        }
+    }
+}
+
+/// One BC texture of a [`bc_layout`]: some channels of one source map.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BcTexturePlan {
+    /// The source map's file name (`source N` without one, `channels k..` for channels
+    /// without a source map), with `[k..]` when a map of more than four channels is split.
+    pub name: String,
+    /// Its format.
+    pub format: BcFormat,
+    /// Whether it is sRGB colour: created, sampled and written to files as the format's
+    /// sRGB form (always `false` for BC4 and BC5).
+    pub srgb: bool,
+    /// The channels it stores, in component order (R, G, B, A).
+    pub channels: Vec<usize>,
+}
+
+/// The BC textures `profile` makes of `channels` (read from `sources`), in source-map order
+/// then channels without a source map; derived channels are left out (module docs).
+pub fn bc_layout(
+    profile: BcProfile,
+    channels: &[BcChannel],
+    sources: &[SourceMap],
+) -> Vec<BcTexturePlan> {
+    let mut keys: Vec<Option<usize>> = channels
+        .iter()
+        .filter(|c| !c.derived)
+        .map(|c| c.source)
+        .collect();
+    // Source maps in order, channels without one last.
+    keys.sort_unstable_by_key(|k| k.unwrap_or(usize::MAX));
+    keys.dedup();
+    let mut out = Vec::new();
+    for key in keys {
+        let mut members: Vec<usize> = (0..channels.len())
+            .filter(|&i| channels[i].source == key && !channels[i].derived)
+            .collect();
+        members.sort_by_key(|&i| (channels[i].component, i));
+        let name = match key {
+            Some(s) => sources
+                .get(s)
+                .map_or_else(|| format!("source {s}"), |m| m.name.clone()),
+            None => "channels".to_string(),
+        };
+        let split = members.len() > 4 || key.is_none();
+        for (k, group) in members.chunks(4).enumerate() {
+            let name = if split {
+                format!("{name}[{}..]", 4 * k)
+            } else {
+                name.clone()
+            };
+            let first = channels[group[0]];
+            let srgb = group.iter().all(|&i| channels[i].srgb);
+            let format = profile.format_for(first.semantic, group.len(), srgb);
+            out.push(BcTexturePlan {
+                name,
+                format,
+                srgb: srgb && format.has_srgb(),
+                channels: group.to_vec(),
+            });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SampleFormat;
+
+    fn ch(source: Option<usize>, component: u8, semantic: Semantic, srgb: bool) -> BcChannel {
+        BcChannel {
+            source,
+            component,
+            semantic,
+            srgb,
+            derived: false,
+        }
+    }
+
+    #[test]
+    fn profiles_choose_the_papers_formats() {
+        use BcFormat::*;
+        let m = BcProfile::Medium;
+        let h = BcProfile::High;
+        assert_eq!(m.format_for(Semantic::Albedo, 3, true), Bc1);
+        assert_eq!(m.format_for(Semantic::Normal, 3, false), Bc7);
+        assert_eq!(m.format_for(Semantic::Roughness, 1, false), Bc4);
+        assert_eq!(m.format_for(Semantic::Albedo, 4, true), Bc3);
+        assert_eq!(h.format_for(Semantic::Albedo, 3, true), Bc7);
+        assert_eq!(h.format_for(Semantic::Normal, 3, false), Bc7);
+        assert_eq!(h.format_for(Semantic::Albedo, 4, false), Bc7);
+        assert_eq!(h.format_for(Semantic::Height, 1, false), Bc4);
+        assert_eq!(h.format_for(Semantic::Other, 2, false), Bc5);
+        assert_eq!(m.format_for(Semantic::Normal, 2, false), Bc5);
+        // No sRGB form for BC4/BC5.
+        assert_eq!(m.format_for(Semantic::Albedo, 1, true), Bc7);
+        assert_eq!(h.format_for(Semantic::Albedo, 2, true), Bc7);
+        assert!("bc-high".parse::<BcProfile>() == Ok(h) && "medium".parse() == Ok(m));
+        assert!(
+            "bc-low"
+                .parse::<BcProfile>()
+                .unwrap_err()
+                .contains("bc-low")
+        );
+    }
+
+    #[test]
+    fn the_table_names_the_registered_format_values() {
+        // Spot checks against the Vulkan and DXGI registries.
+        assert_eq!(BcFormat::Bc7.vk_format(true), 146);
+        assert_eq!(BcFormat::Bc4.vk_format(true), 139);
+        assert_eq!(BcFormat::Bc1.dxgi_format(true), 72);
+        assert_eq!(BcFormat::Bc5.dxgi_format(false), 83);
+        assert_eq!(BcFormat::Bc3.dxgi_format(false), 77);
+        assert_eq!(BcFormat::Bc1.image_bytes(5, 4), 16);
+        assert_eq!(BcFormat::Bc7.image_bytes(1, 1), 16);
+    }
+
+    #[test]
+    fn layout_groups_by_source_map_and_leaves_derived_channels_out() {
+        let source = |name: &str, components| SourceMap {
+            name: name.into(),
+            components,
+            sample_format: SampleFormat::U8,
+            inverted: 0,
+        };
+        let sources = [
+            source("color.png", 3),
+            source("normal.png", 3),
+            source("rough.png", 1),
+        ];
+        let mut channels = vec![
+            ch(Some(2), 0, Semantic::Roughness, false),
+            ch(Some(0), 2, Semantic::Albedo, true),
+            ch(Some(0), 0, Semantic::Albedo, true),
+            ch(Some(0), 1, Semantic::Albedo, true),
+            ch(Some(1), 0, Semantic::Normal, false),
+            ch(Some(1), 1, Semantic::Normal, false),
+            ch(None, 0, Semantic::Mask, false),
+            ch(Some(1), 2, Semantic::Normal, false),
+        ];
+        let plan = bc_layout(BcProfile::Medium, &channels, &sources);
+        let got: Vec<_> = plan
+            .iter()
+            .map(|t| (t.name.as_str(), t.format, t.srgb, t.channels.clone()))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("color.png", BcFormat::Bc1, true, vec![2, 3, 1]),
+                ("normal.png", BcFormat::Bc7, false, vec![4, 5, 7]),
+                ("rough.png", BcFormat::Bc4, false, vec![0]),
+                ("channels[0..]", BcFormat::Bc4, false, vec![6]),
+            ]
+        );
+        channels[7].derived = true;
+        let plan = bc_layout(BcProfile::High, &channels, &sources);
+        assert_eq!(plan[1].format, BcFormat::Bc5);
+        assert_eq!(plan[1].channels, [4, 5]);
+        assert!(plan.iter().all(|t| !t.channels.contains(&7)));
+        assert_eq!(plan[0].format, BcFormat::Bc7);
+    }
+}

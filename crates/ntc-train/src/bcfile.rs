@@ -1,0 +1,374 @@
+//! Block-compressed texture files engines already load: KTX2 and DDS, one per BC texture,
+//! with its whole mip chain.
+//!
+//! - **DDS** through the `ddsfile` crate: a `DX10` header naming the `DXGI_FORMAT`
+//!   ([`BcFormat::dxgi_format`]), mips largest first.
+//! - **KTX2** after the Khronos KTX 2.0 specification, with the `ktx2` crate's header,
+//!   level index and data format descriptor (its DFD tables know every BC format): one
+//!   2D image, no supercompression, the `VkFormat` of [`BcFormat::vk_format`], a `KTXwriter`
+//!   key, and the mips stored smallest first at offsets aligned to the block size, as the
+//!   specification orders them.
+
+use anyhow::{Context as _, Result, ensure};
+use ntc_format::bc::BcFormat;
+
+use crate::baseline::BcTexture;
+
+/// A container for block-compressed textures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Container {
+    /// Khronos KTX 2.0 (`.ktx2`).
+    Ktx2,
+    /// DirectDraw Surface with a `DX10` header (`.dds`).
+    Dds,
+}
+
+impl Container {
+    /// The file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Container::Ktx2 => "ktx2",
+            Container::Dds => "dds",
+        }
+    }
+
+    /// The file of `texture` (mip 0 is `width x height`) in this container.
+    ///
+    /// # Errors
+    /// A texture whose mips do not have the sizes of a full chain from `width x height`.
+    pub fn bytes(self, texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
+        check_mips(texture, width, height)?;
+        match self {
+            Container::Ktx2 => ktx2_bytes(texture, width, height),
+            Container::Dds => dds_bytes(texture, width, height),
+        }
+    }
+}
+
+fn check_mips(texture: &BcTexture, width: u32, height: u32) -> Result<()> {
+    ensure!(
+        !texture.mips.is_empty(),
+        "{}: no mips to write",
+        texture.name
+    );
+    for (m, blocks) in texture.mips.iter().enumerate() {
+        let (w, h) = ntc_format::mip_size(width, height, m as u32);
+        ensure!(
+            blocks.len() as u64 == texture.format.image_bytes(w, h),
+            "{}: mip {m} ({w}x{h}) has {} bytes of {}, not {}",
+            texture.name,
+            blocks.len(),
+            texture.format.name(),
+            texture.format.image_bytes(w, h)
+        );
+    }
+    Ok(())
+}
+
+fn ktx2_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
+    use ktx2::{Header, Index, LevelIndex, dfd};
+    let vk = texture.format.vk_format(texture.srgb);
+    let format = ktx2::Format::new(vk).context("VkFormat value")?;
+    let (basic, type_size) = dfd::Basic::from_format(format)
+        .map_err(|e| anyhow::anyhow!("no data format descriptor for VkFormat {vk}: {e:?}"))?;
+    let block = dfd::Block::Basic(basic).to_vec();
+    let mut dfd = Vec::with_capacity(4 + block.len());
+    dfd.extend_from_slice(&(4 + block.len() as u32).to_le_bytes());
+    dfd.extend_from_slice(&block);
+
+    // One key/value pair: length, "KTXwriter\0", the writer's name and NUL, padded to 4.
+    let mut kvd = Vec::new();
+    let pair = format!("KTXwriter\0ntc-rs {}\0", env!("CARGO_PKG_VERSION"));
+    kvd.extend_from_slice(&(pair.len() as u32).to_le_bytes());
+    kvd.extend_from_slice(pair.as_bytes());
+    kvd.resize(kvd.len().next_multiple_of(4), 0);
+
+    let levels = texture.mips.len();
+    let dfd_offset = Header::LENGTH + levels * LevelIndex::LENGTH;
+    let kvd_offset = dfd_offset + dfd.len();
+    // Level data: smallest mip first, each at a multiple of lcm(block bytes, 4).
+    let align = texture.format.block_bytes();
+    let mut at = (kvd_offset + kvd.len()).next_multiple_of(align);
+    let mut index = vec![
+        LevelIndex {
+            byte_offset: 0,
+            byte_length: 0,
+            uncompressed_byte_length: 0,
+        };
+        levels
+    ];
+    for m in (0..levels).rev() {
+        let len = texture.mips[m].len();
+        index[m] = LevelIndex {
+            byte_offset: at as u64,
+            byte_length: len as u64,
+            uncompressed_byte_length: len as u64,
+        };
+        at += len;
+    }
+    let header = Header {
+        format: Some(format),
+        type_size,
+        pixel_width: width,
+        pixel_height: height,
+        pixel_depth: 0,
+        layer_count: 0,
+        face_count: 1,
+        level_count: levels as u32,
+        supercompression_scheme: None,
+        index: Index {
+            dfd_byte_offset: dfd_offset as u32,
+            dfd_byte_length: dfd.len() as u32,
+            kvd_byte_offset: kvd_offset as u32,
+            kvd_byte_length: kvd.len() as u32,
+            sgd_byte_offset: 0,
+            sgd_byte_length: 0,
+        },
+    };
+    let mut out = Vec::with_capacity(at);
+    out.extend_from_slice(&header.as_bytes());
+    for level in &index {
+        out.extend_from_slice(&level.as_bytes());
+    }
+    out.extend_from_slice(&dfd);
+    out.extend_from_slice(&kvd);
+    for m in (0..levels).rev() {
+        out.resize(index[m].byte_offset as usize, 0);
+        out.extend_from_slice(&texture.mips[m]);
+    }
+    Ok(out)
+}
+
+fn dds_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
+    use ddsfile::{AlphaMode, D3D10ResourceDimension, Dds, DxgiFormat, NewDxgiParams};
+    let srgb = texture.srgb;
+    let format = match texture.format {
+        BcFormat::Bc1 if srgb => DxgiFormat::BC1_UNorm_sRGB,
+        BcFormat::Bc1 => DxgiFormat::BC1_UNorm,
+        BcFormat::Bc3 if srgb => DxgiFormat::BC3_UNorm_sRGB,
+        BcFormat::Bc3 => DxgiFormat::BC3_UNorm,
+        BcFormat::Bc4 => DxgiFormat::BC4_UNorm,
+        BcFormat::Bc5 => DxgiFormat::BC5_UNorm,
+        BcFormat::Bc7 if srgb => DxgiFormat::BC7_UNorm_sRGB,
+        BcFormat::Bc7 => DxgiFormat::BC7_UNorm,
+    };
+    debug_assert_eq!(format as u32, texture.format.dxgi_format(srgb));
+    let alpha_mode = if texture.format.components() == 4 && texture.channels.len() == 4 {
+        AlphaMode::Straight
+    } else {
+        AlphaMode::Opaque
+    };
+    let mut dds = Dds::new_dxgi(NewDxgiParams {
+        height,
+        width,
+        depth: None,
+        format,
+        mipmap_levels: Some(texture.mips.len() as u32),
+        array_layers: None,
+        caps2: None,
+        is_cubemap: false,
+        resource_dimension: D3D10ResourceDimension::Texture2D,
+        alpha_mode,
+    })
+    .with_context(|| format!("{}: cannot make a DDS header", texture.name))?;
+    let data: Vec<u8> = texture.mips.concat();
+    ensure!(
+        data.len() == dds.data.len(),
+        "{}: {} bytes of blocks, DDS expects {}",
+        texture.name,
+        data.len(),
+        dds.data.len()
+    );
+    dds.data = data;
+    let mut out = Vec::new();
+    dds.write(&mut out)
+        .with_context(|| format!("{}: cannot write DDS", texture.name))?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::baseline::{BcProfile, encode_mips};
+    use ntc_format::{
+        Addressing, Channel, ColorSpace, Derivation, OutputMapping, SampleFormat, Semantic,
+        SourceMap, TextureSet,
+    };
+
+    /// A 20x12 set (mips 10x6, 5x3, 2x1, 1x1: padding on every mip but the first): sRGB
+    /// colour, a normal map (z derived when `derived`) and a mask.
+    fn set(derived: bool) -> (TextureSet, Vec<Vec<f32>>) {
+        let channel = |name: &str, semantic, srgb: bool, source: u8, component: u8| Channel {
+            name: name.into(),
+            semantic,
+            color_space: if srgb {
+                ColorSpace::Srgb
+            } else {
+                ColorSpace::Linear
+            },
+            source: Some(source),
+            component,
+            mapping: OutputMapping::default(),
+            derived: None,
+        };
+        let mut channels = vec![
+            channel("color.r", Semantic::Albedo, true, 0, 0),
+            channel("color.g", Semantic::Albedo, true, 0, 1),
+            channel("color.b", Semantic::Albedo, true, 0, 2),
+            channel("normal.x", Semantic::Normal, false, 1, 0),
+            channel("normal.y", Semantic::Normal, false, 1, 1),
+            channel("mask", Semantic::Mask, false, 2, 0),
+            channel("normal.z", Semantic::Normal, false, 1, 2),
+        ];
+        if derived {
+            channels[6].derived = Some(Derivation::NormalZ { x: 3, y: 4 });
+            channels[6].mapping = OutputMapping {
+                scale: 0.5,
+                offset: 0.5,
+            };
+        }
+        let source = |name: &str, components| SourceMap {
+            name: name.into(),
+            components,
+            sample_format: SampleFormat::U8,
+            inverted: 0,
+        };
+        let t = TextureSet {
+            width: 20,
+            height: 12,
+            mip_count: 5,
+            addressing: Addressing::Wrap,
+            channels,
+            sources: vec![
+                source("m_color.png", 3),
+                source("m_normal.png", 3),
+                source("m_mask.png", 1),
+            ],
+        };
+        let mips = (0..5)
+            .map(|m| {
+                let (w, h) = t.mip_size(m);
+                let mut data = Vec::new();
+                for y in 0..h {
+                    for x in 0..w {
+                        let f = |k: u32| ((x * 7 + y * 13 + k * 31 + m) % 17) as f32 / 16.0;
+                        let mut texel = [f(0), f(1), f(2), 0.3 + 0.4 * f(3), 0.5, f(5), 0.0];
+                        texel[6] = 0.9;
+                        t.derive(&mut texel);
+                        data.extend(texel);
+                    }
+                }
+                data
+            })
+            .collect();
+        (t, mips)
+    }
+
+    fn encode(t: &TextureSet, mips: &[Vec<f32>], profile: BcProfile) -> crate::baseline::BcEncoded {
+        let views: Vec<(u32, u32, &[f32])> = mips
+            .iter()
+            .enumerate()
+            .map(|(m, d)| {
+                let (w, h) = t.mip_size(m as u32);
+                (w, h, &d[..])
+            })
+            .collect();
+        encode_mips(t, &views, profile)
+    }
+
+    #[test]
+    fn ktx2_files_read_back_with_their_format_size_and_every_mip() {
+        for (profile, derived) in [(BcProfile::Medium, false), (BcProfile::High, true)] {
+            let (t, mips) = set(derived);
+            let e = encode(&t, &mips, profile);
+            let expect: &[(BcFormat, bool)] = match profile {
+                BcProfile::Medium => &[
+                    (BcFormat::Bc1, true),
+                    (BcFormat::Bc7, false),
+                    (BcFormat::Bc4, false),
+                ],
+                BcProfile::High => &[
+                    (BcFormat::Bc7, true),
+                    (BcFormat::Bc5, false),
+                    (BcFormat::Bc4, false),
+                ],
+            };
+            assert_eq!(e.textures.len(), expect.len());
+            for (texture, &(format, srgb)) in e.textures.iter().zip(expect) {
+                assert_eq!(
+                    (texture.format, texture.srgb),
+                    (format, srgb),
+                    "{}",
+                    texture.name
+                );
+                let bytes = Container::Ktx2.bytes(texture, 20, 12).unwrap();
+                let r = ktx2::Reader::new(&bytes[..]).expect("a valid KTX2 file");
+                let h = r.header();
+                assert_eq!(h.format.map(|f| f.value()), Some(format.vk_format(srgb)));
+                assert_eq!((h.pixel_width, h.pixel_height, h.level_count), (20, 12, 5));
+                assert_eq!((h.pixel_depth, h.layer_count, h.face_count), (0, 0, 1));
+                assert!(h.supercompression_scheme.is_none());
+                let model = match format {
+                    BcFormat::Bc1 => ktx2::ColorModel::BC1A,
+                    BcFormat::Bc3 => ktx2::ColorModel::BC3,
+                    BcFormat::Bc4 => ktx2::ColorModel::BC4,
+                    BcFormat::Bc5 => ktx2::ColorModel::BC5,
+                    BcFormat::Bc7 => ktx2::ColorModel::BC7,
+                };
+                assert_eq!(r.color_model(), Some(model));
+                let tf = if srgb {
+                    ktx2::TransferFunction::SRGB
+                } else {
+                    ktx2::TransferFunction::Linear
+                };
+                assert_eq!(r.transfer_function(), Some(tf));
+                assert!(r.writer().is_some_and(|w| w.starts_with("ntc-rs")));
+                let levels: Vec<&[u8]> = r.levels().map(|l| l.data).collect();
+                assert_eq!(levels.len(), 5);
+                for (m, level) in levels.iter().enumerate() {
+                    assert_eq!(*level, &texture.mips[m][..], "{} mip {m}", texture.name);
+                    let (w, h) = t.mip_size(m as u32);
+                    assert_eq!(level.len() as u64, format.image_bytes(w, h));
+                }
+                // Smallest mip first in the file, each at a multiple of the block size.
+                let offset = |l: &[u8]| l.as_ptr() as usize - bytes.as_ptr() as usize;
+                for m in 1..5 {
+                    assert!(offset(levels[m]) < offset(levels[m - 1]));
+                }
+                assert!(levels.iter().all(|l| offset(l) % format.block_bytes() == 0));
+                assert_eq!(offset(levels[0]) + levels[0].len(), bytes.len());
+            }
+        }
+    }
+
+    #[test]
+    fn dds_files_read_back_with_their_format_size_and_every_mip() {
+        let (t, mips) = set(false);
+        for profile in BcProfile::ALL {
+            let e = encode(&t, &mips, profile);
+            for texture in &e.textures {
+                let bytes = Container::Dds.bytes(texture, 20, 12).unwrap();
+                let dds = ddsfile::Dds::read(&bytes[..]).expect("a valid DDS file");
+                let format = dds.get_dxgi_format().expect("a DX10 header");
+                assert_eq!(format as u32, texture.format.dxgi_format(texture.srgb));
+                assert_eq!((dds.get_width(), dds.get_height()), (20, 12));
+                assert_eq!(dds.get_num_mipmap_levels(), 5);
+                assert_eq!(dds.get_data(0).unwrap(), &texture.mips.concat()[..]);
+            }
+        }
+    }
+
+    #[test]
+    fn wrong_mip_sizes_are_refused() {
+        let (t, mips) = set(false);
+        let mut e = encode(&t, &mips, BcProfile::High);
+        let texture = &mut e.textures[0];
+        texture.mips[2].pop();
+        for c in [Container::Ktx2, Container::Dds] {
+            let err = c.bytes(texture, 20, 12).unwrap_err().to_string();
+            assert!(err.contains("mip 2 (5x3)"), "{err}");
+        }
+        texture.mips.clear();
+        assert!(Container::Ktx2.bytes(texture, 20, 12).is_err());
+    }
+}
