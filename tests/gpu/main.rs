@@ -6,6 +6,7 @@ mod decode;
 mod example;
 mod filtering;
 mod runtime;
+mod transcode;
 
 pub mod materials;
 
@@ -56,7 +57,10 @@ pub fn open(features: wgpu::Features) -> Result<Gpu, String> {
 /// The shared device with every feature the runtime can use.
 pub fn gpu() -> &'static Gpu {
     static GPU: OnceLock<Gpu> = OnceLock::new();
-    GPU.get_or_init(|| open(wgpu::Features::SHADER_F16).expect("adapter vanished"))
+    GPU.get_or_init(|| {
+        open(wgpu::Features::SHADER_F16 | wgpu::Features::TEXTURE_COMPRESSION_BC)
+            .expect("adapter vanished")
+    })
 }
 
 type Test = fn() -> Result<(), Failed>;
@@ -68,6 +72,7 @@ fn main() {
         filtering::TESTS,
         runtime::TESTS,
         example::TESTS,
+        transcode::TESTS,
     ]
     .concat();
     let required = std::env::var("NTC_REQUIRE_GPU").is_ok_and(|v| v == "1");
@@ -79,9 +84,18 @@ fn main() {
             eprintln!("{e}: every GPU test is skipped (ignored); NTC_REQUIRE_GPU=1 fails them")
         }
     }
+    // Tests a CPU rasteriser runs for many minutes: ignored there unless asked for.
+    let slow_here = available
+        .as_ref()
+        .is_ok_and(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)
+        && !std::env::var("NTC_GPU_BC7").is_ok_and(|v| v == "1");
     let trials = tests
         .into_iter()
         .map(|(name, f)| match &available {
+            Ok(_) if slow_here && name == transcode::BC7_TEST => {
+                eprintln!("{name}: ignored on a CPU adapter (minutes a BC7 dispatch); NTC_GPU_BC7=1 runs it");
+                Trial::test(name, f).with_ignored_flag(true)
+            }
             Ok(_) => Trial::test(name, f),
             Err(e) if required => {
                 let e = e.clone();

@@ -96,7 +96,65 @@ pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile
     let mut m = Measurement::new(name, codec, set, encoded.bytes(), &quality);
     m.seconds = Some(seconds);
     m.ntc_target_bppc = Some(m.bppc / 3.0);
-    m.textures = encoded
+    m.textures = texture_bytes(&encoded);
+    m
+}
+
+/// Measures `material` (from the material folder or manifest `input`) as decoded, and as
+/// transcoded to `profile`'s BC textures from its decode: both against the same source maps,
+/// so the difference is the cost of the second lossy step. The transcode's bytes are its
+/// blocks.
+///
+/// # Errors
+/// As [`eval::measure_material`].
+pub fn measure_transcoded(
+    name: &str,
+    material: &ntc_format::Material,
+    bytes: u64,
+    input: &std::path::Path,
+    profile: BcProfile,
+) -> anyhow::Result<(Measurement, Measurement)> {
+    let reference = crate::load::load_reference(material, input)?;
+    let decoded = crate::decode_all(material);
+    let ntc_profile = eval::profile_of(material);
+    let ntc = Measurement::new(
+        name,
+        Codec::Ntc {
+            profile: ntc_profile.clone(),
+        },
+        &reference,
+        bytes,
+        &eval::quality(&reference, &decoded),
+    );
+    let t = &material.texture_set;
+    let mips: Vec<(u32, u32, &[f32])> = decoded
+        .iter()
+        .enumerate()
+        .map(|(m, d)| {
+            let (w, h) = t.mip_size(m as u32);
+            (w, h, &d[..])
+        })
+        .collect();
+    let start = std::time::Instant::now();
+    let encoded = encode_mips(t, &mips, profile);
+    let seconds = start.elapsed().as_secs_f64();
+    let mut bc = Measurement::new(
+        name,
+        Codec::Transcoded {
+            ntc: ntc_profile,
+            bc: profile.name().to_string(),
+        },
+        &reference,
+        encoded.bytes(),
+        &eval::quality(&reference, &encoded.decoded),
+    );
+    bc.seconds = Some(seconds);
+    bc.textures = texture_bytes(&encoded);
+    Ok((ntc, bc))
+}
+
+fn texture_bytes(encoded: &BcEncoded) -> Vec<TextureBytes> {
+    encoded
         .textures
         .iter()
         .map(|t| TextureBytes {
@@ -104,8 +162,7 @@ pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile
             format: t.format.name().to_string(),
             bytes: t.bytes(),
         })
-        .collect();
-    m
+        .collect()
 }
 
 /// Encodes every mip of `set` with `profile`, on the threads of the current rayon pool.

@@ -95,6 +95,14 @@ pub enum Codec {
         /// `bc-medium` or `bc-high`.
         profile: String,
     },
+    /// An NTC material decoded and encoded again as BC (transcode on load, or the files of
+    /// `ntc decompress --format ktx2|dds`).
+    Transcoded {
+        /// The NTC material's profile (empty when it names none).
+        ntc: String,
+        /// `bc-medium` or `bc-high`.
+        bc: String,
+    },
 }
 
 impl Codec {
@@ -104,6 +112,14 @@ impl Codec {
             Codec::Ntc { profile } if profile.is_empty() => "NTC".to_string(),
             Codec::Ntc { profile } => format!("NTC {profile}"),
             Codec::Bc { profile } => profile.replace("bc-", "BC "),
+            Codec::Transcoded { ntc, bc } => format!(
+                "{} -> {}",
+                Codec::Ntc {
+                    profile: ntc.clone()
+                }
+                .label(),
+                bc.replace("bc-", "BC ")
+            ),
         }
     }
 }

@@ -428,6 +428,7 @@ pub fn plot(rows: &[Row]) -> Result<image::RgbImage> {
             Codec::Ntc { .. } => RGBColor(200, 40, 40),
             Codec::Bc { profile } if profile == "bc-high" => RGBColor(30, 90, 200),
             Codec::Bc { .. } => RGBColor(30, 150, 60),
+            Codec::Transcoded { .. } => RGBColor(150, 60, 160),
         };
         // Every run, small.
         for c in &codecs {

@@ -194,7 +194,7 @@ pub(crate) struct PassUniform {
     pub p2: u32,
 }
 
-fn pass_uniform_entry() -> wgpu::BindGroupLayoutEntry {
+pub(crate) fn pass_uniform_entry() -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding: 0,
         visibility: wgpu::ShaderStages::COMPUTE,
@@ -274,7 +274,7 @@ impl Runtime {
     }
 
     /// A float material decodes at the runtime's precision (an int8 one at its own).
-    fn check_same_precision(&self, material: &GpuMaterial) -> Result<()> {
+    pub(crate) fn check_same_precision(&self, material: &GpuMaterial) -> Result<()> {
         if material.precision != Precision::Int8 && material.precision != self.precision {
             return Err(Error::InvalidArgument(format!(
                 "material uploaded at {:?}, runtime decodes at {:?}",

@@ -42,6 +42,7 @@ mod shader;
 mod shape;
 #[cfg(test)]
 mod tests;
+mod transcode;
 
 pub use decode::{ChannelLocation, DecodedMaterial, DecodedTexture, TextureEncoding};
 pub use error::{Error, Result};
@@ -49,6 +50,7 @@ pub use material::GpuMaterial;
 pub use runtime::{Runtime, RuntimeOptions};
 pub use shader::Precision;
 pub use shape::NetworkShape;
+pub use transcode::{BcMaterial, BcTexture, wgpu_format as bc_wgpu_format};
 
 /// What tools, tests and benchmarks use beyond what an engine needs: the material uniform's
 /// layout (the contract between the uploader and `shaders/ntc_decode.wgsl`) and reading

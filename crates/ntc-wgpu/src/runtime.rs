@@ -35,6 +35,7 @@ pub struct Runtime {
     pub(crate) precision: Precision,
     pub(crate) layout: wgpu::BindGroupLayout,
     pub(crate) pipelines: PipelineCache,
+    pub(crate) bc_encoder: crate::transcode::BcEncoder,
 }
 
 /// The device limits the runtime itself needs (a material may need more storage).
@@ -119,6 +120,7 @@ impl Runtime {
             precision,
             layout,
             pipelines: Arc::default(),
+            bc_encoder: Default::default(),
         })
     }
 

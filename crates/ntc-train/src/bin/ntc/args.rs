@@ -413,7 +413,12 @@ pub struct EvalArgs {
     /// mips) and measure that instead of a .ntc file.
     #[arg(long)]
     pub baseline: Option<BcProfile>,
-    /// Print one JSON object instead of a table.
+    /// Also measure FILE.ntc decoded and encoded again as BC with this profile (bc-medium or
+    /// bc-high), as transcode on load and `decompress --format ktx2|dds` do: the cost of the
+    /// second lossy step, against the same maps.
+    #[arg(long)]
+    pub transcode: Option<BcProfile>,
+    /// Print one JSON object instead of a table (with --transcode: an array of two).
     #[arg(long)]
     pub json: bool,
     /// Worker threads (default: all cores).

@@ -9,6 +9,28 @@ use crate::args::EvalArgs;
 
 pub fn run(args: &EvalArgs) -> Result<()> {
     let label = args.file.display().to_string();
+    if let Some(profile) = args.transcode {
+        let (Some(dir), None) = (&args.material, args.baseline) else {
+            bail!(
+                "--transcode measures a .ntc file: ntc eval FILE.ntc MATERIAL --transcode bc-high"
+            );
+        };
+        let (material, bytes) = read_material(&args.file)?;
+        let (ntc, bc) = with_threads(args.threads, || {
+            baseline::measure_transcoded(&label, &material, bytes, dir, profile)
+        })??;
+        if args.json {
+            println!("[{},\n{}]", ntc.to_json(), bc.to_json());
+        } else {
+            print!("{ntc}{bc}");
+            println!(
+                "second lossy step: {:+.2} dB pooled, {:.2}x the .ntc's bytes",
+                bc.psnr - ntc.psnr,
+                bc.bytes as f64 / ntc.bytes.max(1) as f64
+            );
+        }
+        return Ok(());
+    }
     let measured = match (args.baseline, &args.material) {
         (Some(profile), None) => {
             let options = LoadOptions::default();

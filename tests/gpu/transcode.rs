@@ -1,0 +1,262 @@
+//! Transcode on load (`Runtime::transcode_to_bc`): every mip decoded and BC-encoded on the
+//! GPU, against the CPU encoder (`ntc_train::baseline`, the same ISPC-derived algorithm)
+//! run on the same decoded texels.
+//!
+//! Building the encoder's pipelines (BC7's above all) takes minutes on llvmpipe, so every
+//! test shares one runtime, and so one encoder.
+
+use std::sync::OnceLock;
+
+use block_compression::decode::decompress_blocks_as_rgba8;
+use block_compression::{BC7Settings, CompressionVariant};
+use libtest_mimic::Failed;
+use ntc_format::bc::{BcFormat, BcProfile};
+use ntc_wgpu::{BcTexture, Error, Runtime, RuntimeOptions};
+use pollster::block_on;
+
+use crate::{gpu, materials, open};
+
+pub const TESTS: &[(&str, crate::Test)] = &[
+    (
+        "transcode_to_bc_matches_the_cpu_encoder_at_every_mip",
+        every_mip_matches_the_cpu_encoder,
+    ),
+    (BC7_TEST, bc7_matches_the_cpu_encoder),
+    ("transcode_to_bc_refuses_what_it_cannot_do", refusals),
+];
+
+/// BC7 on llvmpipe takes minutes a dispatch (an 8x8 material's four mips: 300 s here, after
+/// 45-60 s building the pipelines), so on CPU adapters this test is reported as ignored
+/// unless `NTC_GPU_BC7=1`; on hardware it always runs.
+pub const BC7_TEST: &str = "transcode_to_bc7_matches_the_cpu_encoder";
+
+fn runtime() -> &'static Runtime {
+    static RT: OnceLock<Runtime> = OnceLock::new();
+    RT.get_or_init(|| {
+        let g = gpu();
+        let rt = block_on(Runtime::new(
+            &g.device,
+            &g.queue,
+            &RuntimeOptions::default(),
+        ))
+        .expect("runtime");
+        let start = std::time::Instant::now();
+        block_on(rt.prepare_bc_encoder()).expect("BC encoder");
+        eprintln!(
+            "BC encoder pipelines built in {:.1} s on {}",
+            start.elapsed().as_secs_f64(),
+            g.name
+        );
+        rt
+    })
+}
+
+/// The blocks of mip `mip` of `t`, rows of blocks top to bottom.
+fn read_blocks(rt: &Runtime, t: &BcTexture, mip: u32) -> Vec<u8> {
+    let device = rt.device();
+    let size = t
+        .texture
+        .size()
+        .mip_level_size(mip, wgpu::TextureDimension::D2)
+        .physical_size(t.wgpu_format());
+    let pitch = size.width / 4 * t.format.block_bytes() as u32;
+    let row = pitch.next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let rows = size.height / 4;
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: u64::from(row * rows),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture: &t.texture,
+            mip_level: mip,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: None,
+            },
+        },
+        size,
+    );
+    rt.queue().submit([encoder.finish()]);
+    let bytes = block_on(ntc_wgpu::low_level::read_buffer(device, &buffer)).unwrap();
+    bytes
+        .chunks_exact(row as usize)
+        .flat_map(|r| r[..pitch as usize].to_vec())
+        .collect()
+}
+
+fn variant(format: BcFormat, components: usize) -> CompressionVariant {
+    match format {
+        BcFormat::Bc1 => CompressionVariant::BC1,
+        BcFormat::Bc3 => CompressionVariant::BC3,
+        BcFormat::Bc4 => CompressionVariant::BC4,
+        BcFormat::Bc5 => CompressionVariant::BC5,
+        BcFormat::Bc7 if components == 4 => CompressionVariant::BC7(BC7Settings::alpha_basic()),
+        BcFormat::Bc7 => CompressionVariant::BC7(BC7Settings::opaque_basic()),
+    }
+}
+
+/// The `w x h` texels (RGBA8, padding cropped) that `blocks` decode to.
+fn decode_blocks(format: BcFormat, components: usize, blocks: &[u8], w: u32, h: u32) -> Vec<u8> {
+    let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
+    let mut rgba = vec![0u8; (pw * ph * 4) as usize];
+    decompress_blocks_as_rgba8(variant(format, components), pw, ph, blocks, &mut rgba);
+    (0..h)
+        .flat_map(|y| rgba[(y * pw * 4) as usize..][..(w * 4) as usize].to_vec())
+        .collect()
+}
+
+/// PSNR (8-bit peak) of the first `n` components of RGBA8 `a` against f32 `reference`
+/// (channels `channels` of a `c`-channel texel array).
+fn psnr(a: &[u8], reference: &[f32], c: usize, channels: &[usize]) -> f64 {
+    let mut se = 0.0;
+    let mut n = 0usize;
+    for (px, texel) in a.chunks_exact(4).zip(reference.chunks_exact(c)) {
+        for (k, &ch) in channels.iter().enumerate() {
+            let d = f64::from(px[k]) / 255.0 - f64::from(texel[ch].clamp(0.0, 1.0));
+            se += d * d;
+            n += 1;
+        }
+    }
+    -10.0 * (se / n as f64).max(1e-12).log10()
+}
+
+/// bc-medium without BC7: BC1 colour, BC5 normal (x, y), BC4 roughness and height on a
+/// 40x24 PBR set (mips 20x12, 10x6, 5x3, 2x1 and 1x1, most padded to whole blocks); BC3,
+/// BC3, BC4 on a 36x20 set of 9 channels in files of 4, 4 and 1.
+fn every_mip_matches_the_cpu_encoder() -> Result<(), Failed> {
+    let pbr = materials::label_pbr(materials::trained(40, 24, 7, "0.5", 60));
+    check_against_cpu(
+        &pbr,
+        BcProfile::Medium,
+        &[BcFormat::Bc1, BcFormat::Bc5, BcFormat::Bc4, BcFormat::Bc4],
+    )?;
+    let nine = materials::trained(36, 20, 9, "0.5", 40);
+    check_against_cpu(
+        &nine,
+        BcProfile::Medium,
+        &[BcFormat::Bc3, BcFormat::Bc3, BcFormat::Bc4],
+    )
+}
+
+/// bc-high on an 8x8 PBR set (BC7 colour in its sRGB form), every mip.
+fn bc7_matches_the_cpu_encoder() -> Result<(), Failed> {
+    let pbr = materials::label_pbr(materials::trained(8, 8, 7, "0.5", 60));
+    check_against_cpu(
+        &pbr,
+        BcProfile::High,
+        &[BcFormat::Bc7, BcFormat::Bc5, BcFormat::Bc4, BcFormat::Bc4],
+    )
+}
+
+fn check_against_cpu(
+    m: &ntc_format::Material,
+    profile: BcProfile,
+    formats: &[BcFormat],
+) -> Result<(), Failed> {
+    let rt = runtime();
+    let gpu_m = block_on(rt.upload(m))?;
+    let t = &m.texture_set;
+    let c = t.channels.len();
+    // The texels the GPU decodes, the input of both encoders.
+    let decoded: Vec<Vec<f32>> = (0..t.mip_count)
+        .map(|mip| block_on(rt.read_mip(&gpu_m, mip)).map(|i| i.data))
+        .collect::<Result<_, _>>()?;
+    let views: Vec<(u32, u32, &[f32])> = decoded
+        .iter()
+        .enumerate()
+        .map(|(mip, d)| {
+            let (w, h) = t.mip_size(mip as u32);
+            (w, h, &d[..])
+        })
+        .collect();
+    {
+        let start = std::time::Instant::now();
+        let bc = block_on(rt.transcode_to_bc(&gpu_m, profile))?;
+        let got: Vec<BcFormat> = bc.textures.iter().map(|t| t.format).collect();
+        assert_eq!(got, formats, "{profile}");
+        let cpu = ntc_train::baseline::encode_mips(t, &views, profile);
+        assert_eq!(bc.textures.len(), cpu.textures.len());
+        assert_eq!(bc.memory_bytes(), cpu.bytes(), "{profile}");
+        let mut worst = (f64::INFINITY, String::new());
+        for (g, k) in bc.textures.iter().zip(&cpu.textures) {
+            assert_eq!(
+                (g.name.as_str(), g.format, g.srgb, &g.channels),
+                (k.name.as_str(), k.format, k.srgb, &k.channels)
+            );
+            assert_eq!(g.texture.mip_level_count(), t.mip_count);
+            assert_eq!(g.texture.format(), g.wgpu_format());
+            for (mip, cpu_blocks) in k.mips.iter().enumerate() {
+                let gpu_blocks = read_blocks(rt, g, mip as u32);
+                assert_eq!(gpu_blocks.len(), cpu_blocks.len(), "{} mip {mip}", g.name);
+                let (w, h) = t.mip_size(mip as u32);
+                let n = g.channels.len();
+                let a = decode_blocks(g.format, n, &gpu_blocks, w, h);
+                let b = decode_blocks(k.format, n, cpu_blocks, w, h);
+                let (pa, pb) = (
+                    psnr(&a, &decoded[mip], c, &g.channels),
+                    psnr(&b, &decoded[mip], c, &g.channels),
+                );
+                // Not bit-exact: the GPU rounds f32 to 8 bits in a storage write and runs
+                // the encoder's float search in its own order. Stated bound: within 0.25 dB
+                // of the CPU encode of the same texels (and not garbage: the synthetic set
+                // is noise-like: BC1 keeps 16-25 dB of it).
+                assert!(
+                    (pa - pb).abs() < 0.25 && pa > 10.0,
+                    "{profile} {} mip {mip} ({w}x{h}): GPU {pa:.2} dB, CPU {pb:.2} dB",
+                    g.name
+                );
+                if pa - pb < worst.0 {
+                    worst = (pa - pb, format!("{} mip {mip}", g.name));
+                }
+            }
+        }
+        for (ch, channel) in t.channels.iter().enumerate() {
+            assert_eq!(bc.location(ch).is_none(), channel.derived.is_some());
+        }
+        eprintln!(
+            "{profile}: transcoded in {:.2} s; worst GPU - CPU {:+.3} dB ({})",
+            start.elapsed().as_secs_f64(),
+            worst.0,
+            worst.1
+        );
+    }
+    Ok(())
+}
+
+fn refusals() -> Result<(), Failed> {
+    // Without TEXTURE_COMPRESSION_BC: the runtime's missing-feature error, naming it.
+    let plain = open(wgpu::Features::empty())?;
+    let rt = block_on(Runtime::new(
+        &plain.device,
+        &plain.queue,
+        &RuntimeOptions::default(),
+    ))?;
+    let m = materials::trained(16, 16, 2, "0.2", 2);
+    let gpu_m = block_on(rt.upload(&m))?;
+    let err = block_on(rt.transcode_to_bc(&gpu_m, BcProfile::High)).unwrap_err();
+    assert!(
+        matches!(err, Error::MissingFeature { feature, .. } if feature == wgpu::Features::TEXTURE_COMPRESSION_BC),
+        "{err}"
+    );
+    assert!(err.to_string().contains("TEXTURE_COMPRESSION_BC"), "{err}");
+    // Sides that are not multiples of 4: BC textures cannot hold mip 0.
+    let rt = runtime();
+    let m = materials::trained(18, 12, 2, "0.2", 2);
+    let gpu_m = block_on(rt.upload(&m))?;
+    let err = block_on(rt.transcode_to_bc(&gpu_m, BcProfile::Medium)).unwrap_err();
+    assert!(
+        matches!(&err, Error::Unsupported(s) if s.contains("18x12") && s.contains("multiples of 4")),
+        "{err}"
+    );
+    Ok(())
+}
