@@ -18,6 +18,7 @@
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use ntc_format::bc::BcProfile;
 use ntc_format::{ColorSpace, Material, SampleFormat, Semantic, SourceMap};
 use ntc_wgpu::{GpuMaterial, Runtime, RuntimeOptions};
 use pollster::block_on;
@@ -69,6 +70,20 @@ fn material_of(size: u32, c0: u32, c1: u32, int8: bool) -> Material {
     m
 }
 
+/// Whether the command line's filter (criterion's positional argument, matched as a
+/// substring here) can select benchmarks of `group`: the llvmpipe paths time single runs
+/// outside criterion (minutes each), so groups skip their set-up when filtered out.
+fn wanted(group: &str) -> bool {
+    let filters: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    filters.is_empty()
+        || filters
+            .iter()
+            .any(|f| group.contains(f.as_str()) || f.contains(group))
+}
+
 struct Gpu {
     device: wgpu::Device,
     queue: wgpu::Queue,
@@ -110,6 +125,9 @@ fn wait(gpu: &Gpu) {
 }
 
 fn decode_on_load(c: &mut Criterion) {
+    if !wanted("gpu_decode_on_load") {
+        return;
+    }
     let Some(gpu) = open() else { return };
     let runtime = block_on(Runtime::new(
         &gpu.device,
@@ -172,6 +190,110 @@ fn decode_on_load(c: &mut Criterion) {
                     let d = block_on(runtime.decode_to_textures(&gm)).unwrap();
                     wait(&gpu);
                     drop(d);
+                }
+                start.elapsed()
+            })
+        });
+    }
+    group.finish();
+}
+
+/// Transcode on load (decode + BC encode on the GPU) of a 1024^2 material, beside decode on
+/// load of the same material in the same run (the ratio), with the GPU memory of each form.
+/// On llvmpipe BC7 takes minutes a dispatch, so there only bc-medium (three BC1 maps here)
+/// is timed, once.
+fn transcode_on_load(c: &mut Criterion) {
+    if !wanted("gpu_transcode_on_load") {
+        return;
+    }
+    let Some(gpu) = open() else { return };
+    if !gpu
+        .device
+        .features()
+        .contains(wgpu::Features::TEXTURE_COMPRESSION_BC)
+    {
+        eprintln!(
+            "transcode benchmarks skipped: {} has no TEXTURE_COMPRESSION_BC",
+            gpu.name
+        );
+        return;
+    }
+    let runtime = block_on(Runtime::new(
+        &gpu.device,
+        &gpu.queue,
+        &RuntimeOptions::default(),
+    ))
+    .unwrap();
+    let start = Instant::now();
+    block_on(runtime.prepare_bc_encoder()).unwrap();
+    eprintln!(
+        "BC encoder pipelines built in {:.1} s on {}",
+        start.elapsed().as_secs_f64(),
+        gpu.name
+    );
+    let software = gpu.name.contains("llvmpipe");
+    let m = material_of(1024, 12, 20, false);
+    let gm = block_on(runtime.upload(&m)).unwrap();
+    let time = |f: &dyn Fn()| {
+        let start = Instant::now();
+        f();
+        wait(&gpu);
+        start.elapsed()
+    };
+    // Warm: pipelines compiled, first-use costs paid.
+    drop(block_on(runtime.decode_to_textures(&gm)).unwrap());
+    wait(&gpu);
+    let profiles: &[BcProfile] = if software {
+        &[BcProfile::Medium]
+    } else {
+        &BcProfile::ALL
+    };
+    let mut group = c.benchmark_group("gpu_transcode_on_load");
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(10));
+    for &profile in profiles {
+        let bc = block_on(runtime.transcode_to_bc(&gm, profile)).unwrap();
+        wait(&gpu);
+        let decoded = block_on(runtime.decode_to_textures(&gm)).unwrap();
+        wait(&gpu);
+        let formats: Vec<&str> = bc.textures.iter().map(|t| t.format.name()).collect();
+        eprintln!(
+            "1024x1024 9ch {profile} ({}): GPU memory {} bytes NTC, {} BC, {} decoded (RGBA8)",
+            formats.join("+"),
+            gm.memory_bytes(),
+            bc.memory_bytes(),
+            decoded.memory_bytes()
+        );
+        if software {
+            let t_decode = time(&|| drop(block_on(runtime.decode_to_textures(&gm)).unwrap()));
+            let t_bc = time(&|| drop(block_on(runtime.transcode_to_bc(&gm, profile)).unwrap()));
+            eprintln!(
+                "1024x1024 9ch {profile} on {}: transcode {:.2} s, decode on load {:.2} s ({:.2}x), one run each",
+                gpu.name,
+                t_bc.as_secs_f64(),
+                t_decode.as_secs_f64(),
+                t_bc.as_secs_f64() / t_decode.as_secs_f64()
+            );
+            continue;
+        }
+        group.bench_function(format!("1024x1024_9ch_{profile}"), |b| {
+            b.iter_custom(|iters| {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    drop(block_on(runtime.transcode_to_bc(&gm, profile)).unwrap());
+                    wait(&gpu);
+                }
+                start.elapsed()
+            })
+        });
+    }
+    if !software {
+        group.bench_function("1024x1024_9ch_decode_on_load", |b| {
+            b.iter_custom(|iters| {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    drop(block_on(runtime.decode_to_textures(&gm)).unwrap());
+                    wait(&gpu);
                 }
                 start.elapsed()
             })
@@ -421,6 +543,9 @@ fn frame_time(gpu: &Gpu, pass: &Pass, target: &wgpu::TextureView, frames: u32) -
 }
 
 fn decode_on_sample(c: &mut Criterion) {
+    if !wanted("gpu_decode_on_sample gpu_fullscreen") {
+        return;
+    }
     let Some(gpu) = open() else { return };
     let runtime = block_on(Runtime::new(
         &gpu.device,
@@ -562,5 +687,5 @@ fn decode_on_sample(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, decode_on_sample, decode_on_load);
+criterion_group!(benches, decode_on_sample, decode_on_load, transcode_on_load);
 criterion_main!(benches);

@@ -14,6 +14,10 @@
 //! | 4 channels | BC3 | BC7 |
 //! | 1-2 channels of sRGB colour | BC7 | BC7 |
 //!
+//! [`BcProfile::HighNormals`] is [`BcProfile::High`] with three-channel normal maps stored
+//! as BC5 (x, y) plus BC4 (z): 24 bytes a block instead of BC7's 16, for transcoding, where
+//! BC7's error on noisy normals adds to NTC's (docs/RESULTS.md, "Transcoded to BC").
+//!
 //! - A channel the material derives ([`crate::Derivation`], a normal's z) is not stored: the
 //!   map keeps its other channels, so a normal map whose z is derived becomes BC5 (x, y) and
 //!   the renderer reconstructs z, as engines do with BC5 normals.
@@ -33,17 +37,22 @@ pub enum BcProfile {
     Medium,
     /// BC7 for three- and four-channel maps, BC4 for single channels.
     High,
+    /// As [`BcProfile::High`], with three-channel normal maps as two textures: BC5 (x, y)
+    /// and BC4 (z). Not one of the paper's baselines.
+    HighNormals,
 }
 
 impl std::str::FromStr for BcProfile {
     type Err = String;
 
-    /// `bc-medium` or `bc-high` (or `medium`, `high`).
+    /// `bc-medium`, `bc-high` or `bc-high-normals` (or without `bc-`).
     fn from_str(s: &str) -> Result<BcProfile, String> {
-        BcProfile::ALL
+        BcProfile::EVERY
             .into_iter()
             .find(|p| p.name() == s || p.name().strip_prefix("bc-") == Some(s))
-            .ok_or_else(|| format!("unknown BC profile {s:?}: choose bc-medium or bc-high"))
+            .ok_or_else(|| {
+                format!("unknown BC profile {s:?}: choose bc-medium, bc-high or bc-high-normals")
+            })
     }
 }
 
@@ -54,14 +63,18 @@ impl std::fmt::Display for BcProfile {
 }
 
 impl BcProfile {
-    /// Both profiles, cheaper first.
+    /// The paper's two profiles (the baselines), cheaper first.
     pub const ALL: [BcProfile; 2] = [BcProfile::Medium, BcProfile::High];
 
-    /// `bc-medium` or `bc-high`, as the command line spells it.
+    /// Every profile.
+    pub const EVERY: [BcProfile; 3] = [BcProfile::Medium, BcProfile::High, BcProfile::HighNormals];
+
+    /// `bc-medium`, `bc-high` or `bc-high-normals`, as the command line spells it.
     pub fn name(self) -> &'static str {
         match self {
             BcProfile::Medium => "bc-medium",
             BcProfile::High => "bc-high",
+            BcProfile::HighNormals => "bc-high-normals",
         }
     }
 
@@ -75,7 +88,7 @@ impl BcProfile {
             (3, BcProfile::Medium) if semantic != Semantic::Normal => BcFormat::Bc1,
             (3, _) => BcFormat::Bc7,
             (_, BcProfile::Medium) => BcFormat::Bc3,
-            (_, BcProfile::High) => BcFormat::Bc7,
+            (_, BcProfile::High | BcProfile::HighNormals) => BcFormat::Bc7,
         }
     }
 }
@@ -240,10 +253,25 @@ pub fn bc_layout(
                 .map_or_else(|| format!("source {s}"), |m| m.name.clone()),
             None => "channels".to_string(),
         };
-        let split = members.len() > 4 || key.is_none();
-        for (k, group) in members.chunks(4).enumerate() {
+        // A three-channel normal map at HighNormals: x, y and z apart.
+        let normals = profile == BcProfile::HighNormals
+            && members.len() == 3
+            && members
+                .iter()
+                .all(|&i| channels[i].semantic == Semantic::Normal && !channels[i].srgb);
+        let groups: Vec<(usize, &[usize])> = if normals {
+            vec![(0, &members[..2]), (2, &members[2..])]
+        } else {
+            members
+                .chunks(4)
+                .enumerate()
+                .map(|(k, g)| (4 * k, g))
+                .collect()
+        };
+        let split = members.len() > 4 || key.is_none() || normals;
+        for (first_component, group) in groups {
             let name = if split {
-                format!("{name}[{}..]", 4 * k)
+                format!("{name}[{first_component}..]")
             } else {
                 name.clone()
             };
@@ -358,5 +386,20 @@ mod tests {
         assert_eq!(plan[1].channels, [4, 5]);
         assert!(plan.iter().all(|t| !t.channels.contains(&7)));
         assert_eq!(plan[0].format, BcFormat::Bc7);
+        // HighNormals: a stored z splits the normal map into BC5 x, y and BC4 z.
+        channels[7].derived = false;
+        let plan = bc_layout(BcProfile::HighNormals, &channels, &sources);
+        let got: Vec<_> = plan
+            .iter()
+            .map(|t| (t.name.as_str(), t.format, t.channels.clone()))
+            .collect();
+        assert_eq!(
+            got[1..3],
+            [
+                ("normal.png[0..]", BcFormat::Bc5, vec![4, 5]),
+                ("normal.png[2..]", BcFormat::Bc4, vec![7]),
+            ]
+        );
+        assert_eq!(got[0].1, BcFormat::Bc7);
     }
 }

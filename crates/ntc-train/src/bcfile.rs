@@ -278,7 +278,11 @@ mod tests {
 
     #[test]
     fn ktx2_files_read_back_with_their_format_size_and_every_mip() {
-        for (profile, derived) in [(BcProfile::Medium, false), (BcProfile::High, true)] {
+        for (profile, derived) in [
+            (BcProfile::Medium, false),
+            (BcProfile::High, true),
+            (BcProfile::HighNormals, false),
+        ] {
             let (t, mips) = set(derived);
             let e = encode(&t, &mips, profile);
             let expect: &[(BcFormat, bool)] = match profile {
@@ -290,6 +294,12 @@ mod tests {
                 BcProfile::High => &[
                     (BcFormat::Bc7, true),
                     (BcFormat::Bc5, false),
+                    (BcFormat::Bc4, false),
+                ],
+                BcProfile::HighNormals => &[
+                    (BcFormat::Bc7, true),
+                    (BcFormat::Bc5, false),
+                    (BcFormat::Bc4, false),
                     (BcFormat::Bc4, false),
                 ],
             };
