@@ -8,9 +8,9 @@
 use std::sync::OnceLock;
 
 use block_compression::decode::decompress_blocks_as_rgba8;
-use block_compression::{BC7Settings, CompressionVariant};
 use libtest_mimic::Failed;
 use ntc_format::bc::{BcFormat, BcProfile};
+use ntc_train::baseline::encoder_variant;
 use ntc_wgpu::{BcTexture, Error, Runtime, RuntimeOptions};
 use pollster::block_on;
 
@@ -94,22 +94,17 @@ fn read_blocks(rt: &Runtime, t: &BcTexture, mip: u32) -> Vec<u8> {
         .collect()
 }
 
-fn variant(format: BcFormat, components: usize) -> CompressionVariant {
-    match format {
-        BcFormat::Bc1 => CompressionVariant::BC1,
-        BcFormat::Bc3 => CompressionVariant::BC3,
-        BcFormat::Bc4 => CompressionVariant::BC4,
-        BcFormat::Bc5 => CompressionVariant::BC5,
-        BcFormat::Bc7 if components == 4 => CompressionVariant::BC7(BC7Settings::alpha_basic()),
-        BcFormat::Bc7 => CompressionVariant::BC7(BC7Settings::opaque_basic()),
-    }
-}
-
 /// The `w x h` texels (RGBA8, padding cropped) that `blocks` decode to.
 fn decode_blocks(format: BcFormat, components: usize, blocks: &[u8], w: u32, h: u32) -> Vec<u8> {
     let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
     let mut rgba = vec![0u8; (pw * ph * 4) as usize];
-    decompress_blocks_as_rgba8(variant(format, components), pw, ph, blocks, &mut rgba);
+    decompress_blocks_as_rgba8(
+        encoder_variant(format, components),
+        pw,
+        ph,
+        blocks,
+        &mut rgba,
+    );
     (0..h)
         .flat_map(|y| rgba[(y * pw * 4) as usize..][..(w * 4) as usize].to_vec())
         .collect()

@@ -25,8 +25,9 @@ use crate::load::TextureSetData;
 
 pub use ntc_format::bc::{BcFormat, BcProfile};
 
-/// The encoder's variant for `format` storing `components` channels.
-fn variant(format: BcFormat, components: usize) -> CompressionVariant {
+/// The `block_compression` variant (and BC7 preset) the baseline encodes `format` with for
+/// a texture of `components` channels; `ntc-wgpu`'s transcode uses the same.
+pub fn encoder_variant(format: BcFormat, components: usize) -> CompressionVariant {
     match format {
         BcFormat::Bc1 => CompressionVariant::BC1,
         BcFormat::Bc3 => CompressionVariant::BC3,
@@ -191,7 +192,7 @@ pub fn encode_mips(
     let mut decoded: Vec<Vec<f32>> = mips.iter().map(|m| vec![0.0; m.2.len()]).collect();
     let mut textures = Vec::new();
     for plan in bc_layout(profile, &channels, &texture_set.sources) {
-        let variant = variant(plan.format, plan.channels.len());
+        let variant = encoder_variant(plan.format, plan.channels.len());
         let mut encoded = Vec::with_capacity(mips.len());
         for (&(w, h, data), out) in mips.iter().zip(&mut decoded) {
             let (w, h) = (w as usize, h as usize);
