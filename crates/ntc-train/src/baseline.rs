@@ -140,7 +140,7 @@ pub fn measure_transcoded(
     let encoded = encode_mips(t, &mips, profile);
     let seconds = start.elapsed().as_secs_f64();
     let mut bc = Measurement::new(
-        name,
+        format!("{name} -> {}", profile.name()),
         Codec::Transcoded {
             ntc: ntc_profile,
             bc: profile.name().to_string(),

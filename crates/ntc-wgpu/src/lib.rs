@@ -1,10 +1,14 @@
 //! The wgpu runtime that engines link to use `.ntc` materials.
 //!
-//! Two ways to use a material, both first-class (see `docs/RUNTIME.md`):
+//! Three ways to use a material, all first-class (see `docs/RUNTIME.md`):
 //!
 //! - **Decode on load**: [`Runtime::decode_to_textures`] runs a compute pass that writes
 //!   every mip into ordinary `rgba8unorm` / `rgba8unorm-srgb` / `rgba16float` textures,
 //!   channels grouped four per texture ([`DecodedMaterial`]); the engine keeps its samplers.
+//! - **Transcode on load**: [`Runtime::transcode_to_bc`] decodes every mip and encodes it
+//!   to BC1/BC3/BC4/BC5/BC7 on the GPU in the same submission ([`BcMaterial`]; formats from
+//!   the table of `ntc_format::bc`, encoders from the `block_compression` crate), for
+//!   engines whose material systems want block-compressed textures.
 //! - **Decode on sample**: the material stays compressed in GPU memory ([`GpuMaterial`]:
 //!   latents at their stored bit depth, weights in f16 or f32) and the engine's own shader
 //!   starts with the WGSL library ([`GpuMaterial::shader_library`], from
