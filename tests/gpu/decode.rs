@@ -6,7 +6,7 @@ use ntc_format::{Limits, MipImage, ReferenceDecoder};
 use ntc_wgpu::{Precision, Runtime, RuntimeOptions, TextureEncoding};
 use pollster::block_on;
 
-use crate::{gpu, materials};
+use crate::{gpu, materials, read_texture_bytes};
 
 pub const TESTS: &[(&str, crate::Test)] = &[
     ("decode_f32_matches_the_reference_on_every_mip", decode_f32),
@@ -163,55 +163,21 @@ fn read_texture(
     encoding: TextureEncoding,
     mip: u32,
 ) -> Vec<[f32; 4]> {
-    let device = rt.device();
-    let size = texture
-        .size()
-        .mip_level_size(mip, wgpu::TextureDimension::D2);
     let texel = match encoding {
         TextureEncoding::Float16 => 8,
         _ => 4,
     };
-    let row = (size.width * texel).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-        label: None,
-        size: u64::from(row * size.height),
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut encoder = device.create_command_encoder(&Default::default());
-    encoder.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo {
-            texture,
-            mip_level: mip,
-            origin: wgpu::Origin3d::ZERO,
-            aspect: wgpu::TextureAspect::All,
-        },
-        wgpu::TexelCopyBufferInfo {
-            buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(row),
-                rows_per_image: None,
-            },
-        },
-        size,
-    );
-    gpu().queue.submit([encoder.finish()]);
-    let bytes = block_on(ntc_wgpu::low_level::read_buffer(device, &buffer)).unwrap();
-    let mut out = Vec::new();
-    for r in bytes.chunks_exact(row as usize) {
-        for x in 0..size.width as usize {
-            let t = &r[x * texel as usize..][..texel as usize];
-            out.push(match encoding {
-                TextureEncoding::Float16 => {
-                    let h: [half::f16; 4] = bytemuck::pod_read_unaligned(t);
-                    h.map(half::f16::to_f32)
-                }
-                _ => [0, 1, 2, 3].map(|i| f32::from(t[i]) / 255.0),
-            });
-        }
-    }
-    out
+    let bytes = read_texture_bytes(rt.device(), rt.queue(), texture, mip);
+    bytes
+        .chunks_exact(texel)
+        .map(|t| match encoding {
+            TextureEncoding::Float16 => {
+                let h: [half::f16; 4] = bytemuck::pod_read_unaligned(t);
+                h.map(half::f16::to_f32)
+            }
+            _ => [0, 1, 2, 3].map(|i| f32::from(t[i]) / 255.0),
+        })
+        .collect()
 }
 
 fn decode_on_load() -> Result<(), Failed> {

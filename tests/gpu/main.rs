@@ -63,6 +63,55 @@ pub fn gpu() -> &'static Gpu {
     })
 }
 
+/// The bytes of mip `mip` of `texture` (its physical size: whole blocks for compressed
+/// formats), rows of texels or of blocks top to bottom, without the copy's row padding.
+pub fn read_texture_bytes(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    texture: &wgpu::Texture,
+    mip: u32,
+) -> Vec<u8> {
+    let format = texture.format();
+    let size = texture
+        .size()
+        .mip_level_size(mip, wgpu::TextureDimension::D2)
+        .physical_size(format);
+    let (bw, bh) = format.block_dimensions();
+    let pitch = size.width / bw * format.block_copy_size(None).expect("a colour format");
+    let row = pitch.next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let rows = size.height / bh;
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: u64::from(row * rows),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: mip,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: None,
+            },
+        },
+        size,
+    );
+    queue.submit([encoder.finish()]);
+    let bytes = pollster::block_on(ntc_wgpu::low_level::read_buffer(device, &buffer)).unwrap();
+    bytes
+        .chunks_exact(row as usize)
+        .flat_map(|r| r[..pitch as usize].to_vec())
+        .collect()
+}
+
 type Test = fn() -> Result<(), Failed>;
 
 fn main() {

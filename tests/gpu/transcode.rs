@@ -11,10 +11,10 @@ use block_compression::decode::decompress_blocks_as_rgba8;
 use libtest_mimic::Failed;
 use ntc_format::bc::{BcFormat, BcProfile};
 use ntc_train::baseline::encoder_variant;
-use ntc_wgpu::{BcTexture, Error, Runtime, RuntimeOptions};
+use ntc_wgpu::{Error, Runtime, RuntimeOptions};
 use pollster::block_on;
 
-use crate::{gpu, materials, open};
+use crate::{gpu, materials, open, read_texture_bytes};
 
 pub const TESTS: &[(&str, crate::Test)] = &[
     (
@@ -49,49 +49,6 @@ fn runtime() -> &'static Runtime {
         );
         rt
     })
-}
-
-/// The blocks of mip `mip` of `t`, rows of blocks top to bottom.
-fn read_blocks(rt: &Runtime, t: &BcTexture, mip: u32) -> Vec<u8> {
-    let device = rt.device();
-    let size = t
-        .texture
-        .size()
-        .mip_level_size(mip, wgpu::TextureDimension::D2)
-        .physical_size(t.wgpu_format());
-    let pitch = size.width / 4 * t.format.block_bytes() as u32;
-    let row = pitch.next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-    let rows = size.height / 4;
-    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-        label: None,
-        size: u64::from(row * rows),
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut encoder = device.create_command_encoder(&Default::default());
-    encoder.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo {
-            texture: &t.texture,
-            mip_level: mip,
-            origin: wgpu::Origin3d::ZERO,
-            aspect: wgpu::TextureAspect::All,
-        },
-        wgpu::TexelCopyBufferInfo {
-            buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(row),
-                rows_per_image: None,
-            },
-        },
-        size,
-    );
-    rt.queue().submit([encoder.finish()]);
-    let bytes = block_on(ntc_wgpu::low_level::read_buffer(device, &buffer)).unwrap();
-    bytes
-        .chunks_exact(row as usize)
-        .flat_map(|r| r[..pitch as usize].to_vec())
-        .collect()
 }
 
 /// The `w x h` texels (RGBA8, padding cropped) that `blocks` decode to.
@@ -166,65 +123,55 @@ fn check_against_cpu(
     let decoded: Vec<Vec<f32>> = (0..t.mip_count)
         .map(|mip| block_on(rt.read_mip(&gpu_m, mip)).map(|i| i.data))
         .collect::<Result<_, _>>()?;
-    let views: Vec<(u32, u32, &[f32])> = decoded
-        .iter()
-        .enumerate()
-        .map(|(mip, d)| {
+    let start = std::time::Instant::now();
+    let bc = block_on(rt.transcode_to_bc(&gpu_m, profile))?;
+    let got: Vec<BcFormat> = bc.textures.iter().map(|t| t.format).collect();
+    assert_eq!(got, formats, "{profile}");
+    let cpu = ntc_train::baseline::encode_mips(t, &decoded, profile);
+    assert_eq!(bc.textures.len(), cpu.textures.len());
+    assert_eq!(bc.memory_bytes(), cpu.bytes(), "{profile}");
+    let mut worst = (f64::INFINITY, String::new());
+    for (g, k) in bc.textures.iter().zip(&cpu.textures) {
+        assert_eq!(
+            (g.name.as_str(), g.format, g.srgb, &g.channels),
+            (k.name.as_str(), k.format, k.srgb, &k.channels)
+        );
+        assert_eq!(g.texture.mip_level_count(), t.mip_count);
+        assert_eq!(g.texture.format(), g.wgpu_format());
+        for (mip, cpu_blocks) in k.mips.iter().enumerate() {
+            let gpu_blocks = read_texture_bytes(rt.device(), rt.queue(), &g.texture, mip as u32);
+            assert_eq!(gpu_blocks.len(), cpu_blocks.len(), "{} mip {mip}", g.name);
             let (w, h) = t.mip_size(mip as u32);
-            (w, h, &d[..])
-        })
-        .collect();
-    {
-        let start = std::time::Instant::now();
-        let bc = block_on(rt.transcode_to_bc(&gpu_m, profile))?;
-        let got: Vec<BcFormat> = bc.textures.iter().map(|t| t.format).collect();
-        assert_eq!(got, formats, "{profile}");
-        let cpu = ntc_train::baseline::encode_mips(t, &views, profile);
-        assert_eq!(bc.textures.len(), cpu.textures.len());
-        assert_eq!(bc.memory_bytes(), cpu.bytes(), "{profile}");
-        let mut worst = (f64::INFINITY, String::new());
-        for (g, k) in bc.textures.iter().zip(&cpu.textures) {
-            assert_eq!(
-                (g.name.as_str(), g.format, g.srgb, &g.channels),
-                (k.name.as_str(), k.format, k.srgb, &k.channels)
+            let n = g.channels.len();
+            let a = decode_blocks(g.format, n, &gpu_blocks, w, h);
+            let b = decode_blocks(k.format, n, cpu_blocks, w, h);
+            let (pa, pb) = (
+                psnr(&a, &decoded[mip], c, &g.channels),
+                psnr(&b, &decoded[mip], c, &g.channels),
             );
-            assert_eq!(g.texture.mip_level_count(), t.mip_count);
-            assert_eq!(g.texture.format(), g.wgpu_format());
-            for (mip, cpu_blocks) in k.mips.iter().enumerate() {
-                let gpu_blocks = read_blocks(rt, g, mip as u32);
-                assert_eq!(gpu_blocks.len(), cpu_blocks.len(), "{} mip {mip}", g.name);
-                let (w, h) = t.mip_size(mip as u32);
-                let n = g.channels.len();
-                let a = decode_blocks(g.format, n, &gpu_blocks, w, h);
-                let b = decode_blocks(k.format, n, cpu_blocks, w, h);
-                let (pa, pb) = (
-                    psnr(&a, &decoded[mip], c, &g.channels),
-                    psnr(&b, &decoded[mip], c, &g.channels),
-                );
-                // Not bit-exact: the GPU rounds f32 to 8 bits in a storage write and runs
-                // the encoder's float search in its own order. Stated bound: within 0.25 dB
-                // of the CPU encode of the same texels (and not garbage: the synthetic set
-                // is noise-like: BC1 keeps 16-25 dB of it).
-                assert!(
-                    (pa - pb).abs() < 0.25 && pa > 10.0,
-                    "{profile} {} mip {mip} ({w}x{h}): GPU {pa:.2} dB, CPU {pb:.2} dB",
-                    g.name
-                );
-                if pa - pb < worst.0 {
-                    worst = (pa - pb, format!("{} mip {mip}", g.name));
-                }
+            // Not bit-exact: the GPU rounds f32 to 8 bits in a storage write and runs
+            // the encoder's float search in its own order. Stated bound: within 0.25 dB
+            // of the CPU encode of the same texels (and not garbage: the synthetic set
+            // is noise-like: BC1 keeps 16-25 dB of it).
+            assert!(
+                (pa - pb).abs() < 0.25 && pa > 10.0,
+                "{profile} {} mip {mip} ({w}x{h}): GPU {pa:.2} dB, CPU {pb:.2} dB",
+                g.name
+            );
+            if pa - pb < worst.0 {
+                worst = (pa - pb, format!("{} mip {mip}", g.name));
             }
         }
-        for (ch, channel) in t.channels.iter().enumerate() {
-            assert_eq!(bc.location(ch).is_none(), channel.derived.is_some());
-        }
-        eprintln!(
-            "{profile}: transcoded in {:.2} s; worst GPU - CPU {:+.3} dB ({})",
-            start.elapsed().as_secs_f64(),
-            worst.0,
-            worst.1
-        );
     }
+    for (ch, channel) in t.channels.iter().enumerate() {
+        assert_eq!(bc.location(ch).is_none(), channel.derived.is_some());
+    }
+    eprintln!(
+        "{profile}: transcoded in {:.2} s; worst GPU - CPU {:+.3} dB ({})",
+        start.elapsed().as_secs_f64(),
+        worst.0,
+        worst.1
+    );
     Ok(())
 }
 

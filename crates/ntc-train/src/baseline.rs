@@ -127,17 +127,8 @@ pub fn measure_transcoded(
         bytes,
         &eval::quality(&reference, &decoded),
     );
-    let t = &material.texture_set;
-    let mips: Vec<(u32, u32, &[f32])> = decoded
-        .iter()
-        .enumerate()
-        .map(|(m, d)| {
-            let (w, h) = t.mip_size(m as u32);
-            (w, h, &d[..])
-        })
-        .collect();
     let start = std::time::Instant::now();
-    let encoded = encode_mips(t, &mips, profile);
+    let encoded = encode_mips(&material.texture_set, &decoded, profile);
     let seconds = start.elapsed().as_secs_f64();
     let mut bc = Measurement::new(
         format!("{name} -> {}", profile.name()),
@@ -169,25 +160,38 @@ fn texture_bytes(encoded: &BcEncoded) -> Vec<TextureBytes> {
 /// Encodes every mip of `set` with `profile`, on the threads of the current rayon pool.
 pub fn encode(set: &TextureSetData, profile: BcProfile) -> BcEncoded {
     let texture_set = crate::model::texture_set_of(set, set.mips.len() as u32, Default::default());
-    let mips: Vec<(u32, u32, &[f32])> = set
-        .mips
-        .iter()
-        .map(|m| (m.width, m.height, &m.data[..]))
-        .collect();
+    let mips: Vec<&[f32]> = set.mips.iter().map(|m| &m.data[..]).collect();
     encode_mips(&texture_set, &mips, profile)
 }
 
-/// Encodes mips of `texture_set`'s channels (`(width, height, texels)`, channel-interleaved,
-/// mip 0 first: a source set's reference chain or a material's decoded one) as `profile`'s
-/// textures ([`ntc_format::bc::bc_layout`]), on the threads of the current rayon pool. The
-/// decoded values recompute derived channels from the decoded ones they derive from, as a
-/// renderer sampling the BC textures would.
+/// Encodes mips `0..mips.len()` of `texture_set`'s channels (texels channel-interleaved, mip
+/// `m` of [`TextureSet::mip_size`]: a source set's reference chain or a material's decoded
+/// one) as `profile`'s textures ([`ntc_format::bc::bc_layout`]), on the threads of the
+/// current rayon pool. The decoded values recompute derived channels from the decoded ones
+/// they derive from, as a renderer sampling the BC textures would.
+///
+/// # Panics
+/// If a mip does not hold `width * height * channels` values.
 pub fn encode_mips(
     texture_set: &TextureSet,
-    mips: &[(u32, u32, &[f32])],
+    mips: &[impl AsRef<[f32]>],
     profile: BcProfile,
 ) -> BcEncoded {
     let c = texture_set.channels.len();
+    let mips: Vec<(u32, u32, &[f32])> = mips
+        .iter()
+        .enumerate()
+        .map(|(m, data)| {
+            let (w, h) = texture_set.mip_size(m as u32);
+            let data = data.as_ref();
+            assert_eq!(
+                data.len(),
+                w as usize * h as usize * c,
+                "mip {m} of {w}x{h}"
+            );
+            (w, h, data)
+        })
+        .collect();
     let channels: Vec<BcChannel> = texture_set.channels.iter().map(BcChannel::from).collect();
     let mut decoded: Vec<Vec<f32>> = mips.iter().map(|m| vec![0.0; m.2.len()]).collect();
     let mut textures = Vec::new();

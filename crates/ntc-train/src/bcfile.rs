@@ -189,7 +189,7 @@ fn dds_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::baseline::{BcProfile, encode_mips};
+    use crate::baseline::{BcProfile, encode_mips as encode};
     use ntc_format::{
         Addressing, Channel, ColorSpace, Derivation, OutputMapping, SampleFormat, Semantic,
         SourceMap, TextureSet,
@@ -262,18 +262,6 @@ mod tests {
             })
             .collect();
         (t, mips)
-    }
-
-    fn encode(t: &TextureSet, mips: &[Vec<f32>], profile: BcProfile) -> crate::baseline::BcEncoded {
-        let views: Vec<(u32, u32, &[f32])> = mips
-            .iter()
-            .enumerate()
-            .map(|(m, d)| {
-                let (w, h) = t.mip_size(m as u32);
-                (w, h, &d[..])
-            })
-            .collect();
-        encode_mips(t, &views, profile)
     }
 
     #[test]

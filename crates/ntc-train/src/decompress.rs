@@ -254,29 +254,23 @@ pub fn bc_files(
                     .is_some_and(|s| s.inverted >> ch.component & 1 == 1)
         })
         .collect();
-    let values: Vec<Vec<f32>> = decoded
-        .iter()
-        .map(|m| {
-            let mut m = m.clone();
-            if !flips.is_empty() {
+    let encoded = if flips.is_empty() {
+        crate::baseline::encode_mips(t, decoded, profile)
+    } else {
+        let values: Vec<Vec<f32>> = decoded
+            .iter()
+            .map(|m| {
+                let mut m = m.clone();
                 for texel in m.chunks_exact_mut(c) {
                     for &i in &flips {
                         texel[i] = 1.0 - texel[i];
                     }
                 }
-            }
-            m
-        })
-        .collect();
-    let mips: Vec<(u32, u32, &[f32])> = values
-        .iter()
-        .enumerate()
-        .map(|(m, data)| {
-            let (w, h) = t.mip_size(m as u32);
-            (w, h, &data[..])
-        })
-        .collect();
-    let encoded = crate::baseline::encode_mips(t, &mips, profile);
+                m
+            })
+            .collect();
+        crate::baseline::encode_mips(t, &values, profile)
+    };
     let mut out = Vec::new();
     for texture in &encoded.textures {
         // "Bricks_color.png" -> "Bricks_color"; a split map "set.png[4..]" -> "set_4".

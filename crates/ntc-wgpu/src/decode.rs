@@ -254,16 +254,38 @@ pub(crate) fn buffer_kernel(library: &str) -> String {
     [library, PASS_WGSL, BUFFER_WGSL].concat()
 }
 
+/// Binding 0 of a decode kernel's pass group: mip `mip`'s uniform in `uniforms`.
+pub(crate) fn pass_uniform_binding(uniforms: &wgpu::Buffer, mip: u32) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding: 0,
+        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            buffer: uniforms,
+            offset: PASS_UNIFORM_STRIDE * u64::from(mip),
+            size: wgpu::BufferSize::new(size_of::<PassUniform>() as u64),
+        }),
+    }
+}
+
+/// Mip `mip`'s pass: its index only.
+fn mip_pass(mip: u32) -> PassUniform {
+    PassUniform {
+        mip,
+        ..Default::default()
+    }
+}
+
 impl Runtime {
-    fn pass_uniforms(&self, mips: u32) -> wgpu::Buffer {
+    /// The pass uniforms of mips `0..mips`, `pass(m)` each, one per
+    /// [`PASS_UNIFORM_STRIDE`] (bind them with [`pass_uniform_binding`]).
+    pub(crate) fn pass_uniforms(
+        &self,
+        mips: u32,
+        pass: impl Fn(u32) -> PassUniform,
+    ) -> wgpu::Buffer {
         let mut bytes = vec![0u8; (PASS_UNIFORM_STRIDE * u64::from(mips)) as usize];
         for m in 0..mips {
             let at = (PASS_UNIFORM_STRIDE * u64::from(m)) as usize;
-            let pass = PassUniform {
-                mip: m,
-                ..Default::default()
-            };
-            bytes[at..at + size_of::<PassUniform>()].copy_from_slice(bytemuck::bytes_of(&pass));
+            bytes[at..at + size_of::<PassUniform>()].copy_from_slice(bytemuck::bytes_of(&pass(m)));
         }
         self.device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -378,7 +400,7 @@ impl Runtime {
                 .collect::<Vec<_>>()
         })
         .await?;
-        let uniforms = self.pass_uniforms(mips);
+        let uniforms = self.pass_uniforms(mips, mip_pass);
         let library = material.shader_library(0);
         for (chunk_index, chunk) in plan.textures.chunks(per_pass).enumerate() {
             let first = chunk_index * per_pass;
@@ -417,14 +439,7 @@ impl Runtime {
                                 })
                             })
                             .collect();
-                        let mut entries = vec![wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                                buffer: &uniforms,
-                                offset: PASS_UNIFORM_STRIDE * u64::from(m),
-                                size: wgpu::BufferSize::new(size_of::<PassUniform>() as u64),
-                            }),
-                        }];
+                        let mut entries = vec![pass_uniform_binding(&uniforms, m)];
                         for (k, v) in views.iter().enumerate() {
                             entries.push(wgpu::BindGroupEntry {
                                 binding: k as u32 + 1,
@@ -506,21 +521,14 @@ impl Runtime {
                 &entries,
             )
             .await?;
-        let uniforms = self.pass_uniforms(mip + 1);
+        let uniforms = self.pass_uniforms(mip + 1, mip_pass);
         let device = &self.device;
         let group = scoped(device, "binding a decode buffer", || {
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("ntc decode to buffer"),
                 layout: &pass_layout,
                 entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer: &uniforms,
-                            offset: PASS_UNIFORM_STRIDE * u64::from(mip),
-                            size: wgpu::BufferSize::new(size_of::<PassUniform>() as u64),
-                        }),
-                    },
+                    pass_uniform_binding(&uniforms, mip),
                     wgpu::BindGroupEntry {
                         binding: 1,
                         resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {

@@ -14,17 +14,16 @@ use std::sync::{Arc, Mutex};
 use block_compression::{BC7Settings, CompressionVariant, GpuBlockCompressor};
 use ntc_format::Channel;
 use ntc_format::bc::{BcChannel, BcFormat, BcProfile, bc_layout};
-use wgpu::util::DeviceExt as _;
 
 use crate::decode::{
-    ChannelLocation, PassUniform, TextureEncoding, WORKGROUP, pass_uniform_entry, textures_kernel,
+    ChannelLocation, PassUniform, TextureEncoding, WORKGROUP, pass_uniform_binding,
+    pass_uniform_entry, textures_kernel,
 };
 use crate::error::{Error, Result, scoped};
 use crate::material::GpuMaterial;
 use crate::runtime::Runtime;
 
 const BC_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_bc.wgsl");
-const PASS_UNIFORM_STRIDE: u64 = 256;
 
 /// One texture of a [`BcMaterial`], with every mip.
 #[derive(Debug)]
@@ -352,23 +351,14 @@ impl Runtime {
         .await?;
 
         // 1. Decode every mip into the padded sources, as many textures a pass as bind.
-        let mut uniform_bytes = vec![0u8; (PASS_UNIFORM_STRIDE * u64::from(mips)) as usize];
-        for (m, &size) in sizes.iter().enumerate() {
-            let (pw, ph) = padded(size);
-            let pass = PassUniform {
-                mip: m as u32,
+        let uniforms = self.pass_uniforms(mips, |m| {
+            let (pw, ph) = padded(sizes[m as usize]);
+            PassUniform {
+                mip: m,
                 p0: pw,
                 p1: ph,
                 p2: 0,
-            };
-            let at = PASS_UNIFORM_STRIDE as usize * m;
-            uniform_bytes[at..at + size_of::<PassUniform>()]
-                .copy_from_slice(bytemuck::bytes_of(&pass));
-        }
-        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("ntc BC passes"),
-            contents: &uniform_bytes,
-            usage: wgpu::BufferUsages::UNIFORM,
+            }
         });
         let library = material.shader_library(0);
         let groups: Vec<(TextureEncoding, Vec<usize>)> = plan
@@ -397,14 +387,7 @@ impl Runtime {
             let binds = scoped(device, "binding BC sources", || {
                 (0..mips as usize)
                     .map(|m| {
-                        let mut entries = vec![wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                                buffer: &uniforms,
-                                offset: PASS_UNIFORM_STRIDE * m as u64,
-                                size: wgpu::BufferSize::new(size_of::<PassUniform>() as u64),
-                            }),
-                        }];
+                        let mut entries = vec![pass_uniform_binding(&uniforms, m as u32)];
                         for k in 0..chunk.len() {
                             entries.push(wgpu::BindGroupEntry {
                                 binding: k as u32 + 1,
