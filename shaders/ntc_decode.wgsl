@@ -232,7 +232,16 @@ fn ntc_decode_texel(mip_in: u32, xy_in: vec2<u32>) -> NtcTexel {
         }
     }
     // Derived channels come after the network's (the loop above filled them with unused
-    // values): a unit normal's z from its x and y, docs/FORMAT.md section 6.5.
+    // values).
+    return ntc_derive(t);
+}
+
+// `t` with its derived channels (format 1.2) computed from the channels they derive from,
+// which must hold stored values: a unit normal's z from its x and y, docs/FORMAT.md section
+// 6.5. ntc_decode_texel calls it; a renderer that samples the material's channels from
+// other textures (transcoded BC, where a derived z is not stored) calls it after filtering.
+fn ntc_derive(texel: NtcTexel) -> NtcTexel {
+    var t = texel;
     for (var c = ntc_material.counts.z; c < NTC_CHANNELS; c++) {
         let m = ntc_material.mapping[c];
         let inputs = u32(m.w);

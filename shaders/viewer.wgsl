@@ -1,14 +1,15 @@
 // viewer.wgsl: the ntc-viewer's shading, accumulation and resolve. ntc-viewer puts in front
 // of it the decode library (bindings at group 1) and viewer_scene.wgsl (group 0), and after
-// it a generated prelude for the material's decoded textures (group 2):
+// it a generated prelude for the material's ordinary textures (group 2):
 //
 //   @group(2) @binding(0) var viewer_sampler: sampler;
-//   @group(2) @binding(1 + k) var decoded_{k}: texture_2d<f32>;       k < N
+//   @group(2) @binding(1 + k) var decoded_{k}: texture_2d<f32>;       k < N (decode on load)
 //   @group(2) @binding(1 + N + k) var reference_{k}: texture_2d<f32>;
-//   const VIEWER_TEXTURE_CHANNELS = array<vec4<u32>, N>(...);  channel in R, G, B, A or NONE
-//   const VIEWER_TEXTURE_SRGB = array<bool, N>(...);           sampled through an sRGB view
-//   fn viewer_sample_textures(uv, ddx, ddy) -> NtcTexel       and viewer_sample_reference:
-//       one `t = viewer_put(t, k, textureSampleGrad(decoded_{k}, ...));` per texture
+//   @group(2) @binding(1 + 2N + k) var bc_{k}: texture_2d<f32>;       k < M (transcoded BC)
+//   fn viewer_sample_textures(uv, ddx, ddy) -> NtcTexel, viewer_sample_reference and
+//   viewer_sample_transcoded: one line per texture,
+//       t = viewer_put(t, vec4<u32>(channel of R, G, B, A or NONE), srgb, textureSampleGrad(...));
+//   (viewer_sample_transcoded ends with ntc_derive: BC textures do not store derived channels)
 //
 // (WGSL cannot index textures, so the one sampling line per binding is generated.)
 
@@ -22,6 +23,7 @@ const FILTER_STOCHASTIC: u32 = 1u;
 const FILTER_GAUSSIAN: u32 = 2u;
 const FILTER_TRILINEAR: u32 = 3u;
 const FILTER_TEXTURES: u32 = 4u;
+const FILTER_TRANSCODED: u32 = 5u;
 
 // The material at uv with the pipeline's filter.
 fn viewer_sample(uv: vec2<f32>, ddx: vec2<f32>, ddy: vec2<f32>, noise: vec4<f32>) -> NtcTexel {
@@ -40,6 +42,9 @@ fn viewer_sample(uv: vec2<f32>, ddx: vec2<f32>, ddy: vec2<f32>, noise: vec4<f32>
         case FILTER_TEXTURES: {
             t = viewer_sample_textures(uv, ddx, ddy);
         }
+        case FILTER_TRANSCODED: {
+            t = viewer_sample_transcoded(uv, ddx, ddy);
+        }
         default: {
             t = ntc_sample_stochastic(uv, ddx, ddy, noise);
         }
@@ -47,15 +52,15 @@ fn viewer_sample(uv: vec2<f32>, ddx: vec2<f32>, ddy: vec2<f32>, noise: vec4<f32>
     return t;
 }
 
-// `t` with texture `k`'s sample `s` stored into the channels the texture holds.
-fn viewer_put(t: NtcTexel, k: u32, s: vec4<f32>) -> NtcTexel {
+// `t` with a texture's sample `s` stored into the channels its components hold (`channels`,
+// NONE for an unused component); `srgb`: the sample came through an sRGB view.
+fn viewer_put(t: NtcTexel, channels: vec4<u32>, srgb: bool, s: vec4<f32>) -> NtcTexel {
     var out = t;
-    let channels = VIEWER_TEXTURE_CHANNELS[k];
     for (var i = 0u; i < 4u; i++) {
         let c = channels[i];
         if c != NONE {
             // sRGB views return linear values; NtcTexel holds stored (encoded) ones.
-            out.v[c / 4u][c % 4u] = select(s[i], linear_to_srgb1(s[i]), VIEWER_TEXTURE_SRGB[k]);
+            out.v[c / 4u][c % 4u] = select(s[i], linear_to_srgb1(s[i]), srgb);
         }
     }
     return out;

@@ -10,6 +10,7 @@ use std::sync::Arc;
 use anyhow::Result;
 use eframe::egui;
 use ntc_wgpu::format::Semantic;
+use ntc_wgpu::format::bc::BcProfile;
 use ntc_wgpu::{Runtime, RuntimeOptions, wgpu};
 
 use crate::render::{LoadedMaterial, Prepared, Renderer};
@@ -47,6 +48,9 @@ pub struct Options {
     /// Stop accumulating after this many frames and read the picture back (the web page's
     /// test hook; see `crate::web`).
     pub capture_after: Option<u32>,
+    /// Transcode every material to BC textures with this profile at load, for
+    /// [`Filter::Transcoded`] (offered only then).
+    pub bc: Option<BcProfile>,
 }
 
 /// The device the viewer asks eframe for: what the adapter has (eframe's default asks for
@@ -70,7 +74,12 @@ pub fn wgpu_configuration() -> eframe::egui_wgpu::WgpuConfiguration {
 /// # Errors
 /// If the window or its GPU device cannot be created.
 #[cfg(not(target_arch = "wasm32"))]
-pub fn run(file: Option<PathBuf>, reference: Option<PathBuf>, scene: Scene) -> Result<()> {
+pub fn run(
+    file: Option<PathBuf>,
+    reference: Option<PathBuf>,
+    scene: Scene,
+    bc: Option<BcProfile>,
+) -> Result<()> {
     let options = eframe::NativeOptions {
         renderer: eframe::Renderer::Wgpu,
         wgpu_options: wgpu_configuration(),
@@ -86,6 +95,7 @@ pub fn run(file: Option<PathBuf>, reference: Option<PathBuf>, scene: Scene) -> R
         scene,
         size: None,
         capture_after: None,
+        bc,
     };
     eframe::run_native(
         "ntc-viewer",
@@ -156,6 +166,7 @@ pub struct ViewerApp {
     scene: Scene,
     size: Option<(u32, u32)>,
     capture: Option<Capture>,
+    bc: Option<BcProfile>,
     accumulate: bool,
     texture: Option<(egui::TextureId, (u32, u32))>,
     open_path: String,
@@ -207,6 +218,7 @@ impl ViewerApp {
             scene: options.scene,
             size: options.size,
             capture: options.capture_after.map(Capture::After),
+            bc: options.bc,
             accumulate: true,
             texture: None,
             open_path: String::new(),
@@ -272,7 +284,7 @@ impl ViewerApp {
         let Some(renderer) = &self.renderer else {
             return;
         };
-        let prepare = crate::render::prepare(renderer.runtime().clone(), material);
+        let prepare = crate::render::prepare(renderer.runtime().clone(), material, self.bc);
         let later = Later::spawn(prepare, &self.ctx);
         self.loading = Some(Loading::Gpu(name, file_bytes, later));
     }
@@ -371,14 +383,23 @@ impl ViewerApp {
         }
         ui.separator();
 
+        let transcoded = self.loaded.as_ref().is_some_and(|l| l.bc.is_some());
         let s = &mut self.scene;
+        if s.filter == Filter::Transcoded && !transcoded && self.loaded.is_some() {
+            s.filter = Filter::Textures;
+        }
         egui::ComboBox::from_label("filter")
             .selected_text(s.filter.label())
             .show_ui(ui, |ui| {
                 for f in Filter::ALL {
-                    ui.selectable_value(&mut s.filter, f, f.label());
+                    if f != Filter::Transcoded || transcoded {
+                        ui.selectable_value(&mut s.filter, f, f.label());
+                    }
                 }
             });
+        if !transcoded && !cfg!(target_arch = "wasm32") {
+            ui.small("start with --bc high (or medium) for a transcoded BC filter");
+        }
         let channels: Vec<String> = self
             .loaded
             .as_ref()
@@ -479,6 +500,21 @@ impl ViewerApp {
                         l.decoded.memory_bytes() as f64 / 1024.0
                     ),
                 );
+                if let Some(bc) = &l.bc {
+                    row(
+                        "transcoded",
+                        format!(
+                            "{:.1} KiB of BC textures ({}: {})",
+                            bc.memory_bytes() as f64 / 1024.0,
+                            bc.profile,
+                            bc.textures
+                                .iter()
+                                .map(|t| format!("{:?}", t.format))
+                                .collect::<Vec<_>>()
+                                .join(" ")
+                        ),
+                    );
+                }
                 row(
                     "frames",
                     format!("{}", self.renderer.as_ref().map_or(0, |r| r.frames)),

@@ -55,9 +55,13 @@ pub fn read_material(path: Option<&Path>) -> Result<(Material, u64)> {
     }
 }
 
-/// The device features the viewer asks for when the adapter has them.
+/// The device features the viewer asks for when the adapter has them: f16 arithmetic,
+/// timestamps, and BC textures (for `--bc`).
 pub fn wanted_features(adapter: &wgpu::Adapter) -> wgpu::Features {
-    adapter.features() & (wgpu::Features::SHADER_F16 | wgpu::Features::TIMESTAMP_QUERY)
+    adapter.features()
+        & (wgpu::Features::SHADER_F16
+            | wgpu::Features::TIMESTAMP_QUERY
+            | wgpu::Features::TEXTURE_COMPRESSION_BC)
 }
 
 /// A headless device on the adapter `WGPU_ADAPTER_NAME` / `WGPU_BACKEND` pick.
@@ -98,6 +102,9 @@ pub struct Shot {
     pub frames: u32,
     /// The runtime's decode precision (`None`: f16 where the device has it, else f32).
     pub precision: Option<Precision>,
+    /// Transcode the material to BC textures with this profile at load (what
+    /// [`scene::Filter::Transcoded`] samples; it needs one).
+    pub bc: Option<ntc_wgpu::format::bc::BcProfile>,
 }
 
 /// Renders `shot` offscreen (no window) and returns the image and the adapter's name.
@@ -106,6 +113,9 @@ pub struct Shot {
 /// As [`read_material`] and [`headless_device`], and what the runtime refuses.
 #[cfg(not(target_arch = "wasm32"))]
 pub fn screenshot(shot: &Shot) -> Result<(image::RgbaImage, String)> {
+    if shot.scene.filter == scene::Filter::Transcoded && shot.bc.is_none() {
+        anyhow::bail!("the transcoded filter needs a BC profile to transcode to (--bc)");
+    }
     let (material, bytes) = read_material(shot.material.as_deref())?;
     let (adapter, device, queue) = headless_device()?;
     let options = RuntimeOptions {
@@ -113,7 +123,16 @@ pub fn screenshot(shot: &Shot) -> Result<(image::RgbaImage, String)> {
     };
     let runtime = pollster::block_on(Runtime::new(&device, &queue, &options))?;
     let mut renderer = render::Renderer::new(&runtime, &queue);
-    let loaded = renderer.load(material, bytes, shot.reference.as_deref())?;
+    let loaded = renderer.load(material, bytes, shot.reference.as_deref(), shot.bc)?;
+    if let Some(bc) = &loaded.bc {
+        eprintln!(
+            "GPU memory: {:.1} KiB compressed, {:.1} KiB transcoded to {}, {:.1} KiB decoded",
+            loaded.gpu.memory_bytes() as f64 / 1024.0,
+            bc.memory_bytes() as f64 / 1024.0,
+            bc.profile,
+            loaded.decoded.memory_bytes() as f64 / 1024.0
+        );
+    }
     let mut gpu_ms = Vec::new();
     for _ in 0..shot.frames.max(1) {
         let mut encoder = device.create_command_encoder(&Default::default());

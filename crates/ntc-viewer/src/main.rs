@@ -19,6 +19,7 @@ mod native {
     use clap::Parser;
     use ntc_viewer::scene::{Camera, Filter, Light, Scene, View};
     use ntc_wgpu::Precision;
+    use ntc_wgpu::format::bc::BcProfile;
 
     /// The runtime's decode precision for float materials.
     #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -66,6 +67,15 @@ mod native {
         /// the device has it, else f32; int8 materials decode as int8).
         #[arg(long, value_enum)]
         precision: Option<DecodePrecision>,
+        /// Also transcode the material to BC textures on the GPU at load (medium, high,
+        /// high-normals), for the filter "transcoded BC + hardware trilinear" (`--filter
+        /// transcoded` alone transcodes to high). Needs an adapter with BC textures.
+        #[arg(long, value_parser = parse_bc)]
+        bc: Option<BcProfile>,
+    }
+
+    fn parse_bc(s: &str) -> Result<BcProfile, String> {
+        s.parse()
     }
 
     fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -123,6 +133,9 @@ mod native {
             }
             .clamped();
         }
+        let bc = args
+            .bc
+            .or((args.filter == Filter::Transcoded).then_some(BcProfile::High));
         if args.split.is_some() && args.reference.is_none() {
             eprintln!("error: --split needs --reference DIR");
             return ExitCode::from(2);
@@ -138,6 +151,7 @@ mod native {
                     DecodePrecision::F16 => Precision::F16,
                     DecodePrecision::F32 => Precision::F32,
                 }),
+                bc,
             };
             return match ntc_viewer::screenshot(&shot)
                 .and_then(|(img, adapter)| ntc_viewer::write_png(&out, &img).map(|()| adapter))
@@ -158,7 +172,7 @@ mod native {
                 }
             };
         }
-        match ntc_viewer::app::run(args.file, args.reference, scene) {
+        match ntc_viewer::app::run(args.file, args.reference, scene, bc) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e:#}");

@@ -17,16 +17,21 @@ pub enum Filter {
     Trilinear,
     /// Decode on load into textures, sampled with the hardware trilinear sampler.
     Textures,
+    /// Decode on load transcoded to BC textures on the GPU (`Runtime::transcode_to_bc`),
+    /// sampled with the hardware trilinear sampler; derived channels computed after
+    /// filtering. Needs a material loaded with a BC profile.
+    Transcoded,
 }
 
 impl Filter {
     /// Every filter, in menu order.
-    pub const ALL: [Filter; 5] = [
+    pub const ALL: [Filter; 6] = [
         Filter::Stochastic,
         Filter::Gaussian,
         Filter::Nearest,
         Filter::Trilinear,
         Filter::Textures,
+        Filter::Transcoded,
     ];
 
     /// The name shown in the window.
@@ -37,6 +42,7 @@ impl Filter {
             Filter::Gaussian => "stochastic Gaussian (1 decode)",
             Filter::Trilinear => "software trilinear (8 decodes)",
             Filter::Textures => "decode on load + hardware trilinear",
+            Filter::Transcoded => "transcoded BC + hardware trilinear",
         }
     }
 

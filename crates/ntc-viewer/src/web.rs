@@ -13,6 +13,7 @@
 //! shows as `panic: ...`), so that a test or a script can wait for the page.
 
 use anyhow::{Context as _, Result, anyhow};
+use ntc_wgpu::format::bc::BcProfile;
 use wasm_bindgen::JsCast as _;
 use wasm_bindgen::prelude::*;
 
@@ -57,12 +58,19 @@ async fn run() -> Result<()> {
         ),
         None => None,
     };
+    // `?bc=high`: transcode at load too, for the "transcoded BC" filter (where the browser
+    // exposes texture-compression-bc).
+    let bc = match params.get("bc") {
+        Some(p) => Some(p.parse::<BcProfile>().map_err(|e| anyhow!("bc={p}: {e}"))?),
+        None => None,
+    };
     let options = Options {
         source: params.get("file").map_or(Source::Demo, Source::Url),
         reference: None,
         scene: Scene::default(),
         size,
         capture_after,
+        bc,
     };
     let web_options = eframe::WebOptions {
         wgpu_options: crate::app::wgpu_configuration(),

@@ -18,6 +18,7 @@ fn shot(scene: Scene, frames: u32) -> image::RgbaImage {
         size: (128, 72),
         frames,
         precision: None,
+        bc: None,
     })
     .expect("screenshot")
     .0
@@ -110,7 +111,8 @@ fn every_filter_and_view_renders() -> Result<(), Failed> {
         View::Mip,
         View::Semantic(ntc_wgpu::format::Semantic::Albedo),
     ];
-    for filter in Filter::ALL {
+    // The transcoded filter needs a BC transcode at load: its own test renders it.
+    for filter in Filter::ALL.into_iter().filter(|&f| f != Filter::Transcoded) {
         let img = shot(
             Scene {
                 filter,
@@ -187,6 +189,13 @@ fn bad_input_is_a_clear_error() -> Result<(), Failed> {
     assert!(!out.exists());
     let o = run(&["--size".as_ref(), "0x5".as_ref()]);
     assert_eq!(o.status.code(), Some(2));
+    let o = run(&["--bc".as_ref(), "bc9".as_ref()]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("bc9") && stderr.contains("bc-high"),
+        "{stderr}"
+    );
     // A good run writes the PNG.
     let o = run(&[
         "--screenshot".as_ref(),
@@ -240,6 +249,7 @@ fn split_view_shows_the_reference() -> Result<(), Failed> {
             size: (128, 72),
             frames: 1,
             precision: None,
+            bc: None,
         })
         .map(|r| r.0)
     };
@@ -277,6 +287,7 @@ fn int8_material_renders_like_its_float_twin() -> Result<(), Failed> {
             size: (128, 72),
             frames: 4,
             precision: None,
+            bc: None,
         })
     };
     let float = shot_of(None)?.0;
@@ -290,9 +301,65 @@ fn int8_material_renders_like_its_float_twin() -> Result<(), Failed> {
     Ok(())
 }
 
+/// Stated bound: the demo transcoded to bc-medium (BC1 colour and normal, BC4 roughness and
+/// AO) and sampled with the hardware trilinear sampler, against decode on load's RGBA8
+/// textures through the same sampler, mean absolute difference of the lit picture in 8-bit
+/// steps (lavapipe measured 1.84).
+const TRANSCODED_BOUND: f64 = 3.0;
+
+/// The filter "transcoded BC + hardware trilinear": the demo transcoded at load renders
+/// close to its decoded textures, but not the same pixels (the BC step is real), and
+/// without a profile the filter is refused.
+fn transcoded_bc_looks_like_decode_on_load() -> Result<(), Failed> {
+    let scene = |filter| Scene {
+        filter,
+        camera: ntc_viewer::scene::Camera {
+            distance: 1.4,
+            ..Default::default()
+        },
+        ..Scene::default()
+    };
+    let transcoded = |bc| {
+        ntc_viewer::screenshot(&Shot {
+            material: None,
+            reference: None,
+            scene: scene(Filter::Transcoded),
+            size: (128, 72),
+            frames: 1,
+            precision: None,
+            bc,
+        })
+    };
+    let err = transcoded(None).expect_err("no BC profile");
+    assert!(format!("{err:#}").contains("--bc"), "{err:#}");
+    let bc = transcoded(Some(ntc_wgpu::format::bc::BcProfile::Medium))
+        .map_err(|e| format!("{e:#}"))?
+        .0;
+    let textures = shot(scene(Filter::Textures), 1);
+    let d = distance(&bc, &textures);
+    let (mean, std) = luma_stats(&bc);
+    eprintln!(
+        "demo transcoded to bc-medium vs decode on load: mean |difference| {d:.2} steps; mean luma {mean:.1}, std {std:.1}"
+    );
+    assert!(mean > 15.0 && std > 3.0, "mean {mean}, std {std}");
+    assert!(
+        d > 0.0,
+        "the BC picture is the decoded one: was it sampled?"
+    );
+    assert!(
+        d < TRANSCODED_BOUND,
+        "the BC picture is {d} steps from the decoded one"
+    );
+    Ok(())
+}
+
 fn main() {
     let args = Arguments::from_args();
-    let tests: [(&str, Test); 6] = [
+    let tests: [(&str, Test); 7] = [
+        (
+            "transcoded_bc_looks_like_decode_on_load",
+            transcoded_bc_looks_like_decode_on_load,
+        ),
         (
             "int8_material_renders_like_its_float_twin",
             int8_material_renders_like_its_float_twin,

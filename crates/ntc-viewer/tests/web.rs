@@ -352,6 +352,7 @@ fn page_renders_the_demo_like_the_native_viewer(b: &Browser) -> Result<(), Faile
         size: SIZE,
         frames: FRAMES,
         precision: Some(ntc_wgpu::Precision::F32),
+        bc: None,
     })?;
     let native = native.into_raw();
     assert_eq!(page.len(), native.len());
@@ -413,6 +414,7 @@ fn frame_time_against_native(b: &Browser) -> Result<(), Failed> {
             size,
             frames,
             precision: Some(ntc_wgpu::Precision::F32),
+            bc: None,
         })
         .map(|_| start.elapsed().as_secs_f64())
     };
@@ -432,7 +434,8 @@ fn frame_time_against_native(b: &Browser) -> Result<(), Failed> {
 
 /// A material named in the URL is fetched and opened.
 fn url_names_the_file(b: &Browser) -> Result<(), Failed> {
-    b.open("?file=named.ntc")?;
+    // (A small picture: SwiftShader renders every frame while the page loads.)
+    b.open("?file=named.ntc&size=64x36")?;
     let status = b.wait_status("ready", Duration::from_secs(300))?;
     if is_webgpu_missing(&status) {
         return no_webgpu(&status);
@@ -449,7 +452,7 @@ fn url_names_the_file(b: &Browser) -> Result<(), Failed> {
 /// A `.ntc` dropped on the page (a drop event carrying a file, as the browser makes one) is
 /// read and opened.
 fn dropped_file_opens(b: &Browser) -> Result<(), Failed> {
-    b.open("")?;
+    b.open("?size=64x36")?;
     let status = b.wait_status("ready", Duration::from_secs(300))?;
     if is_webgpu_missing(&status) {
         return no_webgpu(&status);

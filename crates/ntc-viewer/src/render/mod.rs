@@ -13,7 +13,8 @@ mod timer;
 
 use anyhow::{Context as _, Result};
 use ntc_wgpu::format::Material;
-use ntc_wgpu::{DecodedMaterial, GpuMaterial, Runtime, wgpu};
+use ntc_wgpu::format::bc::BcProfile;
+use ntc_wgpu::{BcMaterial, DecodedMaterial, GpuMaterial, Runtime, wgpu};
 
 pub use pipelines::{SCENE_WGSL, shader_source};
 pub use targets::OUTPUT;
@@ -26,7 +27,8 @@ use crate::reference::Reference;
 use crate::scene::{ChannelMap, SCENE_UNIFORM_SIZE, Scene, SceneUniform, View};
 
 /// A material ready to draw: compressed on the GPU, decoded into textures (for the
-/// hardware-filtered comparison), and the reference textures if any.
+/// hardware-filtered comparison), transcoded to BC if asked, and the reference textures if
+/// any.
 #[derive(Debug)]
 pub struct LoadedMaterial {
     /// The material as read.
@@ -35,6 +37,8 @@ pub struct LoadedMaterial {
     pub gpu: GpuMaterial,
     /// Decode on load's textures.
     pub decoded: DecodedMaterial,
+    /// The material transcoded to BC textures on the GPU, if loaded with a BC profile.
+    pub bc: Option<BcMaterial>,
     /// The original textures, laid out like `decoded`, if a reference folder was given.
     pub reference: Option<Reference>,
     /// Which channel is what.
@@ -50,6 +54,7 @@ pub struct Prepared {
     material: Material,
     gpu: GpuMaterial,
     decoded: DecodedMaterial,
+    bc: Option<BcMaterial>,
 }
 
 impl Prepared {
@@ -64,18 +69,33 @@ impl Prepared {
     }
 }
 
-/// Uploads and decodes `material` on `runtime` (the async half of loading, which a web page
-/// awaits; [`Renderer::finish_load`] does the rest).
+/// Uploads and decodes `material` on `runtime`, and transcodes it to BC textures with
+/// `bc`'s formats if given (the async half of loading, which a web page awaits;
+/// [`Renderer::finish_load`] does the rest).
 ///
 /// # Errors
-/// What the runtime refuses (limits, missing features, GPU errors).
-pub async fn prepare(runtime: Runtime, material: Material) -> Result<Prepared> {
+/// What the runtime refuses (limits, missing features such as BC textures, GPU errors).
+pub async fn prepare(
+    runtime: Runtime,
+    material: Material,
+    bc: Option<BcProfile>,
+) -> Result<Prepared> {
     let gpu = runtime.upload(&material).await?;
     let decoded = runtime.decode_to_textures(&gpu).await?;
+    let bc = match bc {
+        Some(profile) => Some(
+            runtime
+                .transcode_to_bc(&gpu, profile)
+                .await
+                .with_context(|| format!("transcoding to {profile}"))?,
+        ),
+        None => None,
+    };
     Ok(Prepared {
         material,
         gpu,
         decoded,
+        bc,
     })
 }
 
@@ -144,9 +164,10 @@ impl Renderer {
         &self.runtime
     }
 
-    /// Uploads and decodes `material` (and loads `reference` textures if given). Blocks on
-    /// the runtime's async calls: native programs (the window, `--screenshot`) use it; the web
-    /// page awaits [`prepare`] and hands the result to [`Renderer::finish_load`].
+    /// Uploads and decodes `material`, transcodes it to `bc` if given, and loads
+    /// `reference` textures if given. Blocks on the runtime's async calls: native programs
+    /// (the window, `--screenshot`) use it; the web page awaits [`prepare`] and hands the
+    /// result to [`Renderer::finish_load`].
     ///
     /// # Errors
     /// What the runtime refuses, and unreadable or mismatched reference images.
@@ -156,8 +177,9 @@ impl Renderer {
         material: Material,
         file_bytes: u64,
         reference: Option<&std::path::Path>,
+        bc: Option<BcProfile>,
     ) -> Result<LoadedMaterial> {
-        let prepared = pollster::block_on(prepare(self.runtime.clone(), material))?;
+        let prepared = pollster::block_on(prepare(self.runtime.clone(), material, bc))?;
         let reference = match reference {
             Some(dir) => Some(
                 Reference::load(&self.runtime, &prepared.material, &prepared.decoded, dir)
@@ -180,11 +202,13 @@ impl Renderer {
             material,
             gpu,
             decoded,
+            bc,
         } = prepared;
         let textures = TextureGroup::new(
             self.runtime.device(),
             &decoded,
             reference.as_ref().map(|r| r.views.as_slice()),
+            bc.as_ref(),
             material.texture_set.addressing,
         );
         let t = &material.texture_set;
@@ -200,6 +224,7 @@ impl Renderer {
             material,
             gpu,
             decoded,
+            bc,
             reference,
             map,
             file_bytes,
@@ -249,14 +274,10 @@ impl Renderer {
         let pipeline = self.pipelines.frame(
             &device,
             self.runtime.bind_group_layout(),
-            &loaded.textures.layout,
-            &loaded.gpu,
-            &loaded.decoded,
+            loaded,
             scene.filter,
         );
-        let resolve = self
-            .pipelines
-            .resolve(&device, &loaded.gpu, &loaded.decoded);
+        let resolve = self.pipelines.resolve(&device, loaded);
         let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("viewer scene"),
             layout: &self.pipelines.scene_layout,

@@ -5,8 +5,9 @@
 
 use std::collections::HashMap;
 
-use ntc_wgpu::{DecodedMaterial, GpuMaterial, wgpu};
+use ntc_wgpu::{BcMaterial, DecodedMaterial, GpuMaterial, wgpu};
 
+use super::LoadedMaterial;
 use super::targets::{ACCUMULATION, OUTPUT};
 use super::textures::textures_wgsl;
 use crate::scene::{Filter, SCENE_UNIFORM_SIZE};
@@ -15,10 +16,14 @@ use crate::scene::{Filter, SCENE_UNIFORM_SIZE};
 pub const SCENE_WGSL: &str = include_str!("../../../../shaders/viewer_scene.wgsl");
 const VIEWER_WGSL: &str = include_str!("../../../../shaders/viewer.wgsl");
 
-/// The viewer's complete WGSL for a material: every filter, chosen per pipeline by the
-/// `VIEWER_FILTER` override.
-pub fn shader_source(gpu: &GpuMaterial, decoded: &DecodedMaterial) -> String {
-    gpu.shader_library(1) + SCENE_WGSL + VIEWER_WGSL + &textures_wgsl(decoded)
+/// The viewer's complete WGSL for a material (with its BC textures if it was transcoded):
+/// every filter, chosen per pipeline by the `VIEWER_FILTER` override.
+pub fn shader_source(
+    gpu: &GpuMaterial,
+    decoded: &DecodedMaterial,
+    bc: Option<&BcMaterial>,
+) -> String {
+    gpu.shader_library(1) + SCENE_WGSL + VIEWER_WGSL + &textures_wgsl(decoded, bc)
 }
 
 /// `VIEWER_FILTER`'s value for `filter` (the `FILTER_*` constants in `viewer.wgsl`).
@@ -29,6 +34,7 @@ fn filter_id(filter: Filter) -> u32 {
         Filter::Gaussian => 2,
         Filter::Trilinear => 3,
         Filter::Textures => 4,
+        Filter::Transcoded => 5,
     }
 }
 
@@ -91,17 +97,13 @@ impl Pipelines {
     }
 
     /// The material's module, made (not per frame) when a pipeline first needs it.
-    fn module(
-        &mut self,
-        device: &wgpu::Device,
-        gpu: &GpuMaterial,
-        decoded: &DecodedMaterial,
-    ) -> wgpu::ShaderModule {
+    fn module(&mut self, device: &wgpu::Device, loaded: &LoadedMaterial) -> wgpu::ShaderModule {
         self.module
             .get_or_insert_with(|| {
+                let source = shader_source(&loaded.gpu, &loaded.decoded, loaded.bc.as_ref());
                 device.create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some("viewer"),
-                    source: wgpu::ShaderSource::Wgsl(shader_source(gpu, decoded).into()),
+                    source: wgpu::ShaderSource::Wgsl(source.into()),
                 })
             })
             .clone()
@@ -113,21 +115,19 @@ impl Pipelines {
         &mut self,
         device: &wgpu::Device,
         material_layout: &wgpu::BindGroupLayout,
-        textures_layout: &wgpu::BindGroupLayout,
-        gpu: &GpuMaterial,
-        decoded: &DecodedMaterial,
+        loaded: &LoadedMaterial,
         filter: Filter,
     ) -> wgpu::RenderPipeline {
         if let Some(p) = self.frame.get(&filter) {
             return p.clone();
         }
-        let module = self.module(device, gpu, decoded);
+        let module = self.module(device, loaded);
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("viewer"),
             bind_group_layouts: &[
                 Some(&self.scene_layout),
                 Some(material_layout),
-                Some(textures_layout),
+                Some(&loaded.textures.layout),
             ],
             immediate_size: 0,
         });
@@ -177,13 +177,12 @@ impl Pipelines {
     pub(super) fn resolve(
         &mut self,
         device: &wgpu::Device,
-        gpu: &GpuMaterial,
-        decoded: &DecodedMaterial,
+        loaded: &LoadedMaterial,
     ) -> wgpu::RenderPipeline {
         if let Some(p) = &self.resolve {
             return p.clone();
         }
-        let module = self.module(device, gpu, decoded);
+        let module = self.module(device, loaded);
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("viewer resolve"),
             bind_group_layouts: &[Some(&self.resolve_layout)],
