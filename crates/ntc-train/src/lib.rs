@@ -8,6 +8,7 @@
 //! annealing, rounding and a network-only finetune); [`material_from_model`] packs the
 //! result as an `ntc_format::Material`; [`eval`] measures it ([`eval::Measurement`] is the
 //! one record of a measurement) and [`decompress`] writes the maps back as images.
+//! [`batch`] runs a whole library of materials, sharded, resumable and cached (`ntc batch`).
 //!
 //! ```no_run
 //! # fn main() -> anyhow::Result<()> {
@@ -53,6 +54,7 @@
 
 #[cfg(feature = "baseline")]
 pub mod baseline;
+pub mod batch;
 #[cfg(feature = "baseline")]
 pub mod bcfile;
 pub mod bench;

@@ -949,3 +949,158 @@ fn image_regressions_load_cleanly() {
         "{count} regression images, {loaded} loaded"
     );
 }
+
+/// The record `ntc batch` wrote for `name` in `dir`.
+fn batch_record(dir: &Path, name: &str) -> serde_json::Value {
+    let bytes = std::fs::read(dir.join(format!("{name}.json")))
+        .unwrap_or_else(|e| panic!("{name}.json: {e}"));
+    serde_json::from_slice(&bytes).unwrap()
+}
+
+#[test]
+fn batch_compresses_a_library_skips_what_is_done_and_records_failures() {
+    let t = TempDir::new("batch");
+    let lib = t.path("lib");
+    for name in ["a", "b", "c"] {
+        std::fs::create_dir_all(lib.join(name)).unwrap();
+        write_material(&lib.join(name), 16);
+    }
+    // Not a material: recorded as failed; the others go on.
+    std::fs::create_dir_all(lib.join("broken")).unwrap();
+    std::fs::write(lib.join("broken/notes.txt"), "no maps here").unwrap();
+    let out = t.path("out");
+    let lib_s = lib.display().to_string();
+    let out_s = out.display().to_string();
+    let common = ["--steps", "20", "--batch", "256", "--threads", "1"];
+    let batch = |extra: &[&str]| {
+        let mut args = vec!["batch", lib_s.as_str(), "-o", out_s.as_str()];
+        args.extend(common);
+        args.extend(extra);
+        ntc(&args)
+    };
+    let o = batch(&["--jobs", "2"]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "one material failed: {}",
+        stderr(&o)
+    );
+    assert!(stderr(&o).contains("broken: FAILED"), "{}", stderr(&o));
+    for name in ["a", "b", "c"] {
+        let r = batch_record(&out, name);
+        assert_eq!(r["status"], "ok", "{r}");
+        assert_eq!(r["measurement"]["steps"], 20, "{r}");
+        let bytes = std::fs::read(out.join(format!("{name}.ntc"))).unwrap();
+        assert_eq!(r["bytes"], bytes.len() as u64);
+        ntc_format::Material::from_bytes(&bytes, &ntc_format::Limits::default()).unwrap();
+        assert!(r["psnr"].as_f64().unwrap() > 10.0, "{r}");
+    }
+    let broken = batch_record(&out, "broken");
+    assert_eq!(broken["status"], "failed");
+    assert!(
+        broken["error"].as_str().unwrap().contains("broken"),
+        "{broken}"
+    );
+    assert!(!out.join("broken.ntc").exists());
+    // A whole-library run writes the summary.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        (summary["materials"].as_u64(), summary["ok"].as_u64()),
+        (Some(4), Some(3))
+    );
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        md.contains("| a | ok |") && md.contains("| broken | failed"),
+        "{md}"
+    );
+
+    // A rerun does nothing for what is done; a changed input is made again.
+    let before: Vec<Vec<u8>> = ["a", "b", "c"]
+        .iter()
+        .map(|n| std::fs::read(out.join(format!("{n}.json"))).unwrap())
+        .collect();
+    image::GrayImage::from_pixel(16, 16, Luma([9]))
+        .save(lib.join("b/Test_roughness.png"))
+        .unwrap();
+    let o = batch(&[]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("a: up to date, skipped") && err.contains("c: up to date, skipped"),
+        "{err}"
+    );
+    assert!(err.contains("b: compressing"), "{err}");
+    for (i, n) in ["a", "b", "c"].iter().enumerate() {
+        let now = std::fs::read(out.join(format!("{n}.json"))).unwrap();
+        assert_eq!(now == before[i], *n != "b", "{n}'s record");
+    }
+    // Other settings are other outputs.
+    let o = batch(&["--seed", "3"]);
+    assert!(stderr(&o).contains("a: compressing"), "{}", stderr(&o));
+
+    // Two shards split the library and write disjoint outputs; --summarize merges them.
+    let sharded = t.path("sharded");
+    let sharded_s = sharded.display().to_string();
+    // Sorted: a, b, broken, c; shard 0 has a and broken (it fails), shard 1 b and c.
+    for (shard, code) in [("0/2", 1), ("1/2", 0)] {
+        let mut args = vec![
+            "batch",
+            lib_s.as_str(),
+            "-o",
+            sharded_s.as_str(),
+            "--shard",
+            shard,
+        ];
+        args.extend(common);
+        let o = ntc(&args);
+        assert_eq!(o.status.code(), Some(code), "{shard}: {}", stderr(&o));
+    }
+    assert!(
+        !sharded.join("summary.json").exists(),
+        "a shard writes no summary"
+    );
+    assert_eq!(batch_record(&sharded, "a")["shard"], "0/2");
+    assert_eq!(batch_record(&sharded, "b")["shard"], "1/2");
+    assert_eq!(batch_record(&sharded, "c")["shard"], "1/2");
+    let o = ntc(&["batch", "--summarize", "-o", &sharded_s]);
+    assert_eq!(o.status.code(), Some(1), "one failed: {}", stderr(&o));
+    assert!(
+        stdout(&o).contains("4 materials (3 compressed, 1 failed)"),
+        "{}",
+        stdout(&o)
+    );
+
+    // A per-material list: its settings over the command line's.
+    let list = t.path("list.toml");
+    std::fs::write(
+        &list,
+        "steps = 12\n[[material]]\ninput = \"lib/a\"\n[[material]]\ninput = \"lib/c\"\nname = \"see\"\nsteps = 7\n",
+    )
+    .unwrap();
+    let listed = t.s("listed");
+    let mut args = vec!["batch", list.to_str().unwrap(), "-o", listed.as_str()];
+    args.extend(common);
+    let o = ntc(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        batch_record(&t.path("listed"), "a")["measurement"]["steps"],
+        12
+    );
+    assert_eq!(
+        batch_record(&t.path("listed"), "see")["measurement"]["steps"],
+        7
+    );
+
+    // Bad shards and a scheduler that is not there are clear errors.
+    let o = batch(&["--shard", "2/2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("below the count"), "{}", stderr(&o));
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_ntc"));
+    cmd.args(["batch", &lib_s, "-o", &out_s, "--shard", "auto"]);
+    for var in ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"] {
+        cmd.env_remove(var);
+    }
+    let o = cmd.output().unwrap();
+    assert_fails(&o, "--shard I/N");
+}

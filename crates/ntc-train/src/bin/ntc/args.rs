@@ -57,6 +57,61 @@ pub enum Command {
         after_help = "Examples:\n  ntc eval mat.ntc materials/Bricks075B\n  ntc eval --baseline bc-medium materials/Bricks075B"
     )]
     Eval(EvalArgs),
+    /// Compress a library: every material folder in a folder, or a TOML list with
+    /// per-material settings, into OUTDIR/<name>.ntc and <name>.json (its record). Safe to
+    /// rerun (up-to-date materials are skipped, unfinished ones redone) and to split over a
+    /// scheduler's tasks (--shard auto for Slurm arrays and Kubernetes Indexed Jobs).
+    #[command(
+        after_help = "Examples (docs/BATCH.md):\n  ntc batch materials/ -o out --time-budget 120 --jobs 2\n  ntc batch library.toml -o out --shard auto      # in each array task\n  ntc batch --summarize out                       # after them all"
+    )]
+    Batch(BatchArgs),
+}
+
+/// `--shard I/N` or `auto`.
+#[derive(Clone, Copy, Debug)]
+pub enum ShardArg {
+    Fixed(ntc_train::batch::Shard),
+    Auto,
+}
+
+fn shard(s: &str) -> Result<ShardArg, String> {
+    if s == "auto" {
+        Ok(ShardArg::Auto)
+    } else {
+        s.parse().map(ShardArg::Fixed)
+    }
+}
+
+/// `--jobs`: at least 1.
+fn jobs(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("--jobs must be at least 1".to_string()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct BatchArgs {
+    /// The library: a folder of material folders, or a `.toml` list (docs/BATCH.md).
+    #[arg(required_unless_present = "summarize")]
+    pub library: Option<PathBuf>,
+    /// Output folder (created if missing).
+    #[arg(short, long, value_name = "OUTDIR")]
+    pub output: PathBuf,
+    /// This task's piece of the library, I/N (material i, by name, is shard i % N's), or
+    /// auto: from a Slurm array task or a Kubernetes Indexed Job's environment.
+    #[arg(long, value_parser = shard)]
+    pub shard: Option<ShardArg>,
+    /// Materials compressed at once; the threads are shared between them.
+    #[arg(long, default_value_t = 1, value_parser = jobs)]
+    pub jobs: usize,
+    /// Merge OUTDIR's records into summary.json and summary.md (alone: only that; after a
+    /// run: once it is done). A run of the whole library (no --shard) always writes them.
+    #[arg(long)]
+    pub summarize: bool,
+    #[command(flatten)]
+    pub settings: Settings,
 }
 
 /// `--time-budget SECS`: a positive number of seconds.
@@ -102,6 +157,13 @@ pub struct CompressArgs {
     /// Output `.ntc` file (written atomically).
     #[arg(short, long)]
     pub output: PathBuf,
+    #[command(flatten)]
+    pub settings: Settings,
+}
+
+/// What decides the output of `compress` (and of every material of `batch`).
+#[derive(Args, Debug)]
+pub struct Settings {
     /// Quality profile, named for its rate in bits per pixel per channel: 0.2, 0.5, 1.0 or
     /// 2.25. The latent channel counts are fitted to that rate (within 5%) for the set's
     /// size and channel count; a set too small for it gets the profile's own shape.
@@ -202,7 +264,7 @@ pub struct CompressArgs {
     pub hidden: Option<Vec<usize>>,
 }
 
-impl CompressArgs {
+impl Settings {
     /// The library's options for these arguments (checked by the library).
     pub fn options(&self) -> ntc_train::Options {
         ntc_train::Options {

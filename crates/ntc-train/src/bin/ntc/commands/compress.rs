@@ -10,7 +10,7 @@ use ntc_train::train::Progress;
 use crate::args::CompressArgs;
 
 pub fn run(args: &CompressArgs) -> Result<()> {
-    let options = args.options();
+    let options = args.settings.options();
     let mut reporter = Reporter::new();
     let (c, data) = ntc_train::compress_to_path(
         &args.input,

@@ -1,5 +1,6 @@
 //! One module per command, each a few lines over `ntc_train` calls; what they share.
 
+mod batch;
 mod bench_train;
 mod compress;
 mod decompress;
@@ -28,6 +29,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Decompress(args) => decompress::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Batch(args) => batch::run(&args),
     }
 }
 
