@@ -116,7 +116,14 @@ impl Cluster {
             &format!("--pid-file={}", p("munge/munged.pid")),
             &format!("--seed-file={}", p("munge/munged.seed")),
         ]))?;
-        let host = run(Command::new("hostname").arg("-s"))?.trim().to_string();
+        // The short host name, as slurmd finds its node by it.
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map_err(io)?;
+        let host = host
+            .trim()
+            .split('.')
+            .next()
+            .unwrap_or("localhost")
+            .to_string();
         // Ports of this process's own, away from a system cluster's 6817/6818.
         let port = 20000 + (std::process::id() % 10000) as u16 * 2;
         let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -184,7 +191,8 @@ impl Cluster {
     }
 
     /// Submits `script` as an array of `tasks` (one CPU each), logs in `logs/<name>-<task>`;
-    /// `wait`: until every task ended. Returns the job id.
+    /// `wait`: until every task ended (polled: `sbatch --wait` backs off to half a minute).
+    /// Returns the job id.
     fn submit(
         &self,
         script: &Path,
@@ -199,11 +207,12 @@ impl Cluster {
             .args(["--cpus-per-task=1", "--job-name", name])
             .arg(format!("--output={}", log.display()))
             .arg(format!("--export=ALL,{env}"));
-        if wait {
-            c.arg("--wait");
-        }
         let out = run(c.arg(script))?;
-        Ok(out.trim().split(';').next().unwrap_or("").to_string())
+        let id = out.trim().split(';').next().unwrap_or("").to_string();
+        if wait {
+            self.wait_gone(&id)?;
+        }
+        Ok(id)
     }
 
     fn task_log(&self, name: &str, task: u32) -> String {
