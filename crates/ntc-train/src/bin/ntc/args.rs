@@ -84,11 +84,7 @@ fn shard(s: &str) -> Result<ShardArg, String> {
 
 /// `--jobs`: at least 1.
 fn jobs(s: &str) -> Result<usize, String> {
-    match s.parse::<usize>() {
-        Ok(0) => Err("--jobs must be at least 1".to_string()),
-        Ok(n) => Ok(n),
-        Err(e) => Err(e.to_string()),
-    }
+    at_least_one(s, "--jobs")
 }
 
 #[derive(Args, Debug)]
@@ -143,8 +139,13 @@ fn channel_target(s: &str) -> Result<(String, f64), String> {
 
 /// `--threads`: at least 1.
 fn threads(s: &str) -> Result<usize, String> {
+    at_least_one(s, "--threads")
+}
+
+/// A count for `flag`, at least 1.
+fn at_least_one(s: &str, flag: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
-        Ok(0) => Err("--threads must be at least 1".to_string()),
+        Ok(0) => Err(format!("{flag} must be at least 1")),
         Ok(n) => Ok(n),
         Err(e) => Err(e.to_string()),
     }
