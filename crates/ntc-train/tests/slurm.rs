@@ -4,8 +4,9 @@
 //! compresses 8 small generated materials; then a second submission is cancelled while its
 //! slow material trains, and a rerun finishes only what was unfinished.
 //!
-//! Needs Debian's `slurm-wlm` and `munge` and root (the daemons run as root). Without them
-//! the test is reported as ignored, or fails when `NTC_REQUIRE_SLURM=1` (`.ci/run` sets it).
+//! Needs Debian's `slurm-wlm` and `munge` and root (the daemons run as root). Without them,
+//! or when the cluster does not start, the test is reported as ignored, or fails when
+//! `NTC_REQUIRE_SLURM=1` (`.ci/run` sets it).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -282,11 +283,22 @@ fn field(record: &[u8], key: &str) -> serde_json::Value {
     v[key].clone()
 }
 
-fn array_job_shards_resumes_after_a_kill() -> Result<(), Failed> {
-    let dir = std::env::temp_dir().join(format!("ntc-slurm-{}", std::process::id()));
+/// The test's folder: the cluster's files, the libraries, the outputs.
+fn test_dir() -> PathBuf {
+    std::env::temp_dir().join(format!("ntc-slurm-{}", std::process::id()))
+}
+
+/// A fresh test folder and a cluster started in it.
+fn start_cluster() -> Result<Cluster, String> {
+    Cluster::prerequisites()?;
+    let dir = test_dir();
     let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir)?;
-    let cluster = Cluster::start(&dir.join("cluster"))?;
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    Cluster::start(&dir.join("cluster"))
+}
+
+fn array_job_shards_resumes_after_a_kill(cluster: Cluster) -> Result<(), Failed> {
+    let dir = test_dir();
     let lib = dir.join("lib");
     for i in 0..8 {
         write_material(&lib.join(format!("m{i}")), i)?;
@@ -411,17 +423,26 @@ fn main() {
     let args = Arguments::from_args();
     let required = std::env::var("NTC_REQUIRE_SLURM").is_ok_and(|v| v == "1");
     let name = "array_job_shards_resumes_after_a_kill";
-    let trial = match Cluster::prerequisites() {
-        Ok(()) => Trial::test(name, array_job_shards_resumes_after_a_kill),
+    // The cluster starts before the test is made, so that a cluster that cannot start is
+    // reported as skipped (unless required); not to list the tests.
+    let cluster = if args.list {
+        Err("not started to list the tests".to_string())
+    } else {
+        start_cluster()
+    };
+    let trial = match cluster {
+        Ok(cluster) => Trial::test(name, move || array_job_shards_resumes_after_a_kill(cluster)),
         Err(e) => {
-            eprintln!(
-                "{e}: the Slurm test {}",
-                if required {
-                    "fails (NTC_REQUIRE_SLURM=1)"
-                } else {
-                    "is skipped (ignored)"
-                }
-            );
+            if !args.list {
+                eprintln!(
+                    "{e}: the Slurm test {}",
+                    if required {
+                        "fails (NTC_REQUIRE_SLURM=1)"
+                    } else {
+                        "is skipped (ignored)"
+                    }
+                );
+            }
             let t = Trial::test(name, move || Err(format!("no local Slurm: {e}").into()));
             if required {
                 t
