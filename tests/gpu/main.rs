@@ -54,9 +54,10 @@ pub fn open(features: wgpu::Features) -> Result<Gpu, String> {
     })
 }
 
+static GPU: OnceLock<Gpu> = OnceLock::new();
+
 /// The shared device with every feature the runtime can use.
 pub fn gpu() -> &'static Gpu {
-    static GPU: OnceLock<Gpu> = OnceLock::new();
     GPU.get_or_init(|| {
         open(wgpu::Features::SHADER_F16 | wgpu::Features::TEXTURE_COMPRESSION_BC)
             .expect("adapter vanished")
@@ -158,5 +159,23 @@ fn main() {
             }
         })
         .collect();
-    libtest_mimic::run(&args, trials).exit();
+    let conclusion = libtest_mimic::run(&args, trials);
+    // The shared device is a static (never dropped). Let its queue finish, then leave without
+    // the C library's exit handlers: Mesa's lavapipe tears its global state down there while
+    // the device still holds it, and one CI run aborted in that teardown ("corrupted size vs.
+    // prev_size", glibc) after every test had passed.
+    if let Some(g) = GPU.get() {
+        let _ = g.device.poll(wgpu::PollType::wait_indefinitely());
+    }
+    let code = if conclusion.has_failed() { 101 } else { 0 };
+    {
+        use std::io::Write as _;
+        let _ = std::io::stdout().flush();
+        let _ = std::io::stderr().flush();
+    }
+    unsafe extern "C" {
+        fn _exit(status: i32) -> !;
+    }
+    // SAFETY: `_exit` ends the process at once; every test has finished and output is flushed.
+    unsafe { _exit(code) }
 }
