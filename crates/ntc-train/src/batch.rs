@@ -25,14 +25,11 @@ use anyhow::{Context as _, Result, bail, ensure};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest as _, Sha256};
 
-use crate::compress::{self, Options};
+use crate::compress::{self, ENCODER, Options};
 use crate::load;
 use crate::profile::Profile;
 use crate::target::QualityTarget;
 use crate::train::Progress;
-
-/// The encoder a record names: outputs of another version are made again.
-pub const ENCODER: &str = concat!("ntc-rs ", env!("CARGO_PKG_VERSION"));
 
 /// Per-material settings of a library list, over the command line's.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
@@ -51,28 +48,39 @@ pub struct Overrides {
 }
 
 impl Overrides {
-    /// `base` with these settings applied (`self` first, then `under`'s).
+    /// These settings, and `defaults`' where these have none.
+    pub fn or(self, defaults: &Overrides) -> Overrides {
+        Overrides {
+            profile: self.profile.or_else(|| defaults.profile.clone()),
+            bppc: self.bppc.or(defaults.bppc),
+            time_budget: self.time_budget.or(defaults.time_budget),
+            steps: self.steps.or(defaults.steps),
+            target_psnr: self.target_psnr.or(defaults.target_psnr),
+        }
+    }
+
+    /// `base` with these settings applied.
     ///
     /// # Errors
     /// An unknown profile or a time budget that is not a positive number of seconds.
-    pub fn apply(&self, under: &Overrides, base: &Options) -> Result<Options> {
+    pub fn apply(&self, base: &Options) -> Result<Options> {
         let mut o = base.clone();
-        if let Some(p) = self.profile.as_ref().or(under.profile.as_ref()) {
+        if let Some(p) = &self.profile {
             o.profile = p.parse::<Profile>().map_err(anyhow::Error::msg)?;
             o.bppc = None;
         }
-        if let Some(b) = self.bppc.or(under.bppc) {
+        if let Some(b) = self.bppc {
             ensure!(b.is_finite() && b > 0.0, "bppc = {b}: give a positive rate");
             o.bppc = Some(b);
         }
-        if let Some(t) = self.time_budget.or(under.time_budget) {
+        if let Some(t) = self.time_budget {
             o.train.time_budget = Some(compress::time_budget(t)?);
         }
-        if let Some(s) = self.steps.or(under.steps) {
+        if let Some(s) = self.steps {
             ensure!(s >= 1, "steps = 0: give at least 1");
             o.train.steps = Some(s);
         }
-        if let Some(t) = self.target_psnr.or(under.target_psnr) {
+        if let Some(t) = self.target_psnr {
             o.target = Some(QualityTarget {
                 psnr: Some(t),
                 channels: Vec::new(),
@@ -202,14 +210,7 @@ impl Library {
                     Entry {
                         name,
                         input: dir.join(&m.input),
-                        // The list's defaults under the material's own settings.
-                        overrides: Overrides {
-                            profile: own.profile.or(defaults.profile.clone()),
-                            bppc: own.bppc.or(defaults.bppc),
-                            time_budget: own.time_budget.or(defaults.time_budget),
-                            steps: own.steps.or(defaults.steps),
-                            target_psnr: own.target_psnr.or(defaults.target_psnr),
-                        },
+                        overrides: own.or(&defaults),
                     }
                 })
                 .collect()
@@ -594,9 +595,7 @@ fn one(
         measurement: None,
     };
     let result = (|| -> Result<Option<()>> {
-        let settings = entry
-            .overrides
-            .apply(&Overrides::default(), &options.base)?;
+        let settings = entry.overrides.apply(&options.base)?;
         settings.check()?;
         record.settings_hash = settings_hash(&settings);
         let specs = load::discover(&entry.input, &settings.load)?;
@@ -839,10 +838,7 @@ mod tests {
         assert_eq!(names, ["Rock", "first"]);
         assert_eq!(lib.entries[0].input, dir.join("b/Rock"));
         assert_eq!(lib.entries[0].overrides.time_budget, Some(30.0));
-        let o = lib.entries[0]
-            .overrides
-            .apply(&Overrides::default(), &Options::default())
-            .unwrap();
+        let o = lib.entries[0].overrides.apply(&Options::default()).unwrap();
         assert_eq!(o.profile, Profile::P2_25);
         assert_eq!(
             o.train.time_budget,

@@ -48,6 +48,10 @@ impl Default for Options {
     }
 }
 
+/// The encoder a material's metadata names (`encoder`), and `ntc batch`'s records: outputs
+/// of another version are made again.
+pub const ENCODER: &str = concat!("ntc-rs ", env!("CARGO_PKG_VERSION"));
+
 /// How far from the rate aimed at a fitted shape lands at most, relative (`--bppc`).
 pub const RATE_TOLERANCE: f64 = 0.02;
 
@@ -96,10 +100,7 @@ impl Options {
             None => self.profile.name().to_string(),
         };
         vec![
-            (
-                "encoder".to_string(),
-                format!("ntc-rs {}", env!("CARGO_PKG_VERSION")),
-            ),
+            ("encoder".to_string(), ENCODER.to_string()),
             ("profile".to_string(), profile),
             ("steps".to_string(), steps.to_string()),
             ("batch".to_string(), config.batch.to_string()),

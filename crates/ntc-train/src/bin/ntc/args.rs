@@ -62,7 +62,7 @@ pub enum Command {
     /// rerun (up-to-date materials are skipped, unfinished ones redone) and to split over a
     /// scheduler's tasks (--shard auto for Slurm arrays and Kubernetes Indexed Jobs).
     #[command(
-        after_help = "Examples (docs/BATCH.md):\n  ntc batch materials/ -o out --time-budget 120 --jobs 2\n  ntc batch library.toml -o out --shard auto      # in each array task\n  ntc batch --summarize out                       # after them all"
+        after_help = "Examples (docs/BATCH.md):\n  ntc batch materials/ -o out --time-budget 120 --jobs 2\n  ntc batch library.toml -o out --shard auto      # in each array task\n  ntc batch --summarize -o out                    # after them all"
     )]
     Batch(BatchArgs),
 }
