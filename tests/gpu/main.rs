@@ -142,7 +142,7 @@ fn main() {
     let trials = tests
         .into_iter()
         .map(|(name, f)| match &available {
-            Ok(_) if slow_here && name == transcode::BC7_TEST => {
+            Ok(_) if slow_here && transcode::BC7_TESTS.contains(&name) => {
                 eprintln!("{name}: ignored on a CPU adapter (minutes a BC7 dispatch); NTC_GPU_BC7=1 runs it");
                 Trial::test(name, f).with_ignored_flag(true)
             }

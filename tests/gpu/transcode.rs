@@ -21,14 +21,18 @@ pub const TESTS: &[(&str, crate::Test)] = &[
         "transcode_to_bc_matches_the_cpu_encoder_at_every_mip",
         every_mip_matches_the_cpu_encoder,
     ),
-    (BC7_TEST, bc7_matches_the_cpu_encoder),
+    (BC7_TESTS[0], bc7_matches_the_cpu_encoder),
+    (BC7_TESTS[1], adaptive_chooses_as_the_cpu_does),
     ("transcode_to_bc_refuses_what_it_cannot_do", refusals),
 ];
 
 /// BC7 on llvmpipe takes minutes a dispatch (an 8x8 material's four mips: 300 s here, after
-/// 45-60 s building the pipelines), so on CPU adapters this test is reported as ignored
-/// unless `NTC_GPU_BC7=1`; on hardware it always runs.
-pub const BC7_TEST: &str = "transcode_to_bc7_matches_the_cpu_encoder";
+/// 45-60 s building the pipelines), so on CPU adapters these tests are reported as ignored
+/// unless `NTC_GPU_BC7=1`; on hardware they always run.
+pub const BC7_TESTS: [&str; 2] = [
+    "transcode_to_bc7_matches_the_cpu_encoder",
+    "transcode_to_bc_high_adaptive_chooses_as_the_cpu_does",
+];
 
 fn runtime() -> &'static Runtime {
     static RT: OnceLock<Runtime> = OnceLock::new();
@@ -108,6 +112,58 @@ fn bc7_matches_the_cpu_encoder() -> Result<(), Failed> {
         BcProfile::High,
         &[BcFormat::Bc7, BcFormat::Bc5, BcFormat::Bc4, BcFormat::Bc4],
     )
+}
+
+/// bc-high-adaptive on an 8x8 set whose first three channels are a normal map: the GPU's
+/// trial (BC7 and BC5 + BC4 of mip 0, errors summed on the GPU) picks the layout the CPU
+/// encoder's rule picks from its own encodes, and every mip matches.
+fn adaptive_chooses_as_the_cpu_does() -> Result<(), Failed> {
+    let m = normal_first(materials::trained(8, 8, 7, "0.5", 60));
+    let rt = runtime();
+    let gpu_m = block_on(rt.upload(&m))?;
+    let t = &m.texture_set;
+    let decoded: Vec<Vec<f32>> = (0..t.mip_count)
+        .map(|mip| block_on(rt.read_mip(&gpu_m, mip)).map(|i| i.data))
+        .collect::<Result<_, _>>()?;
+    let cpu = ntc_train::baseline::encode_mips(t, &decoded, BcProfile::HighAdaptive);
+    let formats: Vec<BcFormat> = cpu.textures.iter().map(|t| t.format).collect();
+    eprintln!(
+        "bc-high-adaptive: the CPU rule stores the normal map as {}",
+        if formats[0] == BcFormat::Bc7 {
+            "BC7"
+        } else {
+            "BC5 + BC4"
+        }
+    );
+    check_against_cpu(&m, BcProfile::HighAdaptive, &formats)
+}
+
+/// Labels a 7-channel material's channels 0-2 as a three-channel normal map and 3-6 as
+/// four single-channel maps.
+fn normal_first(mut m: ntc_format::Material) -> ntc_format::Material {
+    use ntc_format::{ColorSpace, SampleFormat, Semantic, SourceMap};
+    let t = &mut m.texture_set;
+    let source = |name: &str, components| SourceMap {
+        name: name.into(),
+        components,
+        sample_format: SampleFormat::U8,
+        inverted: 0,
+    };
+    t.sources = vec![source("normal.png", 3)];
+    t.sources
+        .extend((0..4).map(|k| source(&format!("map{k}.png"), 1)));
+    for (i, ch) in t.channels.iter_mut().enumerate() {
+        ch.semantic = if i < 3 {
+            Semantic::Normal
+        } else {
+            Semantic::Other
+        };
+        ch.color_space = ColorSpace::Linear;
+        ch.source = Some(if i < 3 { 0 } else { i as u8 - 2 });
+        ch.component = if i < 3 { i as u8 } else { 0 };
+        ch.derived = None;
+    }
+    m
 }
 
 fn check_against_cpu(

@@ -14,9 +14,16 @@
 //! | 4 channels | BC3 | BC7 |
 //! | 1-2 channels of sRGB colour | BC7 | BC7 |
 //!
-//! [`BcProfile::HighNormals`] is [`BcProfile::High`] with three-channel normal maps stored
-//! as BC5 (x, y) plus BC4 (z): 24 bytes a block instead of BC7's 16, for transcoding, where
-//! BC7's error on noisy normals adds to NTC's (docs/RESULTS.md, "Transcoded to BC").
+//! Two more profiles serve transcoding, where BC7's error on noisy normal maps adds to NTC's
+//! (docs/RESULTS.md, "Transcoded to BC"):
+//!
+//! - [`BcProfile::HighNormals`] is [`BcProfile::High`] with every three-channel normal map
+//!   stored as BC5 (x, y) plus BC4 (z): 24 bytes a block instead of BC7's 16.
+//! - [`BcProfile::HighAdaptive`] chooses per normal map by measured error: [`bc_layout`]
+//!   gives BC7 as [`BcProfile::High`] does, [`split_alternative`] the BC5 + BC4 pair, and
+//!   the encoder keeps the pair where [`prefer_split`] says its error at mip 0 is at most
+//!   half of BC7's. Smooth normals stay BC7 (its 4-bit indices fit gradients better); noisy ones get
+//!   the pair's independent endpoints. The choice is the same for every mip of a map.
 //!
 //! - A channel the material derives ([`crate::Derivation`], a normal's z) is not stored: the
 //!   map keeps its other channels, so a normal map whose z is derived becomes BC5 (x, y) and
@@ -40,18 +47,25 @@ pub enum BcProfile {
     /// As [`BcProfile::High`], with three-channel normal maps as two textures: BC5 (x, y)
     /// and BC4 (z). Not one of the paper's baselines.
     HighNormals,
+    /// As [`BcProfile::High`], with each three-channel normal map as BC7 or as BC5 + BC4,
+    /// whichever [`prefer_split`] chooses from the two encodes' error at mip 0. Not one of
+    /// the paper's baselines.
+    HighAdaptive,
 }
 
 impl std::str::FromStr for BcProfile {
     type Err = String;
 
-    /// `bc-medium`, `bc-high` or `bc-high-normals` (or without `bc-`).
+    /// `bc-medium`, `bc-high`, `bc-high-normals` or `bc-high-adaptive` (or without `bc-`).
     fn from_str(s: &str) -> Result<BcProfile, String> {
         BcProfile::EVERY
             .into_iter()
             .find(|p| p.name() == s || p.name().strip_prefix("bc-") == Some(s))
             .ok_or_else(|| {
-                format!("unknown BC profile {s:?}: choose bc-medium, bc-high or bc-high-normals")
+                format!(
+                    "unknown BC profile {s:?}: choose bc-medium, bc-high, bc-high-normals or \
+                     bc-high-adaptive"
+                )
             })
     }
 }
@@ -67,14 +81,21 @@ impl BcProfile {
     pub const ALL: [BcProfile; 2] = [BcProfile::Medium, BcProfile::High];
 
     /// Every profile.
-    pub const EVERY: [BcProfile; 3] = [BcProfile::Medium, BcProfile::High, BcProfile::HighNormals];
+    pub const EVERY: [BcProfile; 4] = [
+        BcProfile::Medium,
+        BcProfile::High,
+        BcProfile::HighNormals,
+        BcProfile::HighAdaptive,
+    ];
 
-    /// `bc-medium`, `bc-high` or `bc-high-normals`, as the command line spells it.
+    /// `bc-medium`, `bc-high`, `bc-high-normals` or `bc-high-adaptive`, as the command line
+    /// spells it.
     pub fn name(self) -> &'static str {
         match self {
             BcProfile::Medium => "bc-medium",
             BcProfile::High => "bc-high",
             BcProfile::HighNormals => "bc-high-normals",
+            BcProfile::HighAdaptive => "bc-high-adaptive",
         }
     }
 
@@ -88,7 +109,9 @@ impl BcProfile {
             (3, BcProfile::Medium) if semantic != Semantic::Normal => BcFormat::Bc1,
             (3, _) => BcFormat::Bc7,
             (_, BcProfile::Medium) => BcFormat::Bc3,
-            (_, BcProfile::High | BcProfile::HighNormals) => BcFormat::Bc7,
+            (_, BcProfile::High | BcProfile::HighNormals | BcProfile::HighAdaptive) => {
+                BcFormat::Bc7
+            }
         }
     }
 }
@@ -254,11 +277,7 @@ pub fn bc_layout(
             None => "channels".to_string(),
         };
         // A three-channel normal map at HighNormals: x, y and z apart.
-        let normals = profile == BcProfile::HighNormals
-            && members.len() == 3
-            && members
-                .iter()
-                .all(|&i| channels[i].semantic == Semantic::Normal && !channels[i].srgb);
+        let normals = profile == BcProfile::HighNormals && is_normal_map(channels, &members);
         let groups: Vec<(usize, &[usize])> = if normals {
             vec![(0, &members[..2]), (2, &members[2..])]
         } else {
@@ -287,6 +306,60 @@ pub fn bc_layout(
         }
     }
     out
+}
+
+/// Whether `members` are the three channels of a linear normal map.
+fn is_normal_map(channels: &[BcChannel], members: &[usize]) -> bool {
+    members.len() == 3
+        && members.iter().all(|&i| {
+            channels
+                .get(i)
+                .is_some_and(|c| c.semantic == Semantic::Normal && !c.srgb)
+        })
+}
+
+/// At [`BcProfile::HighAdaptive`], the other way to store `plan` (a texture of
+/// [`bc_layout`]) if it is a three-channel normal map: BC5 (x, y) and BC4 (z), named as
+/// [`BcProfile::HighNormals`] names them. `None` for every other texture and profile.
+pub fn split_alternative(
+    profile: BcProfile,
+    plan: &BcTexturePlan,
+    channels: &[BcChannel],
+) -> Option<[BcTexturePlan; 2]> {
+    if profile != BcProfile::HighAdaptive
+        || plan.format != BcFormat::Bc7
+        || !is_normal_map(channels, &plan.channels)
+    {
+        return None;
+    }
+    let part = |first: usize, members: &[usize], format| BcTexturePlan {
+        name: format!("{}[{first}..]", plan.name),
+        format,
+        srgb: false,
+        channels: members.to_vec(),
+    };
+    Some([
+        part(0, &plan.channels[..2], BcFormat::Bc5),
+        part(2, &plan.channels[2..], BcFormat::Bc4),
+    ])
+}
+
+/// [`BcProfile::HighAdaptive`]'s rule: whether a normal map is stored as BC5 + BC4 rather
+/// than BC7, given each encode's summed squared error at mip 0 over its `values` (the mip's
+/// texels, not the padding of its last blocks, times the map's three channels), in 8-bit
+/// steps: the decoded block's `0..=255` value minus the `0..=255` value the encoder was
+/// given.
+///
+/// The pair costs half as much memory again, so it must at least halve the error (3 dB of
+/// that map's PSNR), and BC7's own error must be above one step squared per value: below
+/// that both are within 8-bit rounding of their input and the pair's gain does not show
+/// against the source maps. Measured on the eight shared sets (docs/RESULTS.md,
+/// "Transcoded to BC"): the pair's error was 0.18-0.28 of BC7's on the four noisy normal
+/// maps, 0.60-1.33 on three smooth ones (where the pair scored the same or lower against
+/// the source), and 0 on the flat one, where BC7's was 0.08 per value.
+pub fn prefer_split(bc7_squared_error: u64, split_squared_error: u64, values: u64) -> bool {
+    bc7_squared_error > values
+        && u128::from(split_squared_error) * 2 <= u128::from(bc7_squared_error)
 }
 
 #[cfg(test)]
@@ -401,5 +474,58 @@ mod tests {
             ]
         );
         assert_eq!(got[0].1, BcFormat::Bc7);
+        // HighAdaptive: BC7 in the layout, the split as the alternative of the normal map
+        // alone.
+        let plan = bc_layout(BcProfile::HighAdaptive, &channels, &sources);
+        assert_eq!(
+            plan,
+            bc_layout(BcProfile::High, &channels, &sources),
+            "the layout is High's until the encoder chooses"
+        );
+        let alternatives: Vec<_> = plan
+            .iter()
+            .map(|t| split_alternative(BcProfile::HighAdaptive, t, &channels))
+            .collect();
+        assert!(alternatives[0].is_none() && alternatives[2..].iter().all(Option::is_none));
+        let [xy, z] = alternatives[1]
+            .clone()
+            .expect("the normal map has an alternative");
+        assert_eq!(
+            [
+                (xy.name.as_str(), xy.format, xy.channels),
+                (z.name.as_str(), z.format, z.channels)
+            ],
+            [
+                ("normal.png[0..]", BcFormat::Bc5, vec![4, 5]),
+                ("normal.png[2..]", BcFormat::Bc4, vec![7]),
+            ]
+        );
+        assert!(split_alternative(BcProfile::High, &plan[1], &channels).is_none());
+        // A derived z leaves two channels: BC5 already, nothing to choose.
+        channels[7].derived = true;
+        let plan = bc_layout(BcProfile::HighAdaptive, &channels, &sources);
+        assert!(
+            plan.iter()
+                .all(|t| split_alternative(BcProfile::HighAdaptive, t, &channels).is_none())
+        );
+    }
+
+    #[test]
+    fn the_split_must_halve_an_error_above_rounding() {
+        assert!(prefer_split(100, 50, 10));
+        assert!(!prefer_split(100, 51, 10));
+        assert!(!prefer_split(100, 100, 10));
+        // BC7 within a step squared per value: kept, whatever the pair's error.
+        assert!(!prefer_split(100, 0, 100));
+        assert!(prefer_split(101, 0, 100));
+        assert!(!prefer_split(0, 0, 0));
+        assert!(prefer_split(u64::MAX, u64::MAX / 2, 1));
+        assert_eq!(
+            "high-adaptive".parse::<BcProfile>(),
+            Ok(BcProfile::HighAdaptive)
+        );
+        for p in BcProfile::EVERY {
+            assert_eq!(p.name().parse::<BcProfile>(), Ok(p));
+        }
     }
 }

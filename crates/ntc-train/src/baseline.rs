@@ -17,7 +17,7 @@ use block_compression::decode::decompress_blocks_as_rgba8;
 use block_compression::encode::compress_rgba8;
 use block_compression::{BC7Settings, CompressionVariant};
 use ntc_format::TextureSet;
-use ntc_format::bc::{BcChannel, bc_layout};
+use ntc_format::bc::{BcChannel, BcTexturePlan, bc_layout, prefer_split, split_alternative};
 use rayon::prelude::*;
 
 use crate::eval::{self, Codec, Measurement, TextureBytes};
@@ -196,9 +196,83 @@ pub fn encode_mips(
     let mut decoded: Vec<Vec<f32>> = mips.iter().map(|m| vec![0.0; m.2.len()]).collect();
     let mut textures = Vec::new();
     for plan in bc_layout(profile, &channels, &texture_set.sources) {
-        let variant = encoder_variant(plan.format, plan.channels.len());
-        let mut encoded = Vec::with_capacity(mips.len());
-        for (&(w, h, data), out) in mips.iter().zip(&mut decoded) {
+        // HighAdaptive's normal maps: encode mip 0 both ways, keep the rule's choice.
+        let chosen = match split_alternative(profile, &plan, &channels) {
+            None => vec![(plan, Vec::new())],
+            Some(split) => {
+                let bc7 = encode_texture(&plan, &mips[..1], c);
+                let pair: Vec<_> = split
+                    .iter()
+                    .map(|t| encode_texture(t, &mips[..1], c))
+                    .collect();
+                let error = |encoded: &[EncodedMip]| -> u64 {
+                    encoded.iter().map(|e| e.squared_error).sum()
+                };
+                let pair_error: u64 = pair.iter().map(|e| error(e)).sum();
+                let (w, h) = texture_set.mip_size(0);
+                let values = u64::from(w) * u64::from(h) * 3;
+                if prefer_split(error(&bc7), pair_error, values) {
+                    split.into_iter().zip(pair).collect()
+                } else {
+                    vec![(plan, bc7)]
+                }
+            }
+        };
+        for (plan, first) in chosen {
+            let mut encoded = first;
+            let rest = encode_texture(&plan, &mips[encoded.len()..], c);
+            encoded.extend(rest);
+            for (e, out) in encoded.iter().zip(&mut decoded) {
+                let w = e.width as usize;
+                let pw = w.div_ceil(4) * 4;
+                out.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
+                    for (x, texel) in row.chunks_exact_mut(c).enumerate() {
+                        let px = &e.back[(y * pw + x) * 4..][..4];
+                        for (k, &ch) in plan.channels.iter().enumerate() {
+                            texel[ch] = f32::from(px[k]) / 255.0;
+                        }
+                    }
+                });
+            }
+            textures.push(BcTexture {
+                name: plan.name,
+                format: plan.format,
+                srgb: plan.srgb,
+                channels: plan.channels,
+                mips: encoded.into_iter().map(|e| e.blocks).collect(),
+            });
+        }
+    }
+    if texture_set.channels.iter().any(|ch| ch.derived.is_some()) {
+        for out in &mut decoded {
+            out.par_chunks_mut(c)
+                .for_each(|texel| texture_set.derive(texel));
+        }
+    }
+    BcEncoded {
+        profile,
+        textures,
+        decoded,
+    }
+}
+
+/// One mip of one BC texture, encoded and decoded back.
+struct EncodedMip {
+    width: u32,
+    blocks: Vec<u8>,
+    /// The blocks decoded, RGBA8, padded to whole blocks.
+    back: Vec<u8>,
+    /// Summed squared error of the texture's channels over the mip's texels, in 8-bit steps
+    /// against the values the encoder was given ([`ntc_format::bc::prefer_split`]'s measure).
+    squared_error: u64,
+}
+
+/// Encodes `plan`'s channels of each of `mips` (`(width, height, texels)`, `c` channels a
+/// texel).
+fn encode_texture(plan: &BcTexturePlan, mips: &[(u32, u32, &[f32])], c: usize) -> Vec<EncodedMip> {
+    let variant = encoder_variant(plan.format, plan.channels.len());
+    mips.iter()
+        .map(|&(w, h, data)| {
             let (w, h) = (w as usize, h as usize);
             let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
             // RGBA8 of this texture's channels, edge texels repeated into the padding;
@@ -219,35 +293,30 @@ pub fn encode_mips(
             let blocks = encode_rgba8(variant, &rgba, pw, ph);
             let mut back = vec![0u8; pw * ph * 4];
             decompress_blocks_as_rgba8(variant, pw as u32, ph as u32, &blocks, &mut back);
-            out.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
-                for (x, texel) in row.chunks_exact_mut(c).enumerate() {
-                    let px = &back[(y * pw + x) * 4..][..4];
-                    for (k, &ch) in plan.channels.iter().enumerate() {
-                        texel[ch] = f32::from(px[k]) / 255.0;
-                    }
-                }
-            });
-            encoded.push(blocks);
-        }
-        textures.push(BcTexture {
-            name: plan.name,
-            format: plan.format,
-            srgb: plan.srgb,
-            channels: plan.channels,
-            mips: encoded,
-        });
-    }
-    if texture_set.channels.iter().any(|ch| ch.derived.is_some()) {
-        for out in &mut decoded {
-            out.par_chunks_mut(c)
-                .for_each(|texel| texture_set.derive(texel));
-        }
-    }
-    BcEncoded {
-        profile,
-        textures,
-        decoded,
-    }
+            let k = plan.channels.len();
+            let squared_error = (0..h)
+                .into_par_iter()
+                .map(|y| {
+                    let row = y * pw * 4..(y * pw + w) * 4;
+                    rgba[row.clone()]
+                        .chunks_exact(4)
+                        .zip(back[row].chunks_exact(4))
+                        .map(|(a, b)| {
+                            (0..k)
+                                .map(|i| (i64::from(a[i]) - i64::from(b[i])).pow(2) as u64)
+                                .sum::<u64>()
+                        })
+                        .sum::<u64>()
+                })
+                .sum();
+            EncodedMip {
+                width: w as u32,
+                blocks,
+                back,
+                squared_error,
+            }
+        })
+        .collect()
 }
 
 /// Block rows per parallel task: 16 texel rows.
@@ -460,5 +529,77 @@ mod tests {
             [(4, BcFormat::Bc3), (4, BcFormat::Bc3), (1, BcFormat::Bc4)]
         );
         assert_eq!(e.textures[1].name, "synthetic.png[4..]");
+    }
+
+    #[test]
+    fn adaptive_keeps_bc7_for_steep_gradients_and_splits_noise() {
+        // Steep, smooth normals: x, y and z move together through 16 values in every 4x4
+        // block, which BC7's 4-bit indices along one line hold and BC4's 3-bit ones do not.
+        let mut steep = material(32, 16);
+        for (i, texel) in steep.mips[0].data.chunks_exact_mut(7).enumerate() {
+            let (x, y) = (i % 32, i / 32);
+            let ramp = ((x % 4) + 4 * (y % 4)) as f32 / 15.0;
+            texel[3..6].copy_from_slice(&[0.2 + 0.6 * ramp, 0.7 - 0.4 * ramp, 0.6 + 0.3 * ramp]);
+        }
+        steep.mips = mip_chain(steep.mips[0].clone(), 7);
+        // Independent noise in x, y and z: what BC7's shared endpoints hold worst.
+        let mut noisy = material(32, 16);
+        let mut seed = 0x9e37_79b9_u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for texel in noisy.mips[0].data.chunks_exact_mut(7) {
+            for v in &mut texel[3..6] {
+                *v = (*v + 0.25 * (next() - 0.5)).clamp(0.0, 1.0);
+            }
+        }
+        noisy.mips = mip_chain(noisy.mips[0].clone(), 7);
+        for (set, split) in [(&steep, false), (&noisy, true)] {
+            let adaptive = encode(set, BcProfile::HighAdaptive);
+            let like = if split {
+                BcProfile::HighNormals
+            } else {
+                BcProfile::High
+            };
+            let expected = encode(set, like);
+            let formats = |e: &BcEncoded| -> Vec<(String, BcFormat, Vec<usize>)> {
+                e.textures
+                    .iter()
+                    .map(|t| (t.name.clone(), t.format, t.channels.clone()))
+                    .collect()
+            };
+            // The rule, checked from the outside: the normal map's error at mip 0 both
+            // ways.
+            let normal_error = |e: &BcEncoded| {
+                let (w, c) = (set.width as usize, 7);
+                set.mips[0]
+                    .data
+                    .chunks_exact(c)
+                    .zip(e.decoded[0].chunks_exact(c))
+                    .take(w * set.height as usize)
+                    .map(|(a, b)| {
+                        (3..6)
+                            .map(|k| {
+                                let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as i64;
+                                (q(a[k]) - q(b[k])).pow(2) as u64
+                            })
+                            .sum::<u64>()
+                    })
+                    .sum::<u64>()
+            };
+            let bc7 = normal_error(&encode(set, BcProfile::High));
+            let pair = normal_error(&encode(set, BcProfile::HighNormals));
+            assert_eq!(
+                ntc_format::bc::prefer_split(bc7, pair, u64::from(set.width * set.height) * 3),
+                split,
+                "BC7 {bc7}, BC5 + BC4 {pair}"
+            );
+            assert_eq!(formats(&adaptive), formats(&expected), "split {split}");
+            assert_eq!(adaptive.decoded, expected.decoded);
+            assert_eq!(adaptive.profile, BcProfile::HighAdaptive);
+        }
     }
 }

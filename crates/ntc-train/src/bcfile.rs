@@ -290,6 +290,7 @@ mod tests {
                     (BcFormat::Bc4, false),
                     (BcFormat::Bc4, false),
                 ],
+                BcProfile::HighAdaptive => unreachable!("not in the list above"),
             };
             assert_eq!(e.textures.len(), expect.len());
             for (texture, &(format, srgb)) in e.textures.iter().zip(expect) {

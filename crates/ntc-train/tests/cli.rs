@@ -396,7 +396,7 @@ fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
             "--bc",
             "ultra",
         ]),
-        "bc-medium, bc-high or bc-high-normals",
+        "bc-medium, bc-high, bc-high-normals or bc-high-adaptive",
     );
 }
 

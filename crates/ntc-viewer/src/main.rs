@@ -68,8 +68,8 @@ mod native {
         #[arg(long, value_enum)]
         precision: Option<DecodePrecision>,
         /// Also transcode the material to BC textures on the GPU at load (medium, high,
-        /// high-normals), for the filter "transcoded BC + hardware trilinear" (`--filter
-        /// transcoded` alone transcodes to high). Needs an adapter with BC textures.
+        /// high-normals, high-adaptive), for the filter "transcoded BC + hardware trilinear" (`--filter
+        /// transcoded` alone transcodes to high-adaptive). Needs an adapter with BC textures.
         #[arg(long, value_parser = parse_bc)]
         bc: Option<BcProfile>,
     }
@@ -135,7 +135,7 @@ mod native {
         }
         let bc = args
             .bc
-            .or((args.filter == Filter::Transcoded).then_some(BcProfile::High));
+            .or((args.filter == Filter::Transcoded).then_some(BcProfile::HighAdaptive));
         if args.split.is_some() && args.reference.is_none() {
             eprintln!("error: --split needs --reference DIR");
             return ExitCode::from(2);

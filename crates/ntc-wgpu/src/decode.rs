@@ -180,7 +180,7 @@ impl DecodedMaterial {
 pub(crate) const WORKGROUP: u32 = 8;
 const PASS_UNIFORM_STRIDE: u64 = 256;
 
-const PASS_WGSL: &str = include_str!("../../../shaders/ntc_decode_pass.wgsl");
+pub(crate) const PASS_WGSL: &str = include_str!("../../../shaders/ntc_decode_pass.wgsl");
 const TEXTURES_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_textures.wgsl");
 const BUFFER_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_buffer.wgsl");
 

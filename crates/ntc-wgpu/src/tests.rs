@@ -4,7 +4,9 @@ use naga::valid::{Capabilities, ValidationFlags, Validator};
 
 use std::mem::offset_of;
 
-use crate::decode::{PassUniform, TextureEncoding, WORKGROUP, buffer_kernel, textures_kernel};
+use crate::decode::{
+    PASS_WGSL, PassUniform, TextureEncoding, WORKGROUP, buffer_kernel, textures_kernel,
+};
 use crate::material::{LevelUniform, MaterialUniform};
 use crate::shader::{
     MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, library_source as shader_library,
@@ -245,6 +247,8 @@ fn kernels_use_the_dispatch_workgroup_size() {
     for source in [
         buffer_kernel(&library),
         textures_kernel(&library, &textures),
+        // bc-high-adaptive's error pass: its workgroups are counted by the same constant.
+        [PASS_WGSL, crate::transcode::ERROR_WGSL].concat(),
     ] {
         let module = validate(&source, Precision::F32);
         assert_eq!(module.entry_points.len(), 1);

@@ -13,17 +13,21 @@ use std::sync::{Arc, Mutex};
 
 use block_compression::{BC7Settings, CompressionVariant, GpuBlockCompressor};
 use ntc_format::Channel;
-use ntc_format::bc::{BcChannel, BcFormat, BcProfile, bc_layout};
+use ntc_format::bc::{
+    BcChannel, BcFormat, BcProfile, BcTexturePlan, bc_layout, prefer_split, split_alternative,
+};
 
 use crate::decode::{
-    ChannelLocation, PassUniform, TextureEncoding, WORKGROUP, pass_uniform_binding,
+    ChannelLocation, PASS_WGSL, PassUniform, TextureEncoding, WORKGROUP, pass_uniform_binding,
     pass_uniform_entry, textures_kernel,
 };
 use crate::error::{Error, Result, scoped};
 use crate::material::GpuMaterial;
+use crate::readback::read_buffer;
 use crate::runtime::Runtime;
 
 const BC_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_bc.wgsl");
+pub(crate) const ERROR_WGSL: &str = include_str!("../../../shaders/ntc_bc_error.wgsl");
 
 /// One texture of a [`BcMaterial`], with every mip.
 #[derive(Debug)]
@@ -69,7 +73,9 @@ pub fn wgpu_format(format: BcFormat, srgb: bool) -> wgpu::TextureFormat {
 pub struct BcMaterial {
     /// The profile that chose the formats.
     pub profile: BcProfile,
-    /// The textures, in the order of `ntc_format::bc::bc_layout`.
+    /// The textures, in the order of `ntc_format::bc::bc_layout` (at
+    /// [`BcProfile::HighAdaptive`], a normal map it stores as BC5 + BC4 is two textures in
+    /// its BC7 texture's place).
     pub textures: Vec<BcTexture>,
     /// For each channel, its texture and component; `None` for a channel the material
     /// derives (a normal's z: the renderer computes it from x and y, `channels[c].derived`
@@ -176,6 +182,11 @@ impl Runtime {
     /// encode on the GPU, no CPU round trip) and submits the work on the runtime's queue.
     /// The textures are ready for any later submission.
     ///
+    /// At [`BcProfile::HighAdaptive`], a material with a three-channel normal map first
+    /// submits a trial of that map's mip 0 (BC7 and BC5 + BC4, and the error of each) and
+    /// waits for its error sums (8 bytes per 8x8 texels read back) to choose the layout
+    /// ([`prefer_split`]).
+    ///
     /// ```no_run
     /// # async fn demo(runtime: &ntc_wgpu::Runtime, gpu: &ntc_wgpu::GpuMaterial) -> ntc_wgpu::Result<()> {
     /// use ntc_wgpu::format::bc::BcProfile;
@@ -210,7 +221,9 @@ impl Runtime {
     }
 
     /// Records [`Runtime::transcode_to_bc`] into `encoder`: creates the textures, a decode
-    /// pass per mip, the encoder's pass and the copies into the textures.
+    /// pass per mip, the encoder's pass and the copies into the textures. At
+    /// [`BcProfile::HighAdaptive`] the trial that chooses a normal map's layout is submitted
+    /// and awaited here, before anything is recorded into `encoder`.
     ///
     /// # Errors
     /// As [`Runtime::transcode_to_bc`].
@@ -249,8 +262,195 @@ impl Runtime {
         }
         self.prepare_bc_encoder().await?;
         let channels: Vec<BcChannel> = material.channels.iter().map(BcChannel::from).collect();
-        let plan = bc_layout(profile, &channels, &material.sources);
-        let mips = material.mip_count;
+        let mut plan = bc_layout(profile, &channels, &material.sources);
+        if profile == BcProfile::HighAdaptive {
+            plan = self
+                .choose_splits(material, plan, &channels, per_pass)
+                .await?;
+        }
+        let (textures, _) = self
+            .record_bc(encoder, material, &plan, material.mip_count, per_pass)
+            .await?;
+        let mut locations = vec![None; material.channels.len()];
+        for (t, texture) in textures.iter().enumerate() {
+            for (component, &c) in texture.channels.iter().enumerate() {
+                locations[c] = Some(ChannelLocation {
+                    texture: t,
+                    component,
+                });
+            }
+        }
+        Ok(BcMaterial {
+            profile,
+            textures,
+            locations,
+            channels: material.channels.clone(),
+        })
+    }
+
+    /// [`BcProfile::HighAdaptive`]'s choice: mip 0 of each three-channel normal map of
+    /// `plan` encoded both ways ([`split_alternative`]) in a submission of its own, both
+    /// errors measured on the GPU (`shaders/ntc_bc_error.wgsl`) and read back (8 bytes per
+    /// 8x8 texels), and the BC7 texture replaced by the pair where [`prefer_split`] says
+    /// so. The trial's textures are dropped; the caller encodes the chosen layout.
+    async fn choose_splits(
+        &self,
+        material: &GpuMaterial,
+        plan: Vec<BcTexturePlan>,
+        channels: &[BcChannel],
+        per_pass: usize,
+    ) -> Result<Vec<BcTexturePlan>> {
+        let splits: Vec<Option<[BcTexturePlan; 2]>> = plan
+            .iter()
+            .map(|t| split_alternative(BcProfile::HighAdaptive, t, channels))
+            .collect();
+        let trial: Vec<BcTexturePlan> = plan
+            .iter()
+            .zip(&splits)
+            .filter_map(|(t, s)| s.as_ref().map(|[xy, z]| [t.clone(), xy.clone(), z.clone()]))
+            .flatten()
+            .collect();
+        if trial.is_empty() {
+            return Ok(plan);
+        }
+        let device = &self.device;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("ntc bc-high-adaptive trial"),
+        });
+        let (textures, sources) = self
+            .record_bc(&mut encoder, material, &trial, 1, per_pass)
+            .await?;
+        let (w, h) = material.size();
+        let groups = (w.div_ceil(WORKGROUP), h.div_ceil(WORKGROUP));
+        let sums_bytes = u64::from(groups.0) * u64::from(groups.1) * 8;
+        let maps = trial.len() / 3;
+        let mut entries = vec![pass_uniform_entry()];
+        for binding in 1..=4 {
+            entries.push(wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            });
+        }
+        entries.push(wgpu::BindGroupLayoutEntry {
+            binding: 5,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: false },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        });
+        let source = [PASS_WGSL, ERROR_WGSL].concat();
+        let (pipeline, pass_layout) = self
+            .compute_pipeline(source, "ntc_bc_error", &entries)
+            .await?;
+        let uniforms = self.pass_uniforms(1, |_| PassUniform {
+            mip: 0,
+            p0: w,
+            p1: h,
+            p2: groups.0,
+        });
+        let (sums, readback, binds) = scoped(device, "measuring bc-high-adaptive's choice", || {
+            let sums: Vec<wgpu::Buffer> = (0..maps)
+                .map(|_| {
+                    device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("ntc BC error sums"),
+                        size: sums_bytes,
+                        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                        mapped_at_creation: false,
+                    })
+                })
+                .collect();
+            let readback = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("ntc BC error readback"),
+                size: sums_bytes * maps as u64,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let binds: Vec<wgpu::BindGroup> = (0..maps)
+                .map(|n| {
+                    let view = |binding, view| wgpu::BindGroupEntry {
+                        binding,
+                        resource: wgpu::BindingResource::TextureView(view),
+                    };
+                    device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("ntc BC error pass"),
+                        layout: &pass_layout,
+                        entries: &[
+                            pass_uniform_binding(&uniforms, 0),
+                            view(1, &sources[3 * n][0]),
+                            view(2, &textures[3 * n].view),
+                            view(3, &textures[3 * n + 1].view),
+                            view(4, &textures[3 * n + 2].view),
+                            wgpu::BindGroupEntry {
+                                binding: 5,
+                                resource: sums[n].as_entire_binding(),
+                            },
+                        ],
+                    })
+                })
+                .collect();
+            (sums, readback, binds)
+        })
+        .await?;
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("ntc BC error"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, material.bind_group(), &[]);
+            for group in &binds {
+                pass.set_bind_group(1, group, &[]);
+                pass.dispatch_workgroups(groups.0, groups.1, 1);
+            }
+        }
+        for (n, buffer) in sums.iter().enumerate() {
+            encoder.copy_buffer_to_buffer(buffer, 0, &readback, sums_bytes * n as u64, sums_bytes);
+        }
+        self.queue.submit([encoder.finish()]);
+        let bytes = read_buffer(device, &readback).await?;
+        let words: &[u32] = bytemuck::cast_slice(&bytes);
+        let mut split = splits.into_iter();
+        let mut measured = words.chunks_exact((sums_bytes / 4) as usize);
+        let mut chosen = Vec::with_capacity(plan.len() + maps);
+        for texture in plan {
+            match split.next().flatten() {
+                None => chosen.push(texture),
+                Some(pair) => {
+                    let sums = measured.next().expect("one measure per normal map");
+                    let total =
+                        |k: usize| -> u64 { sums.chunks_exact(2).map(|s| u64::from(s[k])).sum() };
+                    if prefer_split(total(0), total(1), u64::from(w) * u64::from(h) * 3) {
+                        chosen.extend(pair);
+                    } else {
+                        chosen.push(texture);
+                    }
+                }
+            }
+        }
+        Ok(chosen)
+    }
+
+    /// Records the transcode of mips `0..mips` of `material` into `plan`'s textures (made
+    /// here with `mips` levels): a decode pass per mip into padded `rgba8unorm` sources
+    /// (returned, per texture and mip), the encoder's pass and the copies into the textures.
+    async fn record_bc(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        material: &GpuMaterial,
+        plan: &[BcTexturePlan],
+        mips: u32,
+        per_pass: usize,
+    ) -> Result<(Vec<BcTexture>, Vec<Vec<wgpu::TextureView>>)> {
+        let (w, h) = material.size();
         let sizes: Vec<(u32, u32)> = (0..mips).map(|m| material.mip_size(m)).collect();
         // Where each mip's blocks go in its texture's buffer.
         let offsets: Vec<Vec<u64>> = plan
@@ -490,20 +690,6 @@ impl Runtime {
                 }
             }
         }
-        let mut locations = vec![None; material.channels.len()];
-        for (t, texture) in textures.iter().enumerate() {
-            for (component, &c) in texture.channels.iter().enumerate() {
-                locations[c] = Some(ChannelLocation {
-                    texture: t,
-                    component,
-                });
-            }
-        }
-        Ok(BcMaterial {
-            profile,
-            textures,
-            locations,
-            channels: material.channels.clone(),
-        })
+        Ok((textures, sources))
     }
 }

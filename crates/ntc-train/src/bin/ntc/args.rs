@@ -379,9 +379,10 @@ pub struct DecompressArgs {
     #[arg(long, default_value_t = OutputFormat::Png)]
     pub format: OutputFormat,
     /// With --format ktx2|dds: the BC profile, high (BC7 for 3-4 channel maps), medium (BC1
-    /// colour, BC3 for 4 channels) or high-normals (high, with a 3-channel normal map as BC5
-    /// x, y plus BC4 z: `<map>_0` and `<map>_2`); all BC4 for one channel and BC5 for two (a
-    /// normal map whose z is derived is written as BC5 x, y).
+    /// colour, BC3 for 4 channels), high-normals (high, with a 3-channel normal map as BC5
+    /// x, y plus BC4 z: `<map>_0` and `<map>_2`) or high-adaptive (high, with each 3-channel
+    /// normal map as BC7 or as BC5 + BC4, whichever has clearly less error); all BC4 for one
+    /// channel and BC5 for two (a normal map whose z is derived is written as BC5 x, y).
     #[arg(long, value_parser = parse_bc)]
     pub bc: Option<BcProfile>,
     /// Replace files that already exist in the output folder.
@@ -478,8 +479,8 @@ pub struct EvalArgs {
     #[arg(long)]
     pub baseline: Option<BcProfile>,
     /// Also measure FILE.ntc decoded and encoded again as BC with this profile (bc-medium,
-    /// bc-high or bc-high-normals), as transcode on load and `decompress --format ktx2|dds` do: the cost of the
-    /// second lossy step, against the same maps.
+    /// bc-high, bc-high-normals or bc-high-adaptive), as transcode on load and `decompress
+    /// --format ktx2|dds` do: the cost of the second lossy step, against the same maps.
     #[arg(long)]
     pub transcode: Option<BcProfile>,
     /// Print one JSON object instead of a table (with --transcode: an array of two).
