@@ -22,8 +22,8 @@
 //! - [`BcProfile::HighAdaptive`] chooses per normal map by measured error: [`bc_layout`]
 //!   gives BC7 as [`BcProfile::High`] does, [`split_alternative`] the BC5 + BC4 pair, and
 //!   the encoder keeps the pair where [`prefer_split`] says its error at mip 0 is at most
-//!   half of BC7's. Smooth normals stay BC7 (its 4-bit indices fit gradients better); noisy ones get
-//!   the pair's independent endpoints. The choice is the same for every mip of a map.
+//!   half of BC7's. Smooth normals stay BC7 (its 4-bit indices fit gradients better);
+//!   noisy ones get the pair's independent endpoints. The choice holds for every mip.
 //!
 //! - A channel the material derives ([`crate::Derivation`], a normal's z) is not stored: the
 //!   map keeps its other channels, so a normal map whose z is derived becomes BC5 (x, y) and
@@ -276,19 +276,9 @@ pub fn bc_layout(
                 .map_or_else(|| format!("source {s}"), |m| m.name.clone()),
             None => "channels".to_string(),
         };
-        // A three-channel normal map at HighNormals: x, y and z apart.
-        let normals = profile == BcProfile::HighNormals && is_normal_map(channels, &members);
-        let groups: Vec<(usize, &[usize])> = if normals {
-            vec![(0, &members[..2]), (2, &members[2..])]
-        } else {
-            members
-                .chunks(4)
-                .enumerate()
-                .map(|(k, g)| (4 * k, g))
-                .collect()
-        };
-        let split = members.len() > 4 || key.is_none() || normals;
-        for (first_component, group) in groups {
+        let split = members.len() > 4 || key.is_none();
+        for (k, group) in members.chunks(4).enumerate() {
+            let first_component = 4 * k;
             let name = if split {
                 format!("{name}[{first_component}..]")
             } else {
@@ -297,12 +287,17 @@ pub fn bc_layout(
             let first = channels[group[0]];
             let srgb = group.iter().all(|&i| channels[i].srgb);
             let format = profile.format_for(first.semantic, group.len(), srgb);
-            out.push(BcTexturePlan {
+            let plan = BcTexturePlan {
                 name,
                 format,
                 srgb: srgb && format.has_srgb(),
                 channels: group.to_vec(),
-            });
+            };
+            // HighNormals: a three-channel normal map's x, y and z apart.
+            match split_normal_map(&plan, channels) {
+                Some(pair) if profile == BcProfile::HighNormals => out.extend(pair),
+                _ => out.push(plan),
+            }
         }
     }
     out
@@ -319,21 +314,29 @@ fn is_normal_map(channels: &[BcChannel], members: &[usize]) -> bool {
 }
 
 /// At [`BcProfile::HighAdaptive`], the other way to store `plan` (a texture of
-/// [`bc_layout`]) if it is a three-channel normal map: BC5 (x, y) and BC4 (z), named as
-/// [`BcProfile::HighNormals`] names them. `None` for every other texture and profile.
+/// [`bc_layout`]) if it is a three-channel normal map: BC5 (x, y) and BC4 (z), as
+/// [`BcProfile::HighNormals`] stores it. `None` for every other texture and profile.
 pub fn split_alternative(
     profile: BcProfile,
     plan: &BcTexturePlan,
     channels: &[BcChannel],
 ) -> Option<[BcTexturePlan; 2]> {
-    if profile != BcProfile::HighAdaptive
-        || plan.format != BcFormat::Bc7
-        || !is_normal_map(channels, &plan.channels)
-    {
+    if profile != BcProfile::HighAdaptive {
         return None;
     }
+    split_normal_map(plan, channels)
+}
+
+/// A BC7 texture of a three-channel normal map as BC5 (x, y) and BC4 (z), named
+/// `NAME[0..]` and `NAME[2..]`; `None` for any other texture.
+fn split_normal_map(plan: &BcTexturePlan, channels: &[BcChannel]) -> Option<[BcTexturePlan; 2]> {
+    if plan.format != BcFormat::Bc7 || !is_normal_map(channels, &plan.channels) {
+        return None;
+    }
+    // Channels without a source map are already named `channels[0..]`.
+    let base = plan.name.strip_suffix("[0..]").unwrap_or(&plan.name);
     let part = |first: usize, members: &[usize], format| BcTexturePlan {
-        name: format!("{}[{first}..]", plan.name),
+        name: format!("{base}[{first}..]"),
         format,
         srgb: false,
         channels: members.to_vec(),

@@ -200,13 +200,13 @@ pub fn encode_mips(
         let chosen = match split_alternative(profile, &plan, &channels) {
             None => vec![(plan, Vec::new())],
             Some(split) => {
-                let bc7 = encode_texture(&plan, &mips[..1], c);
+                let bc7 = encode_texture(&plan, &mips[..1], c, true);
                 let pair: Vec<_> = split
                     .iter()
-                    .map(|t| encode_texture(t, &mips[..1], c))
+                    .map(|t| encode_texture(t, &mips[..1], c, true))
                     .collect();
                 let error = |encoded: &[EncodedMip]| -> u64 {
-                    encoded.iter().map(|e| e.squared_error).sum()
+                    encoded.iter().filter_map(|e| e.squared_error).sum()
                 };
                 let pair_error: u64 = pair.iter().map(|e| error(e)).sum();
                 let (w, h) = texture_set.mip_size(0);
@@ -220,7 +220,7 @@ pub fn encode_mips(
         };
         for (plan, first) in chosen {
             let mut encoded = first;
-            let rest = encode_texture(&plan, &mips[encoded.len()..], c);
+            let rest = encode_texture(&plan, &mips[encoded.len()..], c, false);
             encoded.extend(rest);
             for (e, out) in encoded.iter().zip(&mut decoded) {
                 let w = e.width as usize;
@@ -262,14 +262,20 @@ struct EncodedMip {
     blocks: Vec<u8>,
     /// The blocks decoded, RGBA8, padded to whole blocks.
     back: Vec<u8>,
-    /// Summed squared error of the texture's channels over the mip's texels, in 8-bit steps
-    /// against the values the encoder was given ([`ntc_format::bc::prefer_split`]'s measure).
-    squared_error: u64,
+    /// If measured: the summed squared error of the texture's channels over the mip's
+    /// texels, in 8-bit steps against the values the encoder was given
+    /// ([`ntc_format::bc::prefer_split`]'s measure).
+    squared_error: Option<u64>,
 }
 
 /// Encodes `plan`'s channels of each of `mips` (`(width, height, texels)`, `c` channels a
-/// texel).
-fn encode_texture(plan: &BcTexturePlan, mips: &[(u32, u32, &[f32])], c: usize) -> Vec<EncodedMip> {
+/// texel), measuring each mip's error if `measure`.
+fn encode_texture(
+    plan: &BcTexturePlan,
+    mips: &[(u32, u32, &[f32])],
+    c: usize,
+    measure: bool,
+) -> Vec<EncodedMip> {
     let variant = encoder_variant(plan.format, plan.channels.len());
     mips.iter()
         .map(|&(w, h, data)| {
@@ -294,21 +300,23 @@ fn encode_texture(plan: &BcTexturePlan, mips: &[(u32, u32, &[f32])], c: usize) -
             let mut back = vec![0u8; pw * ph * 4];
             decompress_blocks_as_rgba8(variant, pw as u32, ph as u32, &blocks, &mut back);
             let k = plan.channels.len();
-            let squared_error = (0..h)
-                .into_par_iter()
-                .map(|y| {
-                    let row = y * pw * 4..(y * pw + w) * 4;
-                    rgba[row.clone()]
-                        .chunks_exact(4)
-                        .zip(back[row].chunks_exact(4))
-                        .map(|(a, b)| {
-                            (0..k)
-                                .map(|i| (i64::from(a[i]) - i64::from(b[i])).pow(2) as u64)
-                                .sum::<u64>()
-                        })
-                        .sum::<u64>()
-                })
-                .sum();
+            let squared_error = measure.then(|| {
+                (0..h)
+                    .into_par_iter()
+                    .map(|y| {
+                        let row = y * pw * 4..(y * pw + w) * 4;
+                        rgba[row.clone()]
+                            .chunks_exact(4)
+                            .zip(back[row].chunks_exact(4))
+                            .map(|(a, b)| {
+                                (0..k)
+                                    .map(|i| (i64::from(a[i]) - i64::from(b[i])).pow(2) as u64)
+                                    .sum::<u64>()
+                            })
+                            .sum::<u64>()
+                    })
+                    .sum()
+            });
             EncodedMip {
                 width: w as u32,
                 blocks,
