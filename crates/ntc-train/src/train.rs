@@ -55,9 +55,12 @@ pub struct TrainConfig {
     /// equal wall time (`docs/TRAINING.md`, "The fused training step").
     pub latent_interval: u32,
     /// The latents' Adam step visits only the cells the batch touched, catching the others
-    /// up when next touched (`train/sparse.rs`: the dense result, without the pass over the
-    /// whole grid). Off by default: as it stands (scalar, cells in touch order) it measured
-    /// half the dense pass's speed (`docs/TRAINING.md`).
+    /// up when next touched (`train/sparse.rs`: the dense pass's update, without the pass
+    /// over the whole grid), on the grids large enough for it to pay (at most a quarter of
+    /// their cells touched between updates; the others keep the dense pass). Off by
+    /// default: it costs about what the dense pass does on this project's machine, and a
+    /// skipped cell is read before it is caught up, which lost at equal wall time
+    /// (`docs/TRAINING.md`, "A sparse latent update, tried").
     pub sparse_latents: bool,
     /// Train for this long. The schedule runs on the budget's clock: the learning rates'
     /// cosine decay, the finetune (its last `finetune_fraction`) and int8 training follow the
@@ -437,8 +440,13 @@ fn train_in_pool(
         .map(|l| Adam::new(l.g1.values.len()))
         .collect();
 
-    let mut sparse_g0 = vec![sparse::Sparse::default(); model.levels.len()];
-    let mut sparse_g1 = vec![sparse::Sparse::default(); model.levels.len()];
+    // The grids whose latents take the sparse update (`None`: the dense pass).
+    let touches = config.batch * config.latent_interval as usize;
+    let sparse_for = |grid: &LatentGrid| {
+        (config.sparse_latents && sparse::pays(grid, touches)).then(sparse::Sparse::default)
+    };
+    let mut sparse_g0: Vec<_> = model.levels.iter().map(|l| sparse_for(&l.g0)).collect();
+    let mut sparse_g1: Vec<_> = model.levels.iter().map(|l| sparse_for(&l.g1)).collect();
     let mut powers = sparse::Powers::default();
     // Steps of each level whose latent gradients await their Adam step.
     let mut pending = vec![0u32; model.levels.len()];
@@ -583,25 +591,17 @@ fn train_in_pool(
             let lr = config.lr_latents * anneal;
             let kernel = model.kernel();
             let level = &mut model.levels[j];
-            if config.sparse_latents {
-                pool.install(|| {
-                    sparse_g0[j].update(
+            pool.install(|| {
+                if let Some(sparse) = &mut sparse_g0[j] {
+                    sparse.update(
                         &mut level.g0,
                         workers.iter_mut().map(|w| &mut w.grads.g0[j]).collect(),
                         &mut adam_g0[j],
                         &mut powers,
                         lr,
+                        kernel,
                     );
-                    sparse_g1[j].update(
-                        &mut level.g1,
-                        workers.iter_mut().map(|w| &mut w.grads.g1[j]).collect(),
-                        &mut adam_g1[j],
-                        &mut powers,
-                        lr,
-                    );
-                });
-            } else {
-                pool.install(|| {
+                } else {
                     update_grid(
                         &mut level.g0,
                         &mut workers,
@@ -610,6 +610,17 @@ fn train_in_pool(
                         lr,
                         kernel,
                     );
+                }
+                if let Some(sparse) = &mut sparse_g1[j] {
+                    sparse.update(
+                        &mut level.g1,
+                        workers.iter_mut().map(|w| &mut w.grads.g1[j]).collect(),
+                        &mut adam_g1[j],
+                        &mut powers,
+                        lr,
+                        kernel,
+                    );
+                } else {
                     update_grid(
                         &mut level.g1,
                         &mut workers,
@@ -618,8 +629,8 @@ fn train_in_pool(
                         lr,
                         kernel,
                     );
-                });
-            }
+                }
+            });
         }
 
         let mse = sse / (batch * c) as f64;
@@ -724,15 +735,19 @@ fn int8_input_scales(model: &Model, seed: u64) -> Vec<(f32, i32, usize)> {
 /// Catches every cell of the sparse updates up to its grid's latest update.
 fn finish_sparse(
     model: &mut Model,
-    sparse_g0: &mut [sparse::Sparse],
-    sparse_g1: &mut [sparse::Sparse],
+    sparse_g0: &mut [Option<sparse::Sparse>],
+    sparse_g1: &mut [Option<sparse::Sparse>],
     adam_g0: &mut [Adam],
     adam_g1: &mut [Adam],
     powers: &mut sparse::Powers,
 ) {
     for (j, level) in model.levels.iter_mut().enumerate() {
-        sparse_g0[j].finish(&mut level.g0, &mut adam_g0[j], powers);
-        sparse_g1[j].finish(&mut level.g1, &mut adam_g1[j], powers);
+        if let Some(s) = &mut sparse_g0[j] {
+            s.finish(&mut level.g0, &mut adam_g0[j], powers);
+        }
+        if let Some(s) = &mut sparse_g1[j] {
+            s.finish(&mut level.g1, &mut adam_g1[j], powers);
+        }
     }
 }
 
@@ -760,7 +775,7 @@ fn update_grid(
         .map(|w| {
             let g = select(&mut w.grads);
             g.ensure(grid);
-            g.touched.clear();
+            g.touched.fill(0);
             g.values.chunks_mut(CHUNK)
         })
         .collect();

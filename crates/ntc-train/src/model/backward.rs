@@ -131,7 +131,7 @@ impl Model {
             let d = &d[t * stride..t * stride + 4 * c0 + c1];
             let taps = &work.taps[t];
             for (corner, &base) in taps.g0.iter().enumerate() {
-                g0.touched.push((base / c0) as u32);
+                g0.touch(base / c0);
                 let dst = &mut g0.values[base..base + c0];
                 for (g, &v) in dst.iter_mut().zip(&d[corner * c0..(corner + 1) * c0]) {
                     *g += v;
@@ -145,7 +145,7 @@ impl Model {
                 fx * fy,
             ];
             for (&base, &wgt) in taps.g1.iter().zip(&weights) {
-                g1.touched.push((base / c1) as u32);
+                g1.touch(base / c1);
                 let dst = &mut g1.values[base..base + c1];
                 for (g, &v) in dst.iter_mut().zip(&d[4 * c0..4 * c0 + c1]) {
                     *g += wgt * v;

@@ -71,8 +71,9 @@ pub struct TileWork {
 pub struct LatentGrad {
     /// Gradient per value (allocated on first use).
     pub values: Vec<f32>,
-    /// Cells scattered into since the last update (with repeats), for the sparse update.
-    pub touched: Vec<u32>,
+    /// Cells scattered into since the last update, one bit per cell (bit `k % 64` of word
+    /// `k / 64`), for the sparse update.
+    pub touched: Vec<u64>,
 }
 
 impl LatentGrad {
@@ -81,6 +82,16 @@ impl LatentGrad {
         if self.values.len() != grid.values.len() {
             self.values = vec![0.0; grid.values.len()];
         }
+        let cells = grid.values.len() / (grid.channels as usize).max(1);
+        if self.touched.len() != cells.div_ceil(64) {
+            self.touched = vec![0; cells.div_ceil(64)];
+        }
+    }
+
+    /// Marks `cell` as scattered into.
+    #[inline(always)]
+    pub fn touch(&mut self, cell: usize) {
+        self.touched[cell / 64] |= 1 << (cell % 64);
     }
 }
 

@@ -3,17 +3,24 @@
 //! latents): what the dense pass over the whole grid computes, without passing over it.
 //!
 //! A cell untouched for `s` updates had a zero gradient in each: dense Adam decays its
-//! moments, `m <- beta1^s m`, `v <- beta2^s v`, and moves it `s` times by
-//! `lr m_i c1 / (sqrt(v_i c2) + eps)` with `m_i = beta1^i m`, `v_i = beta2^i v`. With the
-//! current learning rate and the bias corrections of the first skipped update for all of
-//! them (the terms that matter are the first few tens: `beta1^i` falls fast) the moves sum
-//! to `lr m c1 / (sqrt(v c2) + eps) * sum_{i=1..s} (beta1 / sqrt(beta2))^i`. The clamp to
-//! the quantization range is applied after the sum: the moves all have `m`'s sign, so
-//! clamping each or the last is the same.
+//! moments, `m <- beta1^s m`, `v <- beta2^s v`, and moves it `s` times, the `k`-th skipped
+//! update `u = last + k` by `lr(u) m_k c1(u) / (sqrt(v_k c2(u)) + eps)` with `m_k = beta1^k
+//! m`, `v_k = beta2^k v`, that update's learning rate and bias corrections `c1(u)`,
+//! `c2(u)`. [`catch_up`] makes those moves (the first 64: `m_k` has decayed to 0.1% by then),
+//! one by one while the bias corrections change fast, then in a closed form. Latent
+//! gradients are small enough that `eps` is comparable to `sqrt(v)`, so `eps` cannot be
+//! taken out of the sum: that, or holding the first skipped update's corrections over the
+//! gap, moved cells by up to 80% (9%) off the dense pass. The moves all have `m`'s sign, so
+//! clamping each to the quantization range or only their sum is the same; the sum is
+//! clamped before the touched update's own step (a step back from the bound starts at it).
+//!
+//! What this does not reproduce: the forward pass reads a skipped cell before it is caught
+//! up, at its stale position (`docs/TRAINING.md`, "A sparse latent update, tried").
 
 use rayon::prelude::*;
 
 use super::{Adam, BETA1, BETA2, EPS, adam_update};
+use crate::kernels::Kernel;
 use crate::model::{LatentGrad, LatentGrid};
 
 /// Per grid: the update count at which each cell was last updated, and the powers the
@@ -22,72 +29,194 @@ use crate::model::{LatentGrad, LatentGrid};
 pub(super) struct Sparse {
     /// Per cell, the Adam step count (`Adam::t`) of its last update (0: never).
     last: Vec<u32>,
-    /// The learning rate of the latest update (for the final catch-up).
-    last_lr: f32,
+    /// The learning rate of each update so far (`lr[u]` of update `u`; 0 unused): a
+    /// skipped update's move is made at its own rate.
+    lr: Vec<f32>,
 }
 
-/// `beta1^s`, `beta2^s` and `sum_{i=1..s} (beta1 / sqrt(beta2))^i` for `s` up to the
-/// latest update count (gaps and bias corrections read them), grown as needed.
+/// What the catch-up reads, for gaps and update counts up to the latest update count,
+/// grown as needed: `beta1^s`, `beta2^s` and each update's bias corrections.
 #[derive(Clone, Debug, Default)]
 pub(super) struct Powers {
     b1: Vec<f32>,
     b2: Vec<f32>,
-    sum: Vec<f32>,
+    /// `c1(u) = 1 / (1 - beta1^u)`, as `Adam::advance` computes it (unused at 0).
+    c1: Vec<f32>,
+    /// `c2(u) = 1 / (1 - beta2^u)`, likewise.
+    c2: Vec<f32>,
+    /// `1 / sqrt(c2(u))`.
+    rsqrt_c2: Vec<f32>,
+    /// `1 / sqrt(beta2^k)` for `k <= HORIZON`.
+    rsqrt_b2: Vec<f32>,
 }
+
+/// Skipped updates whose moves the catch-up adds one by one: after them a move weighs
+/// under `beta1^64 = 1.2e-3` of the first (the first moment decays by `beta1` per update),
+/// and the remaining ones, about as much again in all, are left out.
+const HORIZON: usize = 64;
 
 impl Powers {
     fn reach(&mut self, s: usize) {
-        if self.b1.is_empty() {
-            self.b1.push(1.0);
-            self.b2.push(1.0);
-            self.sum.push(0.0);
-        }
-        let r = f64::from(BETA1) / f64::from(BETA2).sqrt();
+        let s = s.max(HORIZON);
         while self.b1.len() <= s {
             let n = self.b1.len() as i32;
             self.b1.push(f64::from(BETA1).powi(n) as f32);
             self.b2.push(f64::from(BETA2).powi(n) as f32);
-            // r + r^2 + ... + r^n
-            self.sum.push((r * (1.0 - r.powi(n)) / (1.0 - r)) as f32);
+            let c = |b: f32| if n == 0 { 0.0 } else { 1.0 / (1.0 - b.powi(n)) };
+            self.c1.push(c(BETA1));
+            self.c2.push(c(BETA2));
+            self.rsqrt_c2.push(1.0 / c(BETA2).sqrt());
+            if n as usize <= HORIZON {
+                self.rsqrt_b2
+                    .push((1.0 / f64::from(BETA2).powi(n).sqrt()) as f32);
+            }
         }
     }
 }
 
-/// A pointer shared by the parallel chunks of one update; every chunk writes other cells.
-#[derive(Clone, Copy)]
-struct Shared(*mut f32);
-// SAFETY: used only for disjoint cells (each appears once in the update's list).
-unsafe impl Send for Shared {}
-// SAFETY: as above.
-unsafe impl Sync for Shared {}
+/// Cells per parallel job (a multiple of the 64 a bitmap word holds).
+const JOB_CELLS: usize = 64 * 64;
 
-impl Shared {
-    /// The pointer (a method, so closures capture the `Send` wrapper, not its field).
-    fn ptr(&self) -> *mut f32 {
-        self.0
-    }
-}
+/// Lanes of the catch-up's vector loops (one AVX-512 register of f32).
+const LANES: usize = 16;
 
-/// Catches a value's moments and position up over the `s` updates skipped after update
-/// `last`.
+/// Updates after which the catch-up uses its closed form (before, while the bias
+/// corrections change fast, it adds the skipped moves one by one).
+const EXACT_UNTIL: usize = 32;
+
+/// Catches a cell's values up over the `s` updates skipped after update `last` (the
+/// module's comment says what the dense pass does over them), then decays its moments by
+/// `beta^s`.
+///
+/// A skipped update `u = last + k` moves a value by `w_k m / (sqrt(v) a_k + eps)` with
+/// `w_k = lr(u) beta1^k c1(u)` and `a_k = sqrt(beta2^k c2(u))`. Up to update
+/// [`EXACT_UNTIL`] the moves are added one by one (one vector loop over the cell's channels
+/// per skipped update). After it the `a_k` of a gap differ by under 3%, and the sum is taken
+/// as `m W / (sqrt(v) A + eps)` with `W = sum w_k` and `A = W / sum (w_k / a_k)`, which is
+/// exact both where `eps` dominates and where `sqrt(v)` does, and measured within 0.3% of
+/// the sum between (0.04% after 100 updates); so a cell costs one square root and one
+/// division per value whatever its gap.
 #[inline(always)]
-fn catch_up(p: &mut f32, m: &mut f32, v: &mut f32, last: u32, s: usize, pw: &Powers, lr: f32) {
+fn catch_up(
+    p: &mut [f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    last: u32,
+    s: usize,
+    pw: &Powers,
+    lr: &[f32],
+) {
     if s == 0 {
         return;
     }
-    if *v > 0.0 {
-        let first = last as usize + 1;
-        let (c1, c2) = (1.0 / (1.0 - pw.b1[first]), 1.0 / (1.0 - pw.b2[first]));
-        *p -= lr * (*m * c1) / ((*v * c2).sqrt() + EPS) * pw.sum[s];
+    let first = last as usize + 1;
+    let n = s.min(HORIZON);
+    let (c1, c2) = (&pw.c1[first..first + n], &pw.c2[first..first + n]);
+    let lr_all = lr;
+    let lr = &lr[first..first + n];
+    let (b1, b2) = (pw.b1[s], pw.b2[s]);
+    if first > EXACT_UNTIL {
+        let (w, h) = closed_form(last, s, pw, lr_all);
+        if w > 0.0 {
+            let num = w * h;
+            for ((p, m), v) in p.iter_mut().zip(m.iter_mut()).zip(v.iter()) {
+                *p -= *m * num / (v.sqrt() * w + EPS * h);
+            }
+        }
+        for (m, v) in m.iter_mut().zip(v.iter_mut()) {
+            *m *= b1;
+            *v *= b2;
+        }
+        return;
     }
-    *m *= pw.b1[s];
-    *v *= pw.b2[s];
+    for ((p, m), v) in p
+        .chunks_mut(LANES)
+        .zip(m.chunks_mut(LANES))
+        .zip(v.chunks_mut(LANES))
+    {
+        let len = p.len();
+        let (mut mk, mut vk, mut moved) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        mk[..len].copy_from_slice(m);
+        vk[..len].copy_from_slice(v);
+        for ((&c1, &c2), &lr) in c1.iter().zip(c2).zip(lr) {
+            for i in 0..LANES {
+                mk[i] *= BETA1;
+                vk[i] *= BETA2;
+                moved[i] += lr * (mk[i] * c1) / ((vk[i] * c2).sqrt() + EPS);
+            }
+        }
+        for i in 0..len {
+            p[i] -= moved[i];
+            m[i] *= b1;
+            v[i] *= b2;
+        }
+    }
+}
+
+/// The closed form's `W = sum w_k` and `sum w_k / a_k` over the gap of `s` updates after
+/// update `last` (see [`catch_up`]).
+#[inline(always)]
+fn closed_form(last: u32, s: usize, pw: &Powers, lr: &[f32]) -> (f32, f32) {
+    let first = last as usize + 1;
+    let (mut w, mut h) = (0.0f32, 0.0f32);
+    for k in 1..=s.min(HORIZON) {
+        let u = first + k - 1;
+        let wk = lr[u] * pw.b1[k] * pw.c1[u];
+        w += wk;
+        h += wk * pw.rsqrt_b2[k] * pw.rsqrt_c2[u];
+    }
+    (w, h)
+}
+
+/// The quantization-range clamp, without `clamp`'s NaN branch so that it vectorises (the
+/// same result for numbers).
+#[inline(always)]
+fn clamp_all(p: &mut [f32], lo: f32, hi: f32) {
+    for x in p {
+        let y = if *x < lo { lo } else { *x };
+        *x = if y > hi { hi } else { y };
+    }
+}
+
+/// One job's cells: their parameters, moments and last-update counts, and each worker's
+/// gradient values and touched bitmap words over the same cells.
+struct Job<'a> {
+    p: &'a mut [f32],
+    m: &'a mut [f32],
+    v: &'a mut [f32],
+    last: &'a mut [u32],
+    workers: Vec<(&'a mut [f32], &'a mut [u64])>,
+}
+
+/// What every job of one update shares.
+#[derive(Clone, Copy)]
+struct Step<'a> {
+    channels: usize,
+    t: u32,
+    /// Every update's learning rate, this one's last.
+    lrs: &'a [f32],
+    c1: f32,
+    c2: f32,
+    lo: f32,
+    hi: f32,
+    powers: &'a Powers,
+}
+
+/// Whether the sparse update pays for `grid` when `touches` texels scatter into it between
+/// updates (each into 4 cells): where at most a quarter of its cells can be touched. (Where
+/// more are, the dense pass's streaming over all of them costs less than visiting the
+/// touched ones in bitmap order.)
+pub(super) fn pays(grid: &LatentGrid, touches: usize) -> bool {
+    let cells = grid.values.len() / (grid.channels as usize).max(1);
+    cells >= 16 * touches
 }
 
 impl Sparse {
     /// The Adam step of `grid` on the cells the workers' gradients `grads` touched since the
-    /// last one (their lists are cleared, their gradients zeroed), each first caught up.
-    #[allow(clippy::too_many_arguments)]
+    /// last one (their bitmaps are cleared, their gradients zeroed), each first caught up.
+    /// The touched cells are visited in memory order, in parallel jobs of [`JOB_CELLS`]
+    /// cells; every cell's arithmetic is its own, so the result does not depend on how the
+    /// jobs run.
     pub(super) fn update(
         &mut self,
         grid: &mut LatentGrid,
@@ -95,102 +224,275 @@ impl Sparse {
         adam: &mut Adam,
         powers: &mut Powers,
         lr: f32,
+        kernel: Kernel,
     ) {
         let c = grid.channels as usize;
-        let cells = grid.values.len() / c.max(1);
+        if c == 0 {
+            return;
+        }
+        let cells = grid.values.len() / c;
         if self.last.len() != cells {
             self.last = vec![0; cells];
         }
         let (c1, c2) = adam.advance();
         let t = adam.t;
-        self.last_lr = lr;
-        // The touched cells, once each, with the update they last had.
-        let mut cellsets: Vec<(u32, u32)> = Vec::new();
-        for g in &mut grads {
-            g.ensure(grid);
-        }
-        for g in &grads {
-            for &cell in &g.touched {
-                let last = &mut self.last[cell as usize];
-                if *last != t {
-                    cellsets.push((cell, *last));
-                    *last = t;
-                }
-            }
-        }
+        self.lr.resize(t as usize, 0.0);
+        self.lr.push(lr);
         powers.reach(t as usize);
         let (lo, hi) = grid.range();
-        let p = Shared(grid.values.as_mut_ptr());
-        let m = Shared(adam.m.as_mut_ptr());
-        let v = Shared(adam.v.as_mut_ptr());
-        let gs: Vec<Shared> = grads
-            .iter()
-            .map(|g| Shared(g.values.as_ptr().cast_mut()))
+        let step = Step {
+            channels: c,
+            t,
+            lrs: &self.lr,
+            c1,
+            c2,
+            lo,
+            hi,
+            powers,
+        };
+        let mut per_worker: Vec<_> = grads
+            .iter_mut()
+            .map(|g| {
+                g.ensure(grid);
+                let LatentGrad { values, touched } = &mut **g;
+                values
+                    .chunks_mut(JOB_CELLS * c)
+                    .zip(touched.chunks_mut(JOB_CELLS / 64))
+            })
             .collect();
-        let pw = &*powers;
-        cellsets.par_chunks(512).for_each(|chunk| {
-            let mut sum = vec![0.0f32; c];
-            for &(cell, last) in chunk {
-                let base = cell as usize * c;
-                let s = (t - 1 - last) as usize;
-                // SAFETY: `base..base + c` is inside every array (all the grid's length),
-                // and this cell appears once in the list, so no other chunk touches it.
-                unsafe {
-                    let sum = &mut sum[..c];
-                    sum.fill(0.0);
-                    for g in &gs {
-                        let g = std::slice::from_raw_parts_mut(g.ptr().add(base), c);
-                        for (a, b) in sum.iter_mut().zip(g.iter_mut()) {
-                            *a += *b;
-                            *b = 0.0;
-                        }
-                    }
-                    let p = std::slice::from_raw_parts_mut(p.ptr().add(base), c);
-                    let m = std::slice::from_raw_parts_mut(m.ptr().add(base), c);
-                    let v = std::slice::from_raw_parts_mut(v.ptr().add(base), c);
-                    for i in 0..c {
-                        catch_up(&mut p[i], &mut m[i], &mut v[i], last, s, pw, lr);
-                    }
-                    adam_update(p, sum, m, v, lr, c1, c2);
-                    for x in p.iter_mut() {
-                        *x = x.clamp(lo, hi);
-                    }
-                }
-            }
-        });
-        for g in grads {
-            g.touched.clear();
-        }
+        let jobs: Vec<Job<'_>> = grid
+            .values
+            .chunks_mut(JOB_CELLS * c)
+            .zip(adam.m.chunks_mut(JOB_CELLS * c))
+            .zip(adam.v.chunks_mut(JOB_CELLS * c))
+            .zip(self.last.chunks_mut(JOB_CELLS))
+            .map(|(((p, m), v), last)| Job {
+                p,
+                m,
+                v,
+                last,
+                workers: per_worker
+                    .iter_mut()
+                    .map(|w| w.next().expect("gradients as long as the grid"))
+                    .collect(),
+            })
+            .collect();
+        jobs.into_par_iter()
+            .for_each(|mut job| update_job(kernel, &mut job, step));
     }
 
     /// Brings every cell up to the latest update (before the latents are rounded and
     /// frozen).
     pub(super) fn finish(&mut self, grid: &mut LatentGrid, adam: &mut Adam, powers: &mut Powers) {
         let c = grid.channels as usize;
-        if self.last.is_empty() || adam.t == 0 {
+        if self.last.is_empty() || adam.t == 0 || c == 0 {
             return;
         }
         let t = adam.t;
         powers.reach(t as usize + 1);
         let (lo, hi) = grid.range();
-        let lr = self.last_lr;
+        let lr = &self.lr[..];
         let pw = &*powers;
         grid.values
-            .par_chunks_mut(c * 1024)
-            .zip(adam.m.par_chunks_mut(c * 1024))
-            .zip(adam.v.par_chunks_mut(c * 1024))
-            .zip(self.last.par_chunks_mut(1024))
+            .par_chunks_mut(c * JOB_CELLS)
+            .zip(adam.m.par_chunks_mut(c * JOB_CELLS))
+            .zip(adam.v.par_chunks_mut(c * JOB_CELLS))
+            .zip(self.last.par_chunks_mut(JOB_CELLS))
             .for_each(|(((p, m), v), last)| {
                 for (k, l) in last.iter_mut().enumerate() {
-                    let s = (t - *l) as usize;
-                    for i in k * c..(k + 1) * c {
-                        catch_up(&mut p[i], &mut m[i], &mut v[i], *l, s, pw, lr);
-                        p[i] = p[i].clamp(lo, hi);
-                    }
+                    let r = k * c..(k + 1) * c;
+                    let (p, m, v) = (&mut p[r.clone()], &mut m[r.clone()], &mut v[r]);
+                    catch_up(p, m, v, *l, (t - *l) as usize, pw, lr);
+                    clamp_all(p, lo, hi);
                     *l = t;
                 }
             });
     }
+}
+
+fn update_job(kernel: Kernel, job: &mut Job<'_>, step: Step<'_>) {
+    // The AVX-512 kernels take a cell of up to 16 channels as one masked vector.
+    let masked = cfg!(target_arch = "x86_64")
+        && step.channels <= LANES
+        && matches!(kernel, Kernel::Avx512 | Kernel::Avx512Bf16 | Kernel::Amx);
+    dispatch!(
+        kernel,
+        update_job_impl / update_job_avx512 / update_job_avx2(job, step, masked)
+    )
+}
+
+instantiate!(fn update_job_impl => update_job_avx512, update_job_avx2 (
+    job: &mut Job<'_>,
+    step: Step<'_>,
+    masked: bool,
+));
+
+/// The touched cells of one job, in memory order: the workers' bitmap words OR-ed (and
+/// cleared), then for each set cell the gradients summed in worker order (and zeroed), the
+/// catch-up, Adam and the clamp. The cells are random-access into six arrays that do not
+/// fit in the caches, so each cell's lines are asked for [`AHEAD`] cells before its turn.
+#[inline(always)]
+fn update_job_impl(job: &mut Job<'_>, step: Step<'_>, masked: bool) {
+    let Step {
+        channels: c,
+        t,
+        lrs,
+        c1,
+        c2,
+        lo,
+        hi,
+        powers,
+    } = step;
+    let lr = lrs[t as usize];
+    let mut cells = Vec::new();
+    for w in 0..job.last.len().div_ceil(64) {
+        let mut bits = 0u64;
+        for (_, touched) in job.workers.iter_mut() {
+            bits |= touched[w];
+            touched[w] = 0;
+        }
+        while bits != 0 {
+            cells.push(w * 64 + bits.trailing_zeros() as usize);
+            bits &= bits - 1;
+        }
+    }
+    let fetch = |job: &Job<'_>, cell: usize| {
+        let r = cell * c..(cell + 1) * c;
+        prefetch(&job.p[r.clone()]);
+        prefetch(&job.m[r.clone()]);
+        prefetch(&job.v[r.clone()]);
+        prefetch(&job.last[cell..cell + 1]);
+        for (values, _) in &job.workers {
+            prefetch(&values[r.clone()]);
+        }
+    };
+    for &cell in cells.iter().take(AHEAD) {
+        fetch(job, cell);
+    }
+    let mut sum = vec![0.0f32; c];
+    for (i, &cell) in cells.iter().enumerate() {
+        if let Some(&ahead) = cells.get(i + AHEAD) {
+            fetch(job, ahead);
+        }
+        let last = job.last[cell];
+        #[cfg(target_arch = "x86_64")]
+        if masked && last as usize >= EXACT_UNTIL {
+            // SAFETY: `masked` is set only for kernels whose CPU has AVX-512F, and for cells
+            // of at most 16 channels.
+            unsafe { cell_avx512(job, cell, step) };
+            continue;
+        }
+        let r = cell * c..(cell + 1) * c;
+        let (first, rest) = job.workers.split_first_mut().expect("at least one worker");
+        for (a, b) in sum.iter_mut().zip(first.0[r.clone()].iter_mut()) {
+            *a = *b;
+            *b = 0.0;
+        }
+        for (values, _) in rest.iter_mut() {
+            for (a, b) in sum.iter_mut().zip(values[r.clone()].iter_mut()) {
+                *a += *b;
+                *b = 0.0;
+            }
+        }
+        let last = std::mem::replace(&mut job.last[cell], t);
+        let (p, m, v) = (&mut job.p[r.clone()], &mut job.m[r.clone()], &mut job.v[r]);
+        catch_up(p, m, v, last, (t - 1 - last) as usize, powers, lrs);
+        // The dense pass clamps after every skipped move, so this update starts from the
+        // clamped position (a move back from the bound must start at the bound).
+        clamp_all(p, lo, hi);
+        adam_update(p, &sum, m, v, lr, c1, c2);
+        clamp_all(p, lo, hi);
+    }
+}
+
+/// One touched cell (at most 16 channels, its last update at least [`EXACT_UNTIL`]), as
+/// one masked AVX-512 vector per array: what the plain loops of [`update_job_impl`]
+/// compute, bit for bit (the same operations in the same order, no fused multiply-adds).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn cell_avx512(job: &mut Job<'_>, cell: usize, step: Step<'_>) {
+    use core::arch::x86_64::*;
+    let Step {
+        channels: c,
+        t,
+        lrs,
+        c1,
+        c2,
+        lo,
+        hi,
+        powers: pw,
+    } = step;
+    let r = cell * c..(cell + 1) * c;
+    let mask: __mmask16 = ((1u32 << c) - 1) as u16;
+    let splat = _mm512_set1_ps;
+    let zero = _mm512_setzero_ps();
+    let last = std::mem::replace(&mut job.last[cell], t);
+    let s = (t - 1 - last) as usize;
+    // SAFETY (every load and store below): `r` is inside every array (each holds the job's
+    // cells times `c`), and the mask covers its `c` values only.
+    unsafe {
+        let mut g = zero;
+        for (values, _) in job.workers.iter_mut() {
+            let at = values[r.clone()].as_mut_ptr();
+            g = _mm512_add_ps(g, _mm512_maskz_loadu_ps(mask, at));
+            _mm512_mask_storeu_ps(at, mask, zero);
+        }
+        let (pp, mp, vp) = (
+            job.p[r.clone()].as_mut_ptr(),
+            job.m[r.clone()].as_mut_ptr(),
+            job.v[r].as_mut_ptr(),
+        );
+        let mut p = _mm512_maskz_loadu_ps(mask, pp);
+        let mut m = _mm512_maskz_loadu_ps(mask, mp);
+        let mut v = _mm512_maskz_loadu_ps(mask, vp);
+        if s > 0 {
+            let (w, h) = closed_form(last, s, pw, lrs);
+            if w > 0.0 {
+                let den = _mm512_add_ps(_mm512_mul_ps(_mm512_sqrt_ps(v), splat(w)), splat(EPS * h));
+                p = _mm512_sub_ps(p, _mm512_div_ps(_mm512_mul_ps(m, splat(w * h)), den));
+                p = _mm512_min_ps(_mm512_max_ps(p, splat(lo)), splat(hi));
+            }
+            m = _mm512_mul_ps(m, splat(pw.b1[s]));
+            v = _mm512_mul_ps(v, splat(pw.b2[s]));
+        }
+        let lr = lrs[t as usize];
+        m = _mm512_add_ps(
+            _mm512_mul_ps(splat(BETA1), m),
+            _mm512_mul_ps(splat(1.0 - BETA1), g),
+        );
+        v = _mm512_add_ps(
+            _mm512_mul_ps(splat(BETA2), v),
+            _mm512_mul_ps(_mm512_mul_ps(splat(1.0 - BETA2), g), g),
+        );
+        let num = _mm512_mul_ps(splat(lr), _mm512_mul_ps(m, splat(c1)));
+        let den = _mm512_add_ps(_mm512_sqrt_ps(_mm512_mul_ps(v, splat(c2))), splat(EPS));
+        p = _mm512_sub_ps(p, _mm512_div_ps(num, den));
+        p = _mm512_min_ps(_mm512_max_ps(p, splat(lo)), splat(hi));
+        _mm512_mask_storeu_ps(pp, mask, p);
+        _mm512_mask_storeu_ps(mp, mask, m);
+        _mm512_mask_storeu_ps(vp, mask, v);
+    }
+}
+
+/// Cells ahead whose lines the sparse update asks for.
+const AHEAD: usize = 8;
+
+/// Asks for the first and last cache line of `values` (a hint: no effect on results).
+#[inline(always)]
+fn prefetch<T>(values: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let first = values.as_ptr();
+        let last = first.wrapping_add(values.len().saturating_sub(1));
+        // SAFETY: a prefetch is a hint: it never faults and changes no state but caches.
+        unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(first.cast());
+            _mm_prefetch::<_MM_HINT_T0>(last.cast());
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = values;
 }
 
 #[cfg(test)]
@@ -200,15 +502,25 @@ mod tests {
 
     /// The sparse update with catch-up against the dense pass it replaces: a 64-cell grid,
     /// 50 updates touching every cell, then 250 touching a random fifth (two workers,
-    /// repeats in their lists), at a constant learning rate, gradients biased to one side
-    /// so that the skipped moves add up. The latents end within 1e-2 of the dense result
-    /// (measured 3.8e-3: 6% of a 4-bit quantization step)
-    /// (the catch-up holds one bias correction over a gap, and the test's gradients have
-    /// no restoring force, so any offset stays), the moments within 2%; the lazy update
-    /// without catch-up ends far further off, which the test also checks.
+    /// repeats), at a learning rate that falls over the run, gradients biased to one side so
+    /// that the skipped moves add up and cells reach the clamp and move back from it. Run at
+    /// gradients of 1 (`sqrt(v)` far above `eps`) and of 1e-8 (`eps` as large as `sqrt(v)`,
+    /// as for latent gradients in training), with 3, 12 and 20 channels (20: more than the
+    /// AVX-512 path's one vector). The latents end within 1e-5 of the dense result
+    /// (measured 3e-7: f32 rounding) where `sqrt(v)` dominates, within 1e-4 where `eps`
+    /// is comparable (measured 1.7e-5: the closed form's error over 250 gaps), the moments
+    /// within 1e-4 relative; the lazy
+    /// update without catch-up ends far further off, which the test also checks; and every
+    /// kernel this CPU runs gives the scalar path's result bit for bit.
     #[test]
     fn sparse_update_matches_the_dense_pass() {
-        let (cells, c) = (64usize, 3usize);
+        for (c, scale) in [(3, 1.0), (12, 1e-8), (20, 1e-7)] {
+            check_against_dense(c, scale);
+        }
+    }
+
+    fn check_against_dense(c: usize, scale: f32) {
+        let cells = 64usize;
         let mut rng = Rng::new(4);
         let grid = LatentGrid {
             width: 8,
@@ -218,13 +530,20 @@ mod tests {
             values: (0..cells * c).map(|_| rng.uniform(-0.2, 0.2)).collect(),
         };
         let (lo, hi) = grid.range();
-        let lr = 0.01;
         let mut dense = (grid.clone(), Adam::new(cells * c));
         let mut lazy = (grid.clone(), Adam::new(cells * c));
-        let mut sparse = (grid.clone(), Adam::new(cells * c), Sparse::default());
+        let kernels: Vec<Kernel> = Kernel::ALL
+            .into_iter()
+            .filter(|k| k.is_supported())
+            .collect();
+        let mut sparse: Vec<_> = kernels
+            .iter()
+            .map(|_| (grid.clone(), Adam::new(cells * c), Sparse::default()))
+            .collect();
         let mut powers = Powers::default();
         let mut workers = [LatentGrad::default(), LatentGrad::default()];
         for update in 0..300 {
+            let lr = 0.01 * (1.0 - update as f32 / 400.0);
             let mut g = vec![0.0f32; cells * c];
             let mut touched = vec![false; cells];
             for w in &mut workers {
@@ -240,10 +559,10 @@ mod tests {
                     rng.below(cells as u32) as usize
                 };
                 let w = &mut workers[rng.below(2) as usize];
-                w.touched.push(cell as u32);
+                w.touch(cell);
                 touched[cell] = true;
                 for i in 0..c {
-                    let x = rng.uniform(-1.0, 1.0) + 0.3;
+                    let x = (rng.uniform(-1.0, 1.0) + 0.3) * scale;
                     w.values[cell * c + i] += x;
                     g[cell * c + i] += x;
                 }
@@ -272,29 +591,47 @@ mod tests {
                     *x = x.clamp(lo, hi);
                 }
             }
-            let [a, b] = &mut workers;
-            sparse
-                .2
-                .update(&mut sparse.0, vec![a, b], &mut sparse.1, &mut powers, lr);
-            assert!(workers.iter().all(|w| w.touched.is_empty()));
-            assert!(workers.iter().all(|w| w.values.iter().all(|&x| x == 0.0)));
+            for (&kernel, (grid, adam, state)) in kernels.iter().zip(&mut sparse) {
+                let mut mine = workers.clone();
+                let [a, b] = &mut mine;
+                state.update(grid, vec![a, b], adam, &mut powers, lr, kernel);
+                assert!(mine.iter().all(|w| w.touched.iter().all(|&b| b == 0)));
+                assert!(mine.iter().all(|w| w.values.iter().all(|&x| x == 0.0)));
+            }
+            workers = Default::default();
         }
-        sparse.2.finish(&mut sparse.0, &mut sparse.1, &mut powers);
+        for (grid, adam, state) in &mut sparse {
+            state.finish(grid, adam, &mut powers);
+        }
         let worst = |a: &[f32], b: &[f32]| {
             a.iter()
                 .zip(b)
                 .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()))
         };
-        let sparse_err = worst(&sparse.0.values, &dense.0.values);
+        let (reference, adam, _) = &sparse[0];
+        let sparse_err = worst(&reference.values, &dense.0.values);
         let lazy_err = worst(&lazy.0.values, &dense.0.values);
-        eprintln!("latents off the dense pass: sparse {sparse_err:e}, lazy {lazy_err:e}");
-        assert!(sparse_err <= 1e-2, "sparse {sparse_err:e}");
-        assert!(lazy_err > 10.0 * sparse_err, "lazy {lazy_err:e}");
+        eprintln!(
+            "{c} channels, gradients x{scale:e}: latents off the dense pass: sparse {sparse_err:e}, lazy {lazy_err:e}"
+        );
+        // Where eps is comparable to sqrt(v) the closed form is within 0.3% of each gap's
+        // moves, and without a restoring force those offsets add up.
+        let bound = if scale < 1e-3 { 1e-4 } else { 1e-5 };
+        assert!(sparse_err <= bound, "sparse {sparse_err:e}");
+        assert!(lazy_err > 100.0 * sparse_err.max(1e-6), "lazy {lazy_err:e}");
         let rel = |a: &[f32], b: &[f32]| {
-            let scale = b.iter().fold(1e-12f32, |m, x| m.max(x.abs()));
+            let scale = b.iter().fold(f32::MIN_POSITIVE, |m, x| m.max(x.abs()));
             worst(a, b) / scale
         };
-        assert!(rel(&sparse.1.m, &dense.1.m) <= 2e-2);
-        assert!(rel(&sparse.1.v, &dense.1.v) <= 2e-2);
+        assert!(rel(&adam.m, &dense.1.m) <= 1e-4);
+        assert!(rel(&adam.v, &dense.1.v) <= 1e-4);
+        for (kernel, (grid, adam, _)) in kernels.iter().zip(&sparse).skip(1) {
+            assert_eq!(grid.values, reference.values, "{kernel:?}");
+            assert_eq!(
+                (&adam.m, &adam.v),
+                (&sparse[0].1.m, &sparse[0].1.v),
+                "{kernel:?}"
+            );
+        }
     }
 }

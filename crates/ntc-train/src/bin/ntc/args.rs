@@ -215,8 +215,8 @@ pub struct Settings {
     #[arg(long, default_value_t = TrainConfig::default().latent_interval,
           value_parser = clap::value_parser!(u32).range(1..=64))]
     pub latent_interval: u32,
-    /// Experimental: update only the latent cells the batch touched, catching the others up
-    /// later (the dense result; today slower than the dense pass)
+    /// Experimental: update only the latent cells the batch touched on large grids, catching
+    /// the others up later (the dense pass's update; no faster than it on 2 AVX-512 cores)
     #[arg(long)]
     pub sparse_latents: bool,
     /// Precision of the network's weights: f16 (every decoder), or int8 (the finetune trains
