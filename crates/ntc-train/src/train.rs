@@ -85,7 +85,7 @@ impl Default for TrainConfig {
             batch: 8192,
             seed: 0,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-            lr_latents: 0.03,
+            lr_latents: 0.12,
             lr_network: 0.005,
             finetune_fraction: 0.05,
             uniform_lod_fraction: 0.05,

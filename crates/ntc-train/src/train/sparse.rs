@@ -50,9 +50,9 @@ pub(super) struct Powers {
     rsqrt_b2: Vec<f32>,
 }
 
-/// Skipped updates whose moves the catch-up adds one by one: after them a move weighs
-/// under `beta1^64 = 1.2e-3` of the first (the first moment decays by `beta1` per update),
-/// and the remaining ones, about as much again in all, are left out.
+/// Skipped updates whose moves the catch-up counts (one by one, or in its closed form):
+/// after them a move weighs under `beta1^64 = 1.2e-3` of the first (the first moment decays
+/// by `beta1` per update), and the remaining ones, about as much again in all, are left out.
 const HORIZON: usize = 64;
 
 impl Powers {
