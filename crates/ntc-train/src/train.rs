@@ -592,44 +592,26 @@ fn train_in_pool(
             let kernel = model.kernel();
             let level = &mut model.levels[j];
             pool.install(|| {
-                if let Some(sparse) = &mut sparse_g0[j] {
-                    sparse.update(
-                        &mut level.g0,
-                        workers.iter_mut().map(|w| &mut w.grads.g0[j]).collect(),
-                        &mut adam_g0[j],
-                        &mut powers,
-                        lr,
-                        kernel,
-                    );
-                } else {
-                    update_grid(
-                        &mut level.g0,
-                        &mut workers,
-                        |g| &mut g.g0[j],
-                        &mut adam_g0[j],
-                        lr,
-                        kernel,
-                    );
-                }
-                if let Some(sparse) = &mut sparse_g1[j] {
-                    sparse.update(
-                        &mut level.g1,
-                        workers.iter_mut().map(|w| &mut w.grads.g1[j]).collect(),
-                        &mut adam_g1[j],
-                        &mut powers,
-                        lr,
-                        kernel,
-                    );
-                } else {
-                    update_grid(
-                        &mut level.g1,
-                        &mut workers,
-                        |g| &mut g.g1[j],
-                        &mut adam_g1[j],
-                        lr,
-                        kernel,
-                    );
-                }
+                update_latents(
+                    &mut level.g0,
+                    sparse_g0[j].as_mut(),
+                    &mut workers,
+                    |g| &mut g.g0[j],
+                    &mut adam_g0[j],
+                    &mut powers,
+                    lr,
+                    kernel,
+                );
+                update_latents(
+                    &mut level.g1,
+                    sparse_g1[j].as_mut(),
+                    &mut workers,
+                    |g| &mut g.g1[j],
+                    &mut adam_g1[j],
+                    &mut powers,
+                    lr,
+                    kernel,
+                );
             });
         }
 
@@ -748,6 +730,38 @@ fn finish_sparse(
         if let Some(s) = &mut sparse_g1[j] {
             s.finish(&mut level.g1, &mut adam_g1[j], powers);
         }
+    }
+}
+
+/// The quantization-range clamp of every value, without `clamp`'s NaN branch so that the
+/// loop vectorises (the same result for numbers).
+#[inline(always)]
+fn clamp_all(p: &mut [f32], lo: f32, hi: f32) {
+    for x in p {
+        let y = if *x < lo { lo } else { *x };
+        *x = if y > hi { hi } else { y };
+    }
+}
+
+/// One latent grid's Adam step: the sparse update where the grid has one, else the dense
+/// pass.
+#[allow(clippy::too_many_arguments)]
+fn update_latents(
+    grid: &mut LatentGrid,
+    sparse: Option<&mut sparse::Sparse>,
+    workers: &mut [Worker],
+    select: impl Fn(&mut Grads) -> &mut LatentGrad,
+    adam: &mut Adam,
+    powers: &mut sparse::Powers,
+    lr: f32,
+    kernel: Kernel,
+) {
+    match sparse {
+        Some(sparse) => {
+            let grads = workers.iter_mut().map(|w| select(&mut w.grads)).collect();
+            sparse.update(grid, grads, adam, powers, lr, kernel);
+        }
+        None => update_grid(grid, workers, select, adam, lr, kernel),
     }
 }
 
@@ -870,12 +884,7 @@ fn grid_chunk_impl(
             c1,
             c2,
         );
-        for x in p.iter_mut() {
-            // `clamp` without its NaN branch, so the loop vectorises (same result for
-            // numbers).
-            let y = if *x < lo { lo } else { *x };
-            *x = if y > hi { hi } else { y };
-        }
+        clamp_all(p, lo, hi);
         start += n;
     }
 }

@@ -82,9 +82,9 @@ impl LatentGrad {
         if self.values.len() != grid.values.len() {
             self.values = vec![0.0; grid.values.len()];
         }
-        let cells = grid.values.len() / (grid.channels as usize).max(1);
-        if self.touched.len() != cells.div_ceil(64) {
-            self.touched = vec![0; cells.div_ceil(64)];
+        let words = grid.cells().div_ceil(64);
+        if self.touched.len() != words {
+            self.touched = vec![0; words];
         }
     }
 

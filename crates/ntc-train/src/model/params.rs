@@ -26,6 +26,11 @@ impl LatentGrid {
         1.0 / (1u32 << self.bits) as f32
     }
 
+    /// Cells (`width * height`).
+    pub fn cells(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
     /// The training clamp range `[-(N-1)/2 Q, N/2 Q]`.
     pub fn range(&self) -> (f32, f32) {
         let n = (1u32 << self.bits) as f32;

@@ -19,7 +19,7 @@
 
 use rayon::prelude::*;
 
-use super::{Adam, BETA1, BETA2, EPS, adam_update};
+use super::{Adam, BETA1, BETA2, EPS, adam_update, clamp_all};
 use crate::kernels::Kernel;
 use crate::model::{LatentGrad, LatentGrid};
 
@@ -110,13 +110,9 @@ fn catch_up(
         return;
     }
     let first = last as usize + 1;
-    let n = s.min(HORIZON);
-    let (c1, c2) = (&pw.c1[first..first + n], &pw.c2[first..first + n]);
-    let lr_all = lr;
-    let lr = &lr[first..first + n];
     let (b1, b2) = (pw.b1[s], pw.b2[s]);
     if first > EXACT_UNTIL {
-        let (w, h) = closed_form(last, s, pw, lr_all);
+        let (w, h) = closed_form(last, s, pw, lr);
         if w > 0.0 {
             let num = w * h;
             for ((p, m), v) in p.iter_mut().zip(m.iter_mut()).zip(v.iter()) {
@@ -129,6 +125,9 @@ fn catch_up(
         }
         return;
     }
+    let n = s.min(HORIZON);
+    let (c1, c2) = (&pw.c1[first..first + n], &pw.c2[first..first + n]);
+    let lr = &lr[first..first + n];
     for ((p, m), v) in p
         .chunks_mut(LANES)
         .zip(m.chunks_mut(LANES))
@@ -168,16 +167,6 @@ fn closed_form(last: u32, s: usize, pw: &Powers, lr: &[f32]) -> (f32, f32) {
     (w, h)
 }
 
-/// The quantization-range clamp, without `clamp`'s NaN branch so that it vectorises (the
-/// same result for numbers).
-#[inline(always)]
-fn clamp_all(p: &mut [f32], lo: f32, hi: f32) {
-    for x in p {
-        let y = if *x < lo { lo } else { *x };
-        *x = if y > hi { hi } else { y };
-    }
-}
-
 /// One job's cells: their parameters, moments and last-update counts, and each worker's
 /// gradient values and touched bitmap words over the same cells.
 struct Job<'a> {
@@ -207,8 +196,7 @@ struct Step<'a> {
 /// more are, the dense pass's streaming over all of them costs less than visiting the
 /// touched ones in bitmap order.)
 pub(super) fn pays(grid: &LatentGrid, touches: usize) -> bool {
-    let cells = grid.values.len() / (grid.channels as usize).max(1);
-    cells >= 16 * touches
+    grid.cells() >= 16 * touches
 }
 
 impl Sparse {
@@ -230,9 +218,8 @@ impl Sparse {
         if c == 0 {
             return;
         }
-        let cells = grid.values.len() / c;
-        if self.last.len() != cells {
-            self.last = vec![0; cells];
+        if self.last.len() != grid.cells() {
+            self.last = vec![0; grid.cells()];
         }
         let (c1, c2) = adam.advance();
         let t = adam.t;
