@@ -10,6 +10,7 @@ use ntc_format::{Addressing, GridShape, LayerShape, Material, WeightPrecision};
 
 use crate::eval::{self, Codec, Measurement, Quality};
 use crate::load::{self, LoadOptions, TextureSetData};
+use crate::model::Model;
 use crate::profile::{Profile, Shape, ShapeOverrides, fit_rate, level_layout};
 use crate::train::{self, Progress, TrainConfig, TrainReport};
 
@@ -415,19 +416,31 @@ pub(crate) fn train_and_pack(
     shape: &Shape,
     progress: impl FnMut(&Progress),
 ) -> Result<Compressed> {
+    let fit = data.network_view();
+    let mut model = train::init_model(&fit, shape, options.train.seed);
+    model.addressing = options.addressing;
+    if options.train.latent_init == train::LatentInit::Pca {
+        train::latents_from_data(&mut model, &fit);
+    }
+    fit_and_pack(data, options, &mut model, progress)
+}
+
+/// Trains `model` as it is (fresh, or trained before: rate control continues a model
+/// whose channels it changed), then packs and measures it.
+pub(crate) fn fit_and_pack(
+    data: &TextureSetData,
+    options: &Options,
+    model: &mut Model,
+    progress: impl FnMut(&Progress),
+) -> Result<Compressed> {
     let config = &options.train;
     let start = Instant::now();
     // The network's channels, copied once when some are derived (the calls below then
     // borrow it as it is).
     let fit = data.network_view();
-    let mut model = train::init_model(&fit, shape, config.seed);
-    model.addressing = options.addressing;
-    if config.latent_init == train::LatentInit::Pca {
-        train::latents_from_data(&mut model, &fit);
-    }
-    let training = train::train(&mut model, &fit, config, progress)?;
+    let training = train::train(model, &fit, config, progress)?;
     let metadata = options.metadata(training.steps);
-    let mut material = crate::material_from_model(&model, data, metadata);
+    let mut material = crate::material_from_model(model, data, metadata);
     // The shape was checked before training; this also covers the level count.
     ntc_format::check_gpu_limits(&material)?;
     let seconds = start.elapsed().as_secs_f64();

@@ -1,30 +1,40 @@
 //! Rate control: the smallest file that reaches a quality target, in at most twice the time
 //! of one run (`ntc compress --target-psnr DB [--target-psnr-channel NAME=DB]`).
 //!
-//! PSNR grows about linearly with the logarithm of the rate, and with the logarithm of the
-//! training time. So three short trials measure the two slopes on this set, and one full run
-//! is made at the rate they predict:
+//! A short run cannot tell what a full one will reach (on this project's machine the gain
+//! of a run's last three quarters was 1 to 4 times that of the doubling before, and a
+//! larger shape scores no better than a smaller one early on), so the search measures
+//! finished files only, and moves one trained model down in rate:
 //!
-//! 1. the first rate (`--bppc`, or the profile's) for 1/8 of the run's length, then
-//! 2. the same rate for 1/4: the gain of doubling the time, from which the gain of the full
-//!    length over 1/4 is extrapolated (two more doublings, the second worth 3/4 of the
-//!    first, since returns diminish);
-//! 3. a second rate for 1/4, chosen by a prior slope (5 dB per doubling of the rate) to land
-//!    near the target: the slope of PSNR in the rate, on this set;
-//! 4. the full run at the rate where the line through the trials, plus the time gain, meets
-//!    the target with a margin of [`MARGIN_DB`] (at most two octaves from the trial nearer
-//!    the target, within the rates the set's shapes reach).
+//! 1. a run of [`FIRST`] of a run's length at the first rate (`--bppc`, or the profile's);
+//! 2. if that file is short of the target, one fresh run of the same length at a rate a
+//!    low slope ([`RESTART_SLOPE_DB`] per doubling) puts [`OVER_DB`] over it: channels
+//!    added to a trained model gained little in a short continued run (measured: +0.2 dB
+//!    for 30% more rate), and training it on as it is less (+0.06 dB for 0.4 of a run), so
+//!    the search only ever removes channels;
+//! 3. while the file is more than [`ACCEPT_DB`] over the target: latent channels are taken
+//!    out of the model (those whose loss per bit saved is least, priced by setting each to
+//!    its mean on a sample of texels), as many as the slope says will leave [`AIM_DB`] over
+//!    it (a prior of [`PRIOR_SLOPE_DB`] per doubling, then the slope the moves measured), and the model is trained on for
+//!    [`MOVE`] of a run's length at [`CONTINUE_LR`] of the learning rates, packed and
+//!    measured; a move that takes out too much goes back to the smallest model that
+//!    reached and takes out fewer, and no move goes to a rate at or below one seen to miss;
+//!    a fresh run still short trains on as it is for the time left;
+//! 4. the file is the smallest that reached every target, or, if none did, the best.
 //!
-//! In all, 1/8 + 1/4 + 1/4 + 1 = 1.625 times one run. Each trial is a whole run (schedule and
-//! finetune) at its length; the margin of a trial is its worst shortfall over the targets
-//! (pooled PSNR, and each named channel). The full run's file is the result, whether or not
-//! it reaches the target: every trial is reported, so a miss is visible.
+//! A file's quality is measured on the finished file, so the result reaches the target
+//! unless no trial did; what is left over it is about one channel's step (3 to 8% of the
+//! rate at the reference profiles) and what the continued runs gain besides. The trials
+//! stop before they would pass twice one run's length (and, with a time budget, twice its
+//! time). Every trial is reported.
 
 use anyhow::{Result, bail, ensure};
 
-use crate::compress::{Compressed, Event, Options, train_and_pack};
+use crate::compress::{Compressed, Event, Options, fit_and_pack};
 use crate::load::TextureSetData;
-use crate::profile::rate_range;
+use crate::model::{Grid, Model};
+use crate::profile::Shape;
+use crate::rng::Rng;
 
 /// What a file must reach: a pooled PSNR, and PSNRs of channels that matter.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -36,9 +46,33 @@ pub struct QualityTarget {
     pub channels: Vec<(String, f64)>,
 }
 
-/// The margin the full run aims above the target, in dB (the prediction's error is about
-/// that size).
-pub const MARGIN_DB: f64 = 0.1;
+/// A file this far over its target (or less) ends the search, in dB.
+pub const ACCEPT_DB: f64 = 0.2;
+
+/// Where a move aims, over the target, in dB (inside `0..=ACCEPT_DB`).
+const AIM_DB: f64 = 0.1;
+
+/// The first run's share of a run's length.
+pub const FIRST: f64 = 0.8;
+
+/// Each move's continued run, as a share of a run's length.
+pub const MOVE: f64 = 0.2;
+
+/// The learning rates of a continued run, as a share of a fresh run's.
+pub const CONTINUE_LR: f32 = 0.5;
+
+/// The whole search's time, in runs.
+const TOTAL: f64 = 2.0;
+
+/// Where a fresh run after a first one short of the target aims, over the target, in dB
+/// (moves then take channels out).
+const OVER_DB: f64 = 0.5;
+
+/// The slope of PSNR in the rate that sets a fresh run's rate, dB per doubling: between
+/// runs of equal time, lower than between converged ones (measured on Rock029 at 96 s:
+/// 2 dB for 1.024 against 1.262 BPPC; at 32 s, under 1), and a fresh run that lands short
+/// leaves only a continued run to close the gap.
+const RESTART_SLOPE_DB: f64 = 2.5;
 
 /// Prior slope of PSNR in the rate, dB per doubling (the shared sets: 4 to 6 dB from 0.5
 /// to 1.0 BPPC).
@@ -51,12 +85,19 @@ pub struct Trial {
     pub bppc: f64,
     /// Its length, as a share of a full run.
     pub length: f64,
+    /// Whether it continued the previous trial's model (with channels taken out or added)
+    /// rather than starting afresh.
+    pub continued: bool,
+    /// Latent channels per G0 and G1 cell.
+    pub channels: (u32, u32),
     /// Its pooled PSNR, dB.
     pub psnr: f64,
     /// Its worst shortfall over the targets, dB (positive: every target reached).
     pub margin: f64,
     /// Its wall time, seconds.
     pub seconds: f64,
+    /// Whether its file is the result.
+    pub chosen: bool,
 }
 
 impl QualityTarget {
@@ -119,80 +160,336 @@ pub(crate) fn compress_to_target(
 ) -> Result<Compressed> {
     target.check(data)?;
     let total = std::time::Instant::now();
-    let hidden = options.shape()?.hidden;
-    let (lo, hi) = rate_range(&hidden, options.rate_of(data));
-    ensure!(
-        lo < hi,
-        "the set is too small for a rate search: no shape lands on a rate of its own"
-    );
-    // Rates a little inside the reachable range, so that each lands within its tolerance.
-    let clamp = |r: f64| r.clamp(lo * 1.03, hi * 0.97);
+    let run_seconds = run_seconds(options, data);
+    let rate_of = options.rate_of(data);
+
+    // 1. The first run.
+    let first = share_of(options, data, FIRST, 1.0);
+    let chosen = first.choose_shape(data)?;
+    progress(Event::Shape(&chosen));
+    let mut shape = chosen.shape.clone();
+    let fit = data.network_view();
+    let mut model = crate::train::init_model(&fit, &shape, options.train.seed);
+    model.addressing = options.addressing;
+    if options.train.latent_init == crate::train::LatentInit::Pca {
+        crate::train::latents_from_data(&mut model, &fit);
+    }
     let mut trials: Vec<Trial> = Vec::new();
-    let mut run = |rate: f64, length: f64, progress: &mut dyn FnMut(Event<'_>)| {
-        let o = shortened(options, data, rate, length);
-        let chosen = o.choose_shape(data)?;
-        progress(Event::Shape(&chosen));
-        let c = train_and_pack(data, &o, &chosen.shape, |p| progress(Event::Training(p)))?;
+    let mut files: Vec<Compressed> = Vec::new();
+    let mut measure = |model: &mut Model,
+                       o: &Options,
+                       length: f64,
+                       continued: bool,
+                       progress: &mut dyn FnMut(Event<'_>)|
+     -> Result<Trial> {
+        let c = fit_and_pack(data, o, model, |p| progress(Event::Training(p)))?;
         let trial = Trial {
             bppc: ntc_format::bppc(c.bytes, data.width, data.height, data.channel_count()),
             length,
+            continued,
+            channels: (model.grid_channels(Grid::G0), model.grid_channels(Grid::G1)),
             psnr: c.quality.psnr,
             margin: target.margin(data, &c),
             seconds: c.seconds,
+            chosen: false,
         };
         progress(Event::Trial(&trial));
         trials.push(trial.clone());
-        anyhow::Ok((c, trial))
+        files.push(c);
+        Ok(trial)
     };
-    let r0 = clamp(options.bppc.unwrap_or(options.profile.bppc()));
-    let (_, a) = run(r0, 0.125, &mut progress)?;
-    let (_, b) = run(r0, 0.25, &mut progress)?;
-    // What the full length adds to a quarter's margin: two doublings of the time.
-    let doubling = (b.margin - a.margin).max(0.0);
-    let gain = 1.75 * doubling;
-    // The second rate: where the prior slope says the full run would meet the target.
-    let mut r1 = clamp(r0 * 2f64.powf((MARGIN_DB - (b.margin + gain)) / PRIOR_SLOPE_DB));
-    if (r1 / r0).log2().abs() < 0.2 {
-        // Too close to measure a slope: a fifth of an octave away, inside the range.
-        r1 = clamp(if r0 * 1.15 < hi * 0.97 {
-            r0 * 1.15
+    let before = std::time::Instant::now();
+    let mut last = measure(&mut model, &first, FIRST, false, &mut progress)?;
+    // What a trial costs beyond its training (packing, decoding, measuring).
+    let mut overhead = (before.elapsed().as_secs_f64() - last.seconds).max(0.0);
+
+    // 2. Moves between rates, each measured on its file.
+    let mut slope = PRIOR_SLOPE_DB;
+    let mut seen: Vec<Trial> = vec![last.clone()];
+    // The smallest model that reached the targets so far, to go back to when a move takes
+    // out too much.
+    let mut best: Option<(Model, Shape, Trial)> = None;
+    keep(&mut best, &model, &shape, &last);
+    let mut restarted = false;
+    // Runs' lengths spent, and the seed of the next move's draws.
+    let (mut spent, mut seed) = (FIRST, 0u64);
+    loop {
+        if (0.0..=ACCEPT_DB).contains(&last.margin) {
+            break;
+        }
+        seed += 1;
+        // The next run, with its pricing and measuring, must end within the total: by its
+        // share of a run, and with a time budget by the clock too.
+        let elapsed = total.elapsed().as_secs_f64();
+        let left = if run_seconds.is_infinite() {
+            TOTAL - spent
         } else {
-            r0 / 1.15
-        });
+            (TOTAL - spent).min((TOTAL * run_seconds - elapsed - 2.0 * overhead) / run_seconds)
+        };
+        let fits = |length: f64| length <= left + 1e-9;
+        // A move never goes to a rate at or below one seen to miss.
+        let miss = seen
+            .iter()
+            .filter(|t| t.margin < 0.0)
+            .map(|t| t.bppc)
+            .fold(0.0, f64::max);
+        if last.margin < 0.0 && !restarted && fits(FIRST) {
+            // Short: channels added to a trained model barely help in a short continued run
+            // (measured: a quarter of a dB for 30% more rate), nor does training it on (0.06
+            // dB for 0.4 of a run), so a fresh run at a rate that should land over the
+            // target, which moves then trim.
+            (restarted, spent) = (true, spent + FIRST);
+            let aim = last.bppc * 2f64.powf((OVER_DB - last.margin) / RESTART_SLOPE_DB);
+            let (_, highest) = crate::profile::rate_range(&shape.hidden, &rate_of);
+            let aim = aim.min(last.bppc * 4.0).min(highest * 0.97);
+            let Ok(fitted) = crate::profile::fit_rate(aim, 0.1, &shape.hidden, &rate_of) else {
+                break;
+            };
+            shape = fitted.shape;
+            model = crate::train::init_model(&fit, &shape, options.train.seed);
+            model.addressing = options.addressing;
+            if options.train.latent_init == crate::train::LatentInit::Pca {
+                crate::train::latents_from_data(&mut model, &fit);
+            }
+            let mut o = first.clone();
+            o.bppc = Some((fitted.bppc * 1000.0).round() / 1000.0);
+            let t = measure(&mut model, &o, FIRST, false, &mut progress)?;
+            keep(&mut best, &model, &shape, &t);
+            seen.push(t.clone());
+            last = t;
+            continue;
+        }
+        if last.margin < 0.0 && best.is_some() {
+            // A move took out too much: back to the smallest model that reached, to take
+            // out fewer (above the rate that missed).
+            let (m, s, t) = best.clone().expect("checked");
+            (model, shape, last) = (m, s, t);
+        }
+        let (removals, length) = if last.margin < 0.0 {
+            // Short after the fresh run: the model trains on as it is, for two moves' time
+            // or what is left (a little is better than nothing).
+            let length = left.min(2.0 * MOVE);
+            if length < MOVE / 2.0 {
+                break;
+            }
+            (Vec::new(), length)
+        } else {
+            let aim = last.bppc * 2f64.powf((AIM_DB - last.margin) / slope);
+            let planned = plan_removal(
+                &model,
+                &shape,
+                data,
+                &rate_of,
+                aim,
+                miss,
+                options.train.seed + seed,
+            );
+            let Some(removals) = planned else { break };
+            if !fits(MOVE) {
+                break;
+            }
+            (removals, MOVE)
+        };
+        spent += length;
+        for &(grid, k) in &removals {
+            model.remove_channel(grid, k);
+        }
+        shape.c0 = model.grid_channels(Grid::G0);
+        shape.c1 = model.grid_channels(Grid::G1);
+        let rate = rate_of(&shape);
+        let mut o = share_of(options, data, length, f64::from(CONTINUE_LR));
+        // The metadata's profile: the rate the shape gives.
+        o.bppc = Some((rate * 1000.0).round() / 1000.0);
+        let before = std::time::Instant::now();
+        let t = measure(&mut model, &o, length, true, &mut progress)?;
+        overhead = overhead.max(before.elapsed().as_secs_f64() - t.seconds);
+        // The slope the move measured (the continued run's own gain makes it read low: it
+        // is only a guide to the next move).
+        let octaves = (t.bppc / last.bppc).log2();
+        if octaves.abs() > 1e-3 {
+            let measured = (t.margin - last.margin) / octaves;
+            if measured.is_finite() {
+                slope = measured.clamp(2.0, 12.0);
+            }
+        }
+        keep(&mut best, &model, &shape, &t);
+        seen.push(t.clone());
+        last = t;
     }
-    let (_, c) = run(r1, 0.25, &mut progress)?;
-    let octaves = (c.bppc / b.bppc).log2();
-    // Short trials understate the slope (a larger shape is further from trained at a
-    // quarter of the time): no less than 3 dB per doubling.
-    let slope = ((c.margin - b.margin) / octaves).clamp(3.0, 15.0);
-    let slope = if slope.is_finite() {
-        slope
-    } else {
-        PRIOR_SLOPE_DB
-    };
-    // From the trial nearer the target (the line is most accurate there).
-    let anchor = if (c.margin + gain).abs() < (b.margin + gain).abs() {
-        &c
-    } else {
-        &b
-    };
-    // At most two octaves from the anchor: further, the line is a guess (and a set whose
-    // PSNR barely moves with the rate at this length would be sent to the largest file).
-    let octaves = ((MARGIN_DB - (anchor.margin + gain)) / slope).clamp(-2.0, 2.0);
-    let rate = clamp(anchor.bppc * 2f64.powf(octaves));
-    let (mut full, _) = run(rate, 1.0, &mut progress)?;
-    full.trials = trials;
-    full.seconds = total.elapsed().as_secs_f64();
-    Ok(full)
+
+    // 3. The smallest file that reached every target, or the best.
+    let pick = trials
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.margin >= 0.0)
+        .min_by(|a, b| a.1.bppc.total_cmp(&b.1.bppc))
+        .or_else(|| {
+            trials
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.margin.total_cmp(&b.1.margin))
+        })
+        .map(|(i, _)| i)
+        .expect("at least the first trial");
+    trials[pick].chosen = true;
+    let mut file = files.swap_remove(pick);
+    file.trials = trials;
+    file.seconds = total.elapsed().as_secs_f64();
+    Ok(file)
 }
 
-/// `options` aimed at `rate`, for `length` of a full run (its time budget, or its steps
-/// when it has no budget).
-fn shortened(options: &Options, data: &TextureSetData, rate: f64, length: f64) -> Options {
+/// Keeps `model` as `best` when its trial reached the targets at a smaller rate.
+fn keep(best: &mut Option<(Model, Shape, Trial)>, model: &Model, shape: &Shape, t: &Trial) {
+    if t.margin >= 0.0 && best.as_ref().is_none_or(|(_, _, b)| t.bppc < b.bppc) {
+        *best = Some((model.clone(), shape.clone(), t.clone()));
+    }
+}
+
+/// The channels to take out so that the rate falls to `aim` (at least one, and never to a
+/// rate at or below `miss`): the ones whose loss per bit saved is least. `None`: none can go.
+fn plan_removal(
+    model: &Model,
+    shape: &Shape,
+    data: &TextureSetData,
+    rate_of: &impl Fn(&Shape) -> f64,
+    aim: f64,
+    miss: f64,
+    seed: u64,
+) -> Option<Vec<(Grid, u32)>> {
+    let costs = channel_costs(model, data, seed);
+    let rate = rate_of(shape);
+    let step = |grid: Grid| {
+        let mut s = shape.clone();
+        match grid {
+            Grid::G0 => s.c0 -= 1,
+            Grid::G1 => s.c1 -= 1,
+        }
+        rate - rate_of(&s)
+    };
+    let (bits0, bits1) = (step(Grid::G0), step(Grid::G1));
+    let mut order: Vec<(Grid, u32, f64)> = costs
+        .into_iter()
+        .map(|(g, k, c)| (g, k, c / if g == Grid::G0 { bits0 } else { bits1 }))
+        .collect();
+    order.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let mut s = shape.clone();
+    let mut chosen: Vec<(Grid, u32)> = Vec::new();
+    for (grid, k, _) in order {
+        let mut next = s.clone();
+        match grid {
+            Grid::G0 if next.c0 > 1 => next.c0 -= 1,
+            Grid::G1 if next.c1 > 1 => next.c1 -= 1,
+            _ => continue,
+        }
+        let r = rate_of(&next);
+        if r <= miss * 1.0005 || next.check().is_err() {
+            continue;
+        }
+        s = next;
+        chosen.push((grid, k));
+        if r <= aim {
+            break;
+        }
+    }
+    if chosen.is_empty() {
+        return None;
+    }
+    // Highest index first, so that each index still names its channel.
+    chosen.sort_by_key(|&(_, k)| std::cmp::Reverse(k));
+    Some(chosen)
+}
+
+/// A mip's sampled texels, their targets, and each texel's weight in the pooled MSE.
+type Sample = (u32, Vec<(u32, u32)>, Vec<f32>, f64);
+
+/// Texels of mip 0 sampled to price the channels (fewer on each coarser mip, in
+/// proportion to its area, at least 64).
+const COST_TEXELS: u32 = 16384;
+
+/// What each latent channel is worth: the rise of the pooled MSE, on a sample of texels of
+/// every mip, when the channel is set to its mean ([`Model::flatten_channel`]).
+fn channel_costs(model: &Model, data: &TextureSetData, seed: u64) -> Vec<(Grid, u32, f64)> {
+    use rayon::prelude::*;
+    let fit = data.network_view();
+    let c = model.channels();
+    let mut rng = Rng::stream(seed, 0xC057, 0);
+    // Per mip: the texels, their targets, and each texel's weight in the pooled MSE.
+    let area = |m: u32| {
+        let (w, h) = model.mip_size(m);
+        f64::from(w) * f64::from(h)
+    };
+    let samples: Vec<Sample> = (0..model.mip_count)
+        .map(|m| {
+            let (w, h) = model.mip_size(m);
+            let n = (COST_TEXELS >> (2 * m).min(31)).max(64).min(w * h);
+            let texels: Vec<(u32, u32)> = (0..n).map(|_| (rng.below(w), rng.below(h))).collect();
+            let target = &fit.mips[m as usize].data;
+            let targets = texels
+                .iter()
+                .flat_map(|&(x, y)| {
+                    let at = (y as usize * w as usize + x as usize) * c;
+                    target[at..at + c].iter().copied()
+                })
+                .collect();
+            (m, texels, targets, area(m) / f64::from(n))
+        })
+        .collect();
+    let mse = |model: &Model| {
+        let mut work = model.tile_work();
+        let mut out = vec![0.0f32; crate::model::TILE * c];
+        let (mut sum, mut weight) = (0.0f64, 0.0f64);
+        for (m, texels, targets, w) in &samples {
+            for (t, y) in texels
+                .chunks(crate::model::TILE)
+                .zip(targets.chunks(crate::model::TILE * c))
+            {
+                let out = &mut out[..t.len() * c];
+                model.forward(*m, t, &mut work, out);
+                let e: f64 = out
+                    .iter()
+                    .zip(y)
+                    .map(|(a, b)| f64::from(a - b).powi(2))
+                    .sum();
+                sum += e * w;
+                weight += t.len() as f64 * w;
+            }
+        }
+        sum / weight / c as f64
+    };
+    let base = mse(model);
+    let candidates: Vec<(Grid, u32)> = [Grid::G0, Grid::G1]
+        .into_iter()
+        .flat_map(|g| (0..model.grid_channels(g)).map(move |k| (g, k)))
+        .collect();
+    candidates
+        .into_par_iter()
+        .map(|(g, k)| {
+            let mut m = model.clone();
+            m.flatten_channel(g, k);
+            (g, k, (mse(&m) - base).max(0.0))
+        })
+        .collect()
+}
+
+/// The seconds of one run: its time budget (or the default one for the set's size); a
+/// step run's, as it comes (no bound: the moves are then bounded by their count).
+fn run_seconds(options: &Options, data: &TextureSetData) -> f64 {
+    match (options.train.steps, options.train.time_budget) {
+        (Some(_), None) => f64::INFINITY,
+        (_, budget) => budget
+            .unwrap_or_else(|| crate::train::default_time_budget(data.width, data.height))
+            .as_secs_f64(),
+    }
+}
+
+/// `options` for `length` of a run (its time budget, or its steps when it has no budget),
+/// learning rates times `lr`, with no target.
+fn share_of(options: &Options, data: &TextureSetData, length: f64, lr: f64) -> Options {
     let mut o = options.clone();
     o.target = None;
-    o.bppc = Some(rate);
     let t = &mut o.train;
+    t.lr_latents *= lr as f32;
+    t.lr_network *= lr as f32;
     match (t.steps, t.time_budget) {
         (Some(n), None) => t.steps = Some(((f64::from(n) * length).ceil() as u32).max(1)),
         (steps, budget) => {

@@ -262,12 +262,13 @@ fn rates_out_of_reach_are_refused_and_small_sets_keep_the_profile_shape() {
     }
 }
 
-/// Rate control: three short trials, then the full run at the predicted rate, each reported;
-/// the file is the last run's; a target far below what the first rate gives ends at a
-/// smaller file, one far above at a larger one; an unknown channel is refused by name.
+/// Rate control: a first run, then moves that take channels out of the trained model (or a
+/// fresh run at a higher rate when the first is short), each reported; the file is the
+/// smallest that reached the target (else the best), marked chosen; the trials' lengths
+/// add up to at most two runs; an unknown channel is refused by name.
 #[test]
 fn a_quality_target_searches_the_rate_in_trials() {
-    use ntc_train::target::QualityTarget;
+    use ntc_train::target::{FIRST, QualityTarget};
     let data = ntc_train::bench::synthetic_set(192, 160, 4);
     let run = |target: QualityTarget| {
         let mut o = Options {
@@ -275,7 +276,7 @@ fn a_quality_target_searches_the_rate_in_trials() {
             target: Some(target),
             ..Options::default()
         };
-        // A step run: its trials are 1/8, 1/4, 1/4 and all of 64 steps.
+        // A step run: the first trial is 80% of 64 steps, each move 20%.
         o.train.steps = Some(64);
         o.train.batch = 256;
         o.train.threads = 1;
@@ -293,26 +294,61 @@ fn a_quality_target_searches_the_rate_in_trials() {
             psnr: Some(db),
             channels: Vec::new(),
         });
-        assert_eq!(c.trials, reported);
-        let lengths: Vec<f64> = c.trials.iter().map(|t| t.length).collect();
-        assert_eq!(lengths, [0.125, 0.25, 0.25, 1.0]);
-        // The same rate (the metadata's step count differs by a digit).
-        assert!((c.trials[0].bppc - c.trials[1].bppc).abs() < 1e-3);
-        let (first, last) = (&c.trials[0], c.trials.last().unwrap());
-        assert_eq!(c.training.steps, 64);
-        assert_eq!(last.psnr, c.quality.psnr);
-        assert!((last.margin - (c.quality.psnr - db)).abs() < 1e-12);
+        // As reported while it ran (which file is chosen is known only at the end).
+        let unmarked: Vec<_> = c
+            .trials
+            .iter()
+            .map(|t| ntc_train::target::Trial {
+                chosen: false,
+                ..t.clone()
+            })
+            .collect();
+        assert_eq!(unmarked, reported);
+        assert!(c.trials.len() >= 2, "{db} dB: {:?}", c.trials);
+        let first = &c.trials[0];
+        assert!(first.length == FIRST && !first.continued);
+        let spent: f64 = c.trials.iter().map(|t| t.length).sum();
+        assert!(spent <= 2.0 + 1e-9, "{db} dB: {spent} runs");
+        let kept: Vec<_> = c.trials.iter().filter(|t| t.chosen).collect();
+        assert_eq!(kept.len(), 1, "{db} dB: {:?}", c.trials);
+        let kept = kept[0];
+        assert_eq!(kept.psnr, c.quality.psnr);
+        assert!((kept.margin - (c.quality.psnr - db)).abs() < 1e-12);
         let file = ntc_format::bppc(c.bytes, data.width, data.height, data.channel_count());
-        assert_eq!(last.bppc, file);
-        assert_eq!(last.bppc < first.bppc, smaller, "{db} dB: {:?}", c.trials);
+        assert_eq!(kept.bppc, file);
+        // The file itself: its latent channels are the chosen trial's.
+        let l0 = &c.material.latents.levels[0];
+        assert_eq!((l0.g0.channels, l0.g1.channels), kept.channels);
+        if smaller {
+            // Far over the target: moves take channels out, each to a smaller file, and
+            // the smallest (all reach 10 dB) is the result.
+            assert!(c.trials[1..].iter().all(|t| t.continued), "{:?}", c.trials);
+            for w in c.trials.windows(2) {
+                assert!(w[1].bppc < w[0].bppc, "{:?}", c.trials);
+            }
+            assert!(c.trials.iter().all(|t| t.margin >= 0.0));
+            assert!(kept.bppc < first.bppc && kept == c.trials.last().unwrap());
+            // Every trial with the steps it was given: 52 then 13 each.
+            assert!(c.training.steps <= 13, "{}", c.training.steps);
+        } else {
+            // Out of reach: a fresh run at a higher rate, trained on for the time left;
+            // the best file is the result.
+            assert_eq!(c.trials.len(), 3, "{:?}", c.trials);
+            assert!(!c.trials[1].continued && c.trials[1].bppc > first.bppc);
+            assert!(c.trials[2].continued && c.trials[2].channels == c.trials[1].channels);
+            assert!((spent - 2.0).abs() < 1e-9, "{spent}");
+            assert!(c.trials.iter().all(|t| t.margin < 0.0));
+            let best = c.trials.iter().map(|t| t.margin).fold(f64::MIN, f64::max);
+            assert_eq!(kept.margin, best);
+        }
     }
     // A channel target counts: the margin is the worst of the pooled and the channel's.
     let (c, _) = run(QualityTarget {
         psnr: Some(10.0),
         channels: vec![("c1".to_string(), 75.0)],
     });
-    let last = c.trials.last().unwrap();
-    assert!((last.margin - (c.quality.psnr_per_channel[1] - 75.0)).abs() < 1e-12);
+    let kept = c.trials.iter().find(|t| t.chosen).unwrap();
+    assert!((kept.margin - (c.quality.psnr_per_channel[1] - 75.0)).abs() < 1e-12);
     let mut o = Options {
         target: Some(QualityTarget {
             psnr: None,

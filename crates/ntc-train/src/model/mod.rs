@@ -9,13 +9,15 @@
 //! - `gather`: a tile's network inputs, with simulated-quantization noise when training;
 //! - `forward`: the layers over a tile, and the batched decode of a whole mip;
 //! - `backward`: the loss gradient through the layers into the weights and the latents;
-//! - `convert`: to and from a `.ntc` material.
+//! - `convert`: to and from a `.ntc` material;
+//! - `channels`: latent channels taken out of a trained model (rate control).
 //!
 //! The products run in [`crate::kernels`] with the model's [`Kernel`]; the loops around
 //! them are compiled once per instruction set (`instantiate!`) and picked by the same
 //! kernel (`dispatch!`).
 
 mod backward;
+mod channels;
 mod convert;
 mod forward;
 #[cfg(target_arch = "x86_64")]
@@ -24,6 +26,7 @@ mod gather;
 pub mod params;
 
 pub use crate::kernels::Kernel;
+pub use channels::Grid;
 pub use convert::{material_from_model, texture_set_of};
 pub use params::{Dense, LatentGrid, Model, ModelLevel, Quant};
 

@@ -176,9 +176,10 @@ pub struct Settings {
     #[arg(long, value_name = "BPPC", value_parser = bppc,
           conflicts_with_all = ["g0_divisor", "c0", "b0", "c1", "b1"])]
     pub bppc: Option<f64>,
-    /// Experimental: find the smallest file whose pooled PSNR reaches this many dB (three
-    /// short trials, then one run at the predicted rate: about 1.6 times one run's time
-    /// budget; it may overshoot the target, docs/TRAINING.md "Rate control").
+    /// Find the smallest file whose pooled PSNR reaches this many dB, in at most twice one
+    /// run's time: a run at the first rate (--bppc or the profile's), then latent channels
+    /// taken out of the trained model, each step trained on and measured (docs/TRAINING.md
+    /// "Rate control").
     #[arg(long, value_name = "DB", help_heading = "Rate control")]
     pub target_psnr: Option<f64>,
     /// A channel (normal.x) or a map (normal: each of its channels) that must reach DB too;

@@ -50,9 +50,12 @@ pub fn run(args: &CompressArgs) -> Result<()> {
             Event::Trial(t) => {
                 reporter.finish();
                 eprintln!(
-                    "trial: {:.3} BPPC for {} of the run's length: PSNR {:.2} dB, {:+.2} dB from the target ({:.0} s)",
+                    "trial: {:.3} BPPC (c0 {}, c1 {}), {} for {:.0}% of a run's length: PSNR {:.2} dB, {:+.2} dB from the target ({:.0} s)",
                     t.bppc,
-                    share(t.length),
+                    t.channels.0,
+                    t.channels.1,
+                    if t.continued { "continued" } else { "trained" },
+                    t.length * 100.0,
                     t.psnr,
                     t.margin,
                     t.seconds
@@ -63,17 +66,17 @@ pub fn run(args: &CompressArgs) -> Result<()> {
         },
     )?;
     reporter.finish();
-    if let Some(last) = c.trials.last() {
-        let verdict = if last.margin >= 0.0 {
-            format!("reached, {:+.2} dB", last.margin)
+    if let Some(kept) = c.trials.iter().find(|t| t.chosen) {
+        let verdict = if kept.margin >= 0.0 {
+            format!("reached, {:+.2} dB", kept.margin)
         } else {
-            format!("missed by {:.2} dB", -last.margin)
+            format!("missed by {:.2} dB", -kept.margin)
         };
         println!(
-            "target {verdict}: {} runs in {:.0} s, the last at {:.3} BPPC",
+            "target {verdict}: {} trials in {:.0} s, the file is the one at {:.3} BPPC",
             c.trials.len(),
             c.seconds,
-            last.bppc
+            kept.bppc
         );
     }
     let secs = c.training.elapsed.as_secs_f64();
@@ -90,15 +93,6 @@ pub fn run(args: &CompressArgs) -> Result<()> {
         options.train.threads
     );
     Ok(())
-}
-
-/// A share of a run: "1/8", "1/4", "all".
-fn share(length: f64) -> String {
-    if length >= 1.0 {
-        "all".to_string()
-    } else {
-        format!("1/{:.0}", 1.0 / length)
-    }
 }
 
 /// One line on the shape to train: grids, channels, bits, network, and its rate.
