@@ -221,6 +221,11 @@ impl Options {
             "--batch must be between 1 and 16777216 texels"
         );
         ensure!(t.threads >= 1, "--threads must be at least 1");
+        ensure!(
+            (1.0..=16.0).contains(&t.batch_growth),
+            "--batch-growth must be 1 to 16, not {}",
+            t.batch_growth
+        );
         for (name, lr) in [
             ("--lr-latents", t.lr_latents),
             ("--lr-network", t.lr_network),

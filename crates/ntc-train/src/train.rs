@@ -34,8 +34,15 @@ pub struct TrainConfig {
     /// Most optimiser steps (the last `finetune_fraction` of the run with frozen, rounded
     /// latents). `None`: as many as [`TrainConfig::time_budget`] allows.
     pub steps: Option<u32>,
-    /// Texels per step.
+    /// Texels per step, on average over the run (see [`TrainConfig::batch_growth`]).
     pub batch: usize,
+    /// How many times larger the last step's batch is than the first's: the batch grows
+    /// linearly over the run (by the schedule's fraction) from `2 / (1 + g)` to
+    /// `2 g / (1 + g)` of `batch`, so the run draws as many texels as at a constant `batch`
+    /// and its steps cost as much on average (1: constant). 3 measured best
+    /// (`docs/TRAINING.md`, "Defaults, by measurement"): the late, low-rate steps average
+    /// more texels, which is what an annealed rate wants.
+    pub batch_growth: f32,
     /// Seed of every random draw.
     pub seed: u64,
     /// Worker threads (the result depends on it: each thread sums its own share).
@@ -83,6 +90,7 @@ impl Default for TrainConfig {
         TrainConfig {
             steps: None,
             batch: 8192,
+            batch_growth: 3.0,
             seed: 0,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             lr_latents: 0.12,
@@ -96,6 +104,17 @@ impl Default for TrainConfig {
             latent_init: LatentInit::Uniform,
         }
     }
+}
+
+/// The batch of a step `fraction` of the way through a run of mean batch `batch` growing
+/// `growth` times ([`TrainConfig::batch_growth`]), at least one texel.
+pub fn batch_at(batch: usize, growth: f32, fraction: f32) -> usize {
+    if growth == 1.0 {
+        return batch;
+    }
+    let start = 2.0 / (1.0 + growth);
+    let b = batch as f32 * start * (1.0 + (growth - 1.0) * fraction.clamp(0.0, 1.0));
+    (b.round() as usize).max(1)
 }
 
 /// The training time of a run given neither steps nor a budget: 5 minutes for a 1024^2
@@ -399,6 +418,11 @@ pub fn train(
         (1..=1 << 24).contains(&config.batch),
         "the batch must hold 1 to 16777216 texels"
     );
+    ensure!(
+        (1.0..=16.0).contains(&config.batch_growth),
+        "the batch growth must be 1 to 16, not {}",
+        config.batch_growth
+    );
     let threads = config.threads.max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -487,9 +511,8 @@ fn train_in_pool(
             config.uniform_lod_fraction,
         );
         let (w, h) = model.mip_size(mip);
-        let batch = config
-            .batch
-            .min((w as usize * h as usize).max(crate::model::TILE));
+        let grown = batch_at(config.batch, config.batch_growth, progress_fraction);
+        let batch = grown.min((w as usize * h as usize).max(crate::model::TILE));
         let per_worker = batch.div_ceil(threads);
         let loss_scale = 1.0 / (batch * c) as f32;
         let target = &data.mips[mip as usize];
@@ -892,6 +915,28 @@ fn grid_chunk_impl(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_growing_batch_keeps_its_mean() {
+        assert_eq!(batch_at(8192, 1.0, 0.3), 8192);
+        assert_eq!(batch_at(8192, 3.0, 0.0), 4096);
+        assert_eq!(batch_at(8192, 3.0, 1.0), 12288);
+        assert_eq!(batch_at(8192, 3.0, 2.0), 12288);
+        let n = 1000;
+        let mean = (0..n)
+            .map(|i| batch_at(8192, 3.0, (i as f32 + 0.5) / n as f32) as f64)
+            .sum::<f64>()
+            / f64::from(n);
+        assert!((mean - 8192.0).abs() < 1.0, "{mean}");
+        for w in (0..=10)
+            .map(|i| batch_at(8192, 3.0, i as f32 / 10.0))
+            .collect::<Vec<_>>()
+            .windows(2)
+        {
+            assert!(w[1] > w[0]);
+        }
+        assert_eq!(batch_at(1, 3.0, 0.0), 1);
+    }
 
     /// The fused grid update against the three separate loops it replaced (sum in worker
     /// order, Adam, clamp), bit for bit, in every instantiation this CPU runs; and the

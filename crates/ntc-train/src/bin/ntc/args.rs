@@ -190,7 +190,7 @@ pub struct Settings {
     /// this many.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub steps: Option<u32>,
-    /// Texels per step.
+    /// Texels per step, on average over the run (see --batch-growth).
     #[arg(long, default_value_t = TrainConfig::default().batch)]
     pub batch: usize,
     /// Train for this many seconds; the learning-rate decay and the finetune are fitted to
@@ -211,6 +211,10 @@ pub struct Settings {
     /// Adam learning rate of the network (cosine-annealed to 0).
     #[arg(long, default_value_t = TrainConfig::default().lr_network)]
     pub lr_network: f32,
+    /// How many times the last step's batch exceeds the first's (the batch grows linearly
+    /// over the run, its mean --batch; 1: constant)
+    #[arg(long, default_value_t = TrainConfig::default().batch_growth)]
+    pub batch_growth: f32,
     /// Steps between a level's latent updates (Adam on the gradients summed over them):
     /// more texel-samples per pass over the grids
     #[arg(long, default_value_t = TrainConfig::default().latent_interval,
@@ -293,6 +297,7 @@ impl Settings {
                 threads: self.threads.unwrap_or_else(all_cores),
                 lr_latents: self.lr_latents,
                 lr_network: self.lr_network,
+                batch_growth: self.batch_growth,
                 latent_interval: self.latent_interval,
                 sparse_latents: self.sparse_latents,
                 time_budget: self.time_budget,
