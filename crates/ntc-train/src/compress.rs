@@ -421,13 +421,20 @@ pub(crate) fn train_and_pack(
     shape: &Shape,
     progress: impl FnMut(&Progress),
 ) -> Result<Compressed> {
+    let mut model = fresh_model(data, options, shape);
+    fit_and_pack(data, options, &mut model, progress)
+}
+
+/// An untrained model of `shape` for `data`, as `options` start one (seed, addressing,
+/// latent initialisation).
+pub(crate) fn fresh_model(data: &TextureSetData, options: &Options, shape: &Shape) -> Model {
     let fit = data.network_view();
     let mut model = train::init_model(&fit, shape, options.train.seed);
     model.addressing = options.addressing;
     if options.train.latent_init == train::LatentInit::Pca {
         train::latents_from_data(&mut model, &fit);
     }
-    fit_and_pack(data, options, &mut model, progress)
+    model
 }
 
 /// Trains `model` as it is (fresh, or trained before: rate control continues a model

@@ -30,7 +30,7 @@
 
 use anyhow::{Result, bail, ensure};
 
-use crate::compress::{Compressed, Event, Options, fit_and_pack};
+use crate::compress::{Compressed, Event, Options, fit_and_pack, fresh_model};
 use crate::load::TextureSetData;
 use crate::model::{Grid, Model};
 use crate::profile::Shape;
@@ -168,19 +168,17 @@ pub(crate) fn compress_to_target(
     let chosen = first.choose_shape(data)?;
     progress(Event::Shape(&chosen));
     let mut shape = chosen.shape.clone();
-    let fit = data.network_view();
-    let mut model = crate::train::init_model(&fit, &shape, options.train.seed);
-    model.addressing = options.addressing;
-    if options.train.latent_init == crate::train::LatentInit::Pca {
-        crate::train::latents_from_data(&mut model, &fit);
-    }
+    let mut model = fresh_model(data, options, &shape);
+    // Every trial and its file, in order.
     let mut trials: Vec<Trial> = Vec::new();
     let mut files: Vec<Compressed> = Vec::new();
-    let mut measure = |model: &mut Model,
-                       o: &Options,
-                       length: f64,
-                       continued: bool,
-                       progress: &mut dyn FnMut(Event<'_>)|
+    let measure = |trials: &mut Vec<Trial>,
+                   files: &mut Vec<Compressed>,
+                   model: &mut Model,
+                   o: &Options,
+                   length: f64,
+                   continued: bool,
+                   progress: &mut dyn FnMut(Event<'_>)|
      -> Result<Trial> {
         let c = fit_and_pack(data, o, model, |p| progress(Event::Training(p)))?;
         let trial = Trial {
@@ -199,13 +197,20 @@ pub(crate) fn compress_to_target(
         Ok(trial)
     };
     let before = std::time::Instant::now();
-    let mut last = measure(&mut model, &first, FIRST, false, &mut progress)?;
+    let mut last = measure(
+        &mut trials,
+        &mut files,
+        &mut model,
+        &first,
+        FIRST,
+        false,
+        &mut progress,
+    )?;
     // What a trial costs beyond its training (packing, decoding, measuring).
     let mut overhead = (before.elapsed().as_secs_f64() - last.seconds).max(0.0);
 
     // 2. Moves between rates, each measured on its file.
     let mut slope = PRIOR_SLOPE_DB;
-    let mut seen: Vec<Trial> = vec![last.clone()];
     // The smallest model that reached the targets so far, to go back to when a move takes
     // out too much.
     let mut best: Option<(Model, Shape, Trial)> = None;
@@ -228,7 +233,7 @@ pub(crate) fn compress_to_target(
         };
         let fits = |length: f64| length <= left + 1e-9;
         // A move never goes to a rate at or below one seen to miss.
-        let miss = seen
+        let miss = trials
             .iter()
             .filter(|t| t.margin < 0.0)
             .map(|t| t.bppc)
@@ -246,16 +251,19 @@ pub(crate) fn compress_to_target(
                 break;
             };
             shape = fitted.shape;
-            model = crate::train::init_model(&fit, &shape, options.train.seed);
-            model.addressing = options.addressing;
-            if options.train.latent_init == crate::train::LatentInit::Pca {
-                crate::train::latents_from_data(&mut model, &fit);
-            }
+            model = fresh_model(data, options, &shape);
             let mut o = first.clone();
             o.bppc = Some((fitted.bppc * 1000.0).round() / 1000.0);
-            let t = measure(&mut model, &o, FIRST, false, &mut progress)?;
+            let t = measure(
+                &mut trials,
+                &mut files,
+                &mut model,
+                &o,
+                FIRST,
+                false,
+                &mut progress,
+            )?;
             keep(&mut best, &model, &shape, &t);
-            seen.push(t.clone());
             last = t;
             continue;
         }
@@ -301,7 +309,15 @@ pub(crate) fn compress_to_target(
         // The metadata's profile: the rate the shape gives.
         o.bppc = Some((rate * 1000.0).round() / 1000.0);
         let before = std::time::Instant::now();
-        let t = measure(&mut model, &o, length, true, &mut progress)?;
+        let t = measure(
+            &mut trials,
+            &mut files,
+            &mut model,
+            &o,
+            length,
+            true,
+            &mut progress,
+        )?;
         overhead = overhead.max(before.elapsed().as_secs_f64() - t.seconds);
         // The slope the move measured (the continued run's own gain makes it read low: it
         // is only a guide to the next move).
@@ -313,7 +329,6 @@ pub(crate) fn compress_to_target(
             }
         }
         keep(&mut best, &model, &shape, &t);
-        seen.push(t.clone());
         last = t;
     }
 
