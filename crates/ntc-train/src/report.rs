@@ -27,10 +27,39 @@ pub struct ReportConfig {
     pub baselines: Vec<BcProfile>,
     /// Training settings for every NTC run (its `time_budget` is the per-run budget).
     pub train: TrainConfig,
+    /// Also train NTC at a third of each set's BC medium rate (its
+    /// [`Measurement::ntc_target_bppc`], the figure `ntc eval --baseline bc-medium` gives),
+    /// the comparison the project's quality aim is stated in. BC medium is encoded for it
+    /// even when `baselines` leaves it out.
+    pub third_of_bc_medium: bool,
+}
+
+impl ReportConfig {
+    /// How many runs (codecs) one set takes.
+    pub fn runs_per_set(&self) -> usize {
+        let extra_medium = !self.baselines.contains(&BcProfile::Medium);
+        self.profiles.len()
+            + self.baselines.len()
+            + usize::from(self.third_of_bc_medium) * (1 + usize::from(extra_medium))
+    }
+}
+
+/// The NTC profile name of [`ReportConfig::third_of_bc_medium`]'s runs (their label is
+/// `NTC 1/3 BC medium`).
+pub const THIRD_OF_BC_MEDIUM: &str = "1/3 BC medium";
+
+/// What the kept `.ntc` file of a run is called after: the profile, or `third-bc-medium`.
+fn file_tag(profile: &str) -> &str {
+    if profile == THIRD_OF_BC_MEDIUM {
+        "third-bc-medium"
+    } else {
+        profile
+    }
 }
 
 /// Runs every codec of `config` on `set`, calling `done` after each. NTC materials are
-/// handed to `keep` (e.g. to be written next to the report) with their profile.
+/// handed to `keep` (e.g. to be written next to the report) with a name for the file: the
+/// profile, or `third-bc-medium`.
 ///
 /// # Errors
 /// A training failure, or what `keep` returns.
@@ -38,7 +67,7 @@ pub fn run_set(
     name: &str,
     set: &TextureSetData,
     config: &ReportConfig,
-    mut keep: impl FnMut(Profile, &ntc_format::Material) -> Result<()>,
+    mut keep: impl FnMut(&str, &ntc_format::Material) -> Result<()>,
     mut done: impl FnMut(&Row),
 ) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
@@ -47,16 +76,53 @@ pub fn run_set(
         done(&r);
         rows.push(r);
     }
-    for &profile in &config.profiles {
+    let mut runs: Vec<(Options, String)> = config
+        .profiles
+        .iter()
+        .map(|&profile| {
+            let options = Options {
+                profile,
+                train: config.train.clone(),
+                ..Options::default()
+            };
+            (options, format!("profile {profile}"))
+        })
+        .collect();
+    if config.third_of_bc_medium {
+        let medium = Codec::Bc {
+            profile: BcProfile::Medium.name().to_string(),
+        };
+        let aim = match rows.iter().find(|r| r.codec == medium) {
+            Some(r) => r.ntc_target_bppc,
+            None => {
+                let r = baseline::measure(name, set, BcProfile::Medium);
+                done(&r);
+                let aim = r.ntc_target_bppc;
+                rows.push(r);
+                aim
+            }
+        }
+        .context("BC medium's measurement has no NTC target rate")?;
         let options = Options {
-            profile,
+            bppc: Some(aim),
             train: config.train.clone(),
             ..Options::default()
         };
+        runs.push((options, format!("{aim:.3} BPPC (a third of BC medium's)")));
+    }
+    for (options, what) in runs {
         let compressed = compress::compress_set(set, &options, |_| {})
-            .with_context(|| format!("training {name} at profile {profile}"))?;
-        keep(profile, &compressed.material)?;
-        let r = compressed.measurement(name, set);
+            .with_context(|| format!("training {name} at {what}"))?;
+        let mut r = compressed.measurement(name, set);
+        if options.bppc.is_some() {
+            r.codec = Codec::Ntc {
+                profile: THIRD_OF_BC_MEDIUM.to_string(),
+            };
+        }
+        let Codec::Ntc { profile } = &r.codec else {
+            unreachable!("an NTC run measures as NTC")
+        };
+        keep(file_tag(profile), &compressed.material)?;
         done(&r);
         rows.push(r);
     }
@@ -120,7 +186,7 @@ pub fn run(run: &ReportRun, mut progress: impl FnMut(&str)) -> Result<Vec<PathBu
     std::fs::create_dir_all(out.join("ntc"))
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     let config = &run.config;
-    let runs = sets.len() * (config.profiles.len() + config.baselines.len());
+    let runs = sets.len() * config.runs_per_set();
     let machine = format!(
         "{}, {} threads",
         crate::bench::cpu_name(),
@@ -141,8 +207,8 @@ pub fn run(run: &ReportRun, mut progress: impl FnMut(&str)) -> Result<Vec<PathBu
             name,
             &data,
             config,
-            |profile, material| {
-                let path = out.join("ntc").join(format!("{name}_{profile}.ntc"));
+            |tag, material| {
+                let path = out.join("ntc").join(format!("{name}_{tag}.ntc"));
                 material
                     .write_to_path(&path)
                     .with_context(|| format!("cannot write {}", path.display()))
@@ -166,12 +232,21 @@ pub fn run(run: &ReportRun, mut progress: impl FnMut(&str)) -> Result<Vec<PathBu
     let preamble = format!(
         "# Rate-distortion report\n\nMade by `ntc report` (ntc-rs {}) in {:.0} min on {machine}:\n\n```sh\n{}\n```\n\nNTC: each profile trained for a {budget} s budget (seed {}, batch {}); BC: `block_compression` \
          (BC7 \"basic\"), every mip encoded. PSNR pooled over all channels and all mips down to 4x4, \
-         BPPC counts every stored byte of all mips over mip 0's texels x channels.\n",
+         BPPC counts every stored byte of all mips over mip 0's texels x channels.{}\n",
         env!("CARGO_PKG_VERSION"),
         started.elapsed().as_secs_f64() / 60.0,
-        run.command.join(" "),
+        run.command
+            .iter()
+            .map(|a| if a.is_empty() { "''" } else { a.as_str() })
+            .collect::<Vec<_>>()
+            .join(" "),
         config.train.seed,
         config.train.batch,
+        if config.third_of_bc_medium {
+            " NTC 1/3 BC medium: trained for a third of each set's BC medium BPPC (as `--bppc`)."
+        } else {
+            ""
+        },
     );
     ntc_format::write_atomic(&files[0], markdown(&rows, &preamble).as_bytes())?;
     let mut png = std::io::Cursor::new(Vec::new());

@@ -775,6 +775,47 @@ fn report_runs_codecs_and_agrees_with_eval() {
 
     // Nothing is replaced without --force; bad sets fail before any work.
     assert_fails(&args(&[]), "already exists");
+
+    // At a third of BC medium's rate: BC medium is encoded for it though no baseline is
+    // asked for, and the NTC file is within the rate tolerance of the figure `eval` gives.
+    let third = t.path("third");
+    let o = ntc(&[
+        "report",
+        mat.to_str().unwrap(),
+        "-o",
+        third.to_str().unwrap(),
+        "--profiles",
+        "",
+        "--baselines",
+        "",
+        "--third-of-bc-medium",
+        "--time-budget",
+        "20",
+        "--steps",
+        "20",
+        "--batch",
+        "256",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("[2/2] Small NTC 1/3 BC medium"),
+        "{}",
+        stderr(&o)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(third.join("results.json")).unwrap())
+            .unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["codec"]["kind"], "bc");
+    assert_eq!(rows[1]["codec"]["profile"], "1/3 BC medium");
+    let aim = b["ntc_target_bppc"].as_f64().unwrap();
+    let got = rows[1]["bppc"].as_f64().unwrap();
+    assert!((got / aim - 1.0).abs() <= 0.02, "{got} BPPC for {aim}");
+    assert!(third.join("ntc").join("Small_third-bc-medium.ntc").exists());
+    let md = std::fs::read_to_string(third.join("report.md")).unwrap();
+    assert!(md.contains("--profiles '' --baselines ''"), "{md}");
+    assert!(md.contains("| Small | "), "{md}");
     let o = ntc(&[
         "report",
         mat.to_str().unwrap(),

@@ -110,6 +110,28 @@ pub struct BatchArgs {
     pub settings: Settings,
 }
 
+/// A comma-separated list in one argument, where an empty value is an empty list (which
+/// clap's `value_delimiter` cannot say: it parses `''` as one empty item).
+#[derive(Clone, Debug, PartialEq)]
+pub struct List<T>(pub Vec<T>);
+
+impl<T> std::str::FromStr for List<T>
+where
+    T: std::str::FromStr,
+    T::Err: std::fmt::Display,
+{
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        s.split(',')
+            .map(str::trim)
+            .filter(|item| !item.is_empty())
+            .map(|item| item.parse().map_err(|e: T::Err| e.to_string()))
+            .collect::<Result<_, _>>()
+            .map(List)
+    }
+}
+
 /// `--time-budget SECS`: a positive number of seconds.
 fn time_budget(s: &str) -> Result<Duration, String> {
     let secs: f64 = s.parse().map_err(|e| format!("{e}"))?;
@@ -443,12 +465,16 @@ pub struct ReportArgs {
     /// Output folder (created if missing): report.md, results.json, rd.png, ntc/*.ntc.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// NTC profiles to train.
-    #[arg(long, value_delimiter = ',', default_value = "0.2,0.5,1.0,2.25")]
-    pub profiles: Vec<Profile>,
-    /// BC baselines to encode (empty for none).
-    #[arg(long, value_delimiter = ',', default_value = "bc-medium,bc-high")]
-    pub baselines: Vec<BcProfile>,
+    /// NTC profiles to train, comma-separated (an empty value, `--profiles ''`, for none).
+    #[arg(long, default_value = "0.2,0.5,1.0,2.25")]
+    pub profiles: List<Profile>,
+    /// BC baselines to encode, comma-separated (`--baselines ''` for none).
+    #[arg(long, default_value = "bc-medium,bc-high")]
+    pub baselines: List<BcProfile>,
+    /// Also train NTC at a third of each set's BC medium rate (`ntc eval --baseline
+    /// bc-medium`'s `ntc_target_bppc`), as `--bppc` would: the row `NTC 1/3 BC medium`.
+    #[arg(long)]
+    pub third_of_bc_medium: bool,
     /// Training time per NTC run, in seconds.
     #[arg(long, value_name = "SECS", default_value = "100", value_parser = time_budget)]
     pub time_budget: Duration,

@@ -25,9 +25,10 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         sets: args.sets.clone(),
         output: args.output.clone(),
         config: ReportConfig {
-            profiles: args.profiles.clone(),
-            baselines: args.baselines.clone(),
+            profiles: args.profiles.0.clone(),
+            baselines: args.baselines.0.clone(),
             train: options.train,
+            third_of_bc_medium: args.third_of_bc_medium,
         },
         max_size: args.max_size,
         force: args.force,
