@@ -7,7 +7,7 @@ use std::time::Duration;
 use ntc_format::{Limits, Material, ReferenceDecoder};
 use ntc_train::bench::synthetic_set;
 use ntc_train::load::TextureSetData;
-use ntc_train::model::{Kernel, Model};
+use ntc_train::model::{Kernel, LossWeights, Model};
 use ntc_train::profile::Shape;
 use ntc_train::rng::Rng;
 use ntc_train::train::{TrainConfig, init_model, train};
@@ -53,7 +53,14 @@ fn sse_and_grads_noisy(
     let mut work = model.tile_work();
     let mut grads = model.grads();
     let sse = model.train_pass(
-        mip, texels, &target, noise, true, 1.0, &mut work, &mut grads,
+        mip,
+        texels,
+        &target,
+        noise,
+        true,
+        LossWeights::uniform(1.0),
+        &mut work,
+        &mut grads,
     );
     (sse, grads)
 }
@@ -436,6 +443,178 @@ fn every_kernel_agrees_with_the_scalar_path() {
             }
         }
     }
+}
+
+/// Per-texel loss weights (error-driven sampling's importance weights), in every kernel
+/// this CPU has: a weight of 0 leaves a texel out of the gradients, 1 keeps it as the
+/// unweighted pass has it, and 3 on every texel is the scale 3; the returned loss is the
+/// unweighted sum of squared errors.
+#[test]
+fn per_texel_loss_weights_scale_each_texels_gradient() {
+    let data = synthetic_set(40, 24, 5);
+    let mut rng = Rng::new(4);
+    let base = init_model(&data, &Shape::profile("1.0").unwrap(), 2);
+    let texels: Vec<(u32, u32)> = (0..90).map(|_| (rng.below(40), rng.below(24))).collect();
+    let c = base.channels();
+    let target: Vec<f32> = texels
+        .iter()
+        .flat_map(|&(x, y)| {
+            let at = (y * 40 + x) as usize * c;
+            data.mips[0].data[at..at + c].to_vec()
+        })
+        .collect();
+    let pass = |m: &Model, texels: &[(u32, u32)], target: &[f32], loss: LossWeights<'_>| {
+        let mut grads = m.grads();
+        let sse = m.train_pass(
+            0,
+            texels,
+            target,
+            None,
+            true,
+            loss,
+            &mut m.tile_work(),
+            &mut grads,
+        );
+        (sse, grads)
+    };
+    // The first 50 texels count, the other 40 do not (spanning a tile boundary).
+    let keep: Vec<f32> = (0..90).map(|t| if t < 50 { 1.0 } else { 0.0 }).collect();
+    for kernel in Kernel::ALL {
+        let mut m = base.clone();
+        if !m.set_kernel(kernel) {
+            eprintln!("{kernel:?}: not supported on this CPU, not checked");
+            continue;
+        }
+        let (sse_all, all) = pass(&m, &texels, &target, LossWeights::uniform(1.0));
+        let (sse_kept, kept) = pass(
+            &m,
+            &texels,
+            &target,
+            LossWeights {
+                scale: 1.0,
+                per_texel: Some(&keep),
+            },
+        );
+        let (_, first) = pass(
+            &m,
+            &texels[..50],
+            &target[..50 * c],
+            LossWeights::uniform(1.0),
+        );
+        assert_eq!(sse_kept, sse_all, "{kernel:?}: the loss is unweighted");
+        let d = grads_distance(&kept, &first);
+        assert!(d <= 1e-5, "{kernel:?}: weight 0 leaves a texel out ({d:e})");
+        assert!(
+            grads_distance(&all, &first) > 1e-2,
+            "{kernel:?}: the 40 texels matter"
+        );
+        let three = vec![3.0f32; 90];
+        let (_, tripled) = pass(
+            &m,
+            &texels,
+            &target,
+            LossWeights {
+                scale: 1.0,
+                per_texel: Some(&three),
+            },
+        );
+        let (_, scaled) = pass(&m, &texels, &target, LossWeights::uniform(3.0));
+        let d = grads_distance(&tripled, &scaled);
+        assert!(d <= 1e-5, "{kernel:?}: weight 3 is scale 3 ({d:e})");
+    }
+}
+
+/// Error-driven sampling (`TrainConfig::error_sampling`) trains as well as uniform
+/// sampling on a small generated set (within 0.5 dB: its weights keep the loss the plain
+/// mean), is a function of the seed, and a share outside 0 to 0.9 is refused by name.
+#[test]
+fn error_driven_sampling_trains_and_is_deterministic() {
+    let data = synthetic_set(128, 128, 4);
+    let psnr = |share: f32| {
+        let mut model = init_model(&data, &small_shape(), 3);
+        let config = TrainConfig {
+            steps: Some(600),
+            batch: 256,
+            threads: 2,
+            seed: 3,
+            error_sampling: share,
+            ..Default::default()
+        };
+        train(&mut model, &data, &config, |_| {}).unwrap();
+        let material = ntc_train::material_from_model(&model, &data, vec![]);
+        ntc_train::eval::quality(&data, &ntc_train::decode_all(&material)).psnr
+    };
+    let (uniform, driven) = (psnr(0.0), psnr(0.5));
+    eprintln!("uniform {uniform:.3} dB, error-driven {driven:.3} dB");
+    assert!(driven != uniform, "the share changes the draws");
+    assert!(
+        driven >= uniform - 0.5,
+        "{driven:.3} dB against {uniform:.3}"
+    );
+    assert_eq!(psnr(0.5), driven);
+    let mut model = init_model(&data, &small_shape(), 3);
+    for bad in [0.95, -0.1] {
+        let config = TrainConfig {
+            steps: Some(2),
+            error_sampling: bad,
+            ..Default::default()
+        };
+        let e = train(&mut model, &data, &config, |_| {}).unwrap_err();
+        assert!(e.to_string().contains("error-driven"), "{e}");
+    }
+}
+
+/// `TrainConfig::latent_lr_level_ratio`: at a ratio near 0 only level 0's latents move
+/// (the others round back to their starting codes), at 1 every level's do; a ratio of 0 is
+/// refused by name.
+#[test]
+fn the_latent_rate_falls_by_the_ratio_per_level() {
+    let data = synthetic_set(128, 128, 4);
+    let start = init_model(&data, &small_shape(), 3);
+    assert!(start.levels.len() >= 3);
+    let mut rounded = start.clone();
+    rounded.quantize_latents();
+    let moved = |ratio: f32| {
+        let mut model = start.clone();
+        let config = TrainConfig {
+            steps: Some(300),
+            batch: 256,
+            threads: 2,
+            seed: 3,
+            latent_interval: 1,
+            uniform_lod_fraction: 0.5,
+            latent_lr_level_ratio: ratio,
+            ..Default::default()
+        };
+        train(&mut model, &data, &config, |_| {}).unwrap();
+        model
+            .levels
+            .iter()
+            .zip(&rounded.levels)
+            .map(|(a, b)| {
+                a.g0.values
+                    .iter()
+                    .zip(&b.g0.values)
+                    .filter(|(x, y)| x != y)
+                    .count()
+            })
+            .collect::<Vec<usize>>()
+    };
+    let (still, all) = (moved(1e-6), moved(1.0));
+    eprintln!("latents moved per level: ratio 1e-6 {still:?}, ratio 1 {all:?}");
+    assert!(
+        still[0] > 0 && all.iter().all(|&n| n > 0),
+        "{still:?} {all:?}"
+    );
+    assert!(still[1..].iter().all(|&n| n == 0), "{still:?}");
+    let mut model = start.clone();
+    let config = TrainConfig {
+        steps: Some(2),
+        latent_lr_level_ratio: 0.0,
+        ..Default::default()
+    };
+    let e = train(&mut model, &data, &config, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("ratio"), "{e}");
 }
 
 /// The quality guard of the bf16 kernels: at equal steps, a material trained with bf16

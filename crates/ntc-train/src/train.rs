@@ -8,10 +8,11 @@ use rayon::prelude::*;
 
 use crate::kernels::Kernel;
 use crate::load::TextureSetData;
-use crate::model::{Grads, LatentGrad, LatentGrid, Model, ModelLevel, TileWork};
+use crate::model::{Grads, LatentGrad, LatentGrid, LossWeights, Model, ModelLevel, TileWork};
 use crate::profile::{Shape, level_layout};
 use crate::rng::Rng;
 
+mod importance;
 mod init;
 mod sparse;
 
@@ -83,6 +84,15 @@ pub struct TrainConfig {
     pub int8: bool,
     /// How `compress` starts the latents (applied after [`init_model`]).
     pub latent_init: LatentInit,
+    /// Share (0 to 0.9) of each step's texels drawn where the model's error is, measured
+    /// now and then on tiles of each mip; every texel's loss is weighted so that the run
+    /// still minimises the plain mean squared error (`train/importance.rs`). 0: uniform.
+    pub error_sampling: f32,
+    /// Level `j`'s latents learn at `lr_latents` times this to the power `j` (level 0 the
+    /// finest; 1: one rate for all). 0.5 measured best at equal steps (`docs/TRAINING.md`,
+    /// "Defaults, by measurement"): the coarse levels, whose cells each cover many texels,
+    /// want smaller steps than the fine ones.
+    pub latent_lr_level_ratio: f32,
 }
 
 impl Default for TrainConfig {
@@ -102,6 +112,8 @@ impl Default for TrainConfig {
             time_budget: None,
             int8: false,
             latent_init: LatentInit::Uniform,
+            error_sampling: 0.0,
+            latent_lr_level_ratio: 0.5,
         }
     }
 }
@@ -331,10 +343,12 @@ struct Worker {
     texels: Vec<(u32, u32)>,
     targets: Vec<f32>,
     noise: Vec<Rng>,
-    /// This step's draws, `(x, y, noise stream)`, in drawing order.
-    drawn: Vec<(u32, u32, Rng)>,
+    /// Loss weights of a pass's texels (error-driven sampling).
+    weights: Vec<f32>,
+    /// This step's draws, `(x, y, noise stream, loss weight)`, in drawing order.
+    drawn: Vec<(u32, u32, Rng, f32)>,
     /// The same, sorted by row.
-    sorted: Vec<(u32, u32, Rng)>,
+    sorted: Vec<(u32, u32, Rng, f32)>,
     /// Counting-sort buckets, one per row.
     rows: Vec<u32>,
 }
@@ -345,23 +359,35 @@ impl Worker {
     /// neighbouring latent cells, targets and gradients, which the caches and the hardware
     /// prefetchers serve, instead of a cache miss each. The order is a stable counting sort,
     /// a function of the draws alone.
-    fn draw(&mut self, seed: u64, step: u32, range: std::ops::Range<usize>, (w, h): (u32, u32)) {
+    /// With an error map, texels are drawn by it (with their importance weights).
+    fn draw(
+        &mut self,
+        seed: u64,
+        step: u32,
+        range: std::ops::Range<usize>,
+        (mip, w, h): (u32, u32, u32),
+        errors: Option<&importance::ErrorMap>,
+    ) {
         self.drawn.clear();
         for j in range {
             let mut r = Rng::stream(seed, u64::from(step), j as u64);
-            let (x, y) = (r.below(w), r.below(h));
-            self.drawn.push((x, y, r));
+            let (x, y, weight) = match errors {
+                Some(map) => map.draw(mip, (w, h), &mut r),
+                None => (r.below(w), r.below(h), 1.0),
+            };
+            self.drawn.push((x, y, r, weight));
         }
         self.rows.clear();
         self.rows.resize(h as usize + 1, 0);
-        for &(_, y, _) in &self.drawn {
+        for &(_, y, _, _) in &self.drawn {
             self.rows[y as usize + 1] += 1;
         }
         for y in 1..self.rows.len() {
             self.rows[y] += self.rows[y - 1];
         }
         self.sorted.clear();
-        self.sorted.resize(self.drawn.len(), (0, 0, Rng::new(0)));
+        self.sorted
+            .resize(self.drawn.len(), (0, 0, Rng::new(0), 1.0));
         for d in &self.drawn {
             let slot = &mut self.rows[d.1 as usize];
             self.sorted[*slot as usize] = d.clone();
@@ -419,6 +445,16 @@ pub fn train(
         "the batch must hold 1 to 16777216 texels"
     );
     ensure!(
+        (0.0..=0.9).contains(&config.error_sampling),
+        "the error-driven share of the texels must be 0 to 0.9, not {}",
+        config.error_sampling
+    );
+    ensure!(
+        config.latent_lr_level_ratio.is_finite() && config.latent_lr_level_ratio > 0.0,
+        "the latent learning rate's ratio between levels must be positive, not {}",
+        config.latent_lr_level_ratio
+    );
+    ensure!(
         (1.0..=16.0).contains(&config.batch_growth),
         "the batch growth must be 1 to 16, not {}",
         config.batch_growth
@@ -446,6 +482,7 @@ fn train_in_pool(
             texels: Vec::with_capacity(PASS),
             targets: Vec::with_capacity(PASS * c),
             noise: Vec::with_capacity(PASS),
+            weights: Vec::with_capacity(PASS),
             drawn: Vec::new(),
             sorted: Vec::new(),
             rows: Vec::new(),
@@ -482,6 +519,8 @@ fn train_in_pool(
     let mut texel_samples = 0u64;
     let mut step = 0;
     let mut elapsed = Duration::ZERO;
+    let mut errors: Option<importance::ErrorMap> = None;
+    let mut refreshes = 0;
     while !schedule.done(step, elapsed) {
         let finetune = config.finetune_fraction;
         if !frozen && schedule.in_tail(step, elapsed, finetune, |n| finetune_start(n, finetune)) {
@@ -503,6 +542,24 @@ fn train_in_pool(
             simulating = true;
         }
         let progress_fraction = schedule.fraction(step, elapsed);
+        if config.error_sampling > 0.0
+            && refreshes < importance::REFRESHES
+            && progress_fraction >= (refreshes + 1) as f32 / importance::REFRESHES as f32
+        {
+            refreshes += 1;
+            let mut works: Vec<&mut TileWork> = workers.iter_mut().map(|w| &mut w.work).collect();
+            let model_ref = &*model;
+            errors = Some(pool.install(|| {
+                importance::ErrorMap::measure(
+                    model_ref,
+                    data,
+                    config.error_sampling,
+                    config.seed,
+                    refreshes,
+                    &mut works,
+                )
+            }));
+        }
         let anneal = 0.5 * (1.0 + (std::f32::consts::PI * progress_fraction).cos());
         let mip = sample_mip(
             config.seed,
@@ -518,6 +575,7 @@ fn train_in_pool(
         let target = &data.mips[mip as usize];
         let train_latents = !frozen;
         let model_ref = &*model;
+        let errors = errors.as_ref();
 
         let sse: f64 = pool
             .install(|| {
@@ -527,7 +585,7 @@ fn train_in_pool(
                     .map(|(k, worker)| {
                         let begin = (k * per_worker).min(batch);
                         let end = ((k + 1) * per_worker).min(batch);
-                        worker.draw(config.seed, step, begin..end, (w, h));
+                        worker.draw(config.seed, step, begin..end, (mip, w, h), errors);
                         let mut sse = 0.0;
                         let mut i = 0;
                         while i < worker.sorted.len() {
@@ -535,11 +593,13 @@ fn train_in_pool(
                             worker.texels.clear();
                             worker.targets.clear();
                             worker.noise.clear();
-                            for (x, y, r) in &worker.sorted[i..i + n] {
+                            worker.weights.clear();
+                            for (x, y, r, weight) in &worker.sorted[i..i + n] {
                                 worker.texels.push((*x, *y));
                                 if train_latents {
                                     worker.noise.push(r.clone());
                                 }
+                                worker.weights.push(*weight);
                             }
                             // The targets are mostly cache misses: each is asked for a
                             // few texels ahead, so that many are in flight at once.
@@ -563,7 +623,10 @@ fn train_in_pool(
                                 &worker.targets,
                                 train_latents.then_some(&worker.noise[..]),
                                 train_latents,
-                                loss_scale,
+                                LossWeights {
+                                    scale: loss_scale,
+                                    per_texel: errors.is_some().then_some(&worker.weights[..]),
+                                },
                                 &mut worker.work,
                                 &mut worker.grads,
                             );
@@ -611,7 +674,7 @@ fn train_in_pool(
         }
         if train_latents && pending[j] >= config.latent_interval {
             pending[j] = 0;
-            let lr = config.lr_latents * anneal;
+            let lr = config.lr_latents * anneal * config.latent_lr_level_ratio.powi(j as i32);
             let kernel = model.kernel();
             let level = &mut model.levels[j];
             pool.install(|| {

@@ -5,7 +5,7 @@
 use ntc_format::Activation;
 
 use super::gather::prefetch;
-use super::{Grads, Model, TILE, TexelTaps, TileWork};
+use super::{Grads, LossWeights, Model, TILE, TexelTaps, TileWork};
 use crate::kernels::{Init, Product, padded, product};
 use crate::rng::Rng;
 
@@ -182,7 +182,7 @@ impl Model {
         target: &[f32],
         noise: Option<&[Rng]>,
         train_latents: bool,
-        loss_scale: f32,
+        loss: LossWeights<'_>,
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64 {
@@ -205,6 +205,7 @@ impl Model {
             let dy = &mut work.grads[last];
             let op = padded(c);
             for t in 0..n {
+                let scale = loss.of(i * TILE + t);
                 let rows = dy[t * op..t * op + c]
                     .iter_mut()
                     .zip(&y[t * op..t * op + c])
@@ -212,7 +213,7 @@ impl Model {
                 for ((d, &yv), &tv) in rows {
                     let e = yv - tv;
                     sse += f64::from(e * e);
-                    *d = 2.0 * e * loss_scale;
+                    *d = 2.0 * e * scale;
                 }
             }
             self.backward_tile(n, work, grads, level);

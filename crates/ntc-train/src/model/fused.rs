@@ -22,7 +22,7 @@ use std::arch::x86_64::*;
 
 use ntc_format::Activation;
 
-use super::{Grads, Model, TILE, TexelTaps, TileWork};
+use super::{Grads, LossWeights, Model, TILE, TexelTaps, TileWork};
 use crate::kernels::amx::{self, Start};
 use crate::kernels::padded;
 use crate::rng::Rng;
@@ -350,7 +350,7 @@ impl Model {
         target: &[f32],
         noise: Option<&[Rng]>,
         train_latents: bool,
-        loss_scale: f32,
+        loss: LossWeights<'_>,
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> Option<f64> {
@@ -403,7 +403,8 @@ impl Model {
                     work.acts[0][n * kp..TILE * kp].fill(0.0);
                 }
                 let tgt = &target[i * TILE * c..(i * TILE + n) * c];
-                sse += self.fused_block(&mut fw, work, n, tgt, loss_scale, level.is_some());
+                let block_loss = loss.block(i * TILE, n);
+                sse += self.fused_block(&mut fw, work, n, tgt, block_loss, level.is_some());
                 if let Some(j) = level {
                     let d = &fw.dx.floats()[..TILE * kp];
                     self.scatter_latents(j, n, d, kp, work, grads);
@@ -442,7 +443,7 @@ impl Model {
         work: &TileWork,
         n: usize,
         target: &[f32],
-        loss_scale: f32,
+        loss: LossWeights<'_>,
         latents: bool,
     ) -> f64 {
         let c = self.channels();
@@ -508,6 +509,7 @@ impl Model {
                 let dy = std::slice::from_raw_parts_mut(lb.d.f32(), TILE * op);
                 dy.fill(0.0);
                 for t in 0..n {
+                    let scale = loss.of(t);
                     let rows = dy[t * op..t * op + c]
                         .iter_mut()
                         .zip(&z[t * op..t * op + c])
@@ -516,7 +518,7 @@ impl Model {
                     for (((d, &zv), &b), &tv) in rows {
                         let e = (zv + b) - tv;
                         sse += f64::from(e * e);
-                        *d = 2.0 * e * loss_scale;
+                        *d = 2.0 * e * scale;
                     }
                 }
             }
@@ -669,13 +671,26 @@ mod tests {
                         if fused {
                             model
                                 .train_pass_fused(
-                                    args.0, args.1, args.2, args.3, true, 1.0, &mut work,
+                                    args.0,
+                                    args.1,
+                                    args.2,
+                                    args.3,
+                                    true,
+                                    LossWeights::uniform(1.0),
+                                    &mut work,
                                     &mut grads,
                                 )
                                 .expect("packed layers")
                         } else {
                             model.train_pass_avx512(
-                                args.0, args.1, args.2, args.3, true, 1.0, &mut work, &mut grads,
+                                args.0,
+                                args.1,
+                                args.2,
+                                args.3,
+                                true,
+                                LossWeights::uniform(1.0),
+                                &mut work,
+                                &mut grads,
                             )
                         }
                     };

@@ -98,6 +98,42 @@ impl LatentGrad {
     }
 }
 
+/// How much each texel's squared error counts in a training pass's loss: `scale`, times
+/// the texel's weight when there are weights (one per texel of the pass; error-driven
+/// sampling's importance weights, [`crate::train::TrainConfig::error_sampling`]).
+#[derive(Clone, Copy, Debug)]
+pub struct LossWeights<'a> {
+    /// The factor of every texel.
+    pub scale: f32,
+    /// Per texel, in the pass's order.
+    pub per_texel: Option<&'a [f32]>,
+}
+
+impl<'a> LossWeights<'a> {
+    /// Every texel counts `scale`.
+    pub fn uniform(scale: f32) -> LossWeights<'a> {
+        LossWeights {
+            scale,
+            per_texel: None,
+        }
+    }
+
+    /// The factor of texel `t`.
+    #[inline]
+    pub fn of(&self, t: usize) -> f32 {
+        self.per_texel.map_or(self.scale, |w| self.scale * w[t])
+    }
+
+    /// The weights of texels `start..start + n`.
+    #[inline]
+    pub fn block(&self, start: usize, n: usize) -> LossWeights<'a> {
+        LossWeights {
+            scale: self.scale,
+            per_texel: self.per_texel.map(|w| &w[start..start + n]),
+        }
+    }
+}
+
 /// Gradient accumulators for the MLP and one level's grids.
 #[derive(Clone, Debug)]
 pub struct Grads {
@@ -127,7 +163,7 @@ impl Model {
         target: &[f32],
         noise: Option<&[Rng]>,
         train_latents: bool,
-        loss_scale: f32,
+        loss: LossWeights<'_>,
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64);
@@ -311,7 +347,8 @@ impl Model {
 
     /// One training pass over `texels` of `mip` with targets `target`
     /// (`texels.len() x channels`): accumulates the gradient of
-    /// `sum (y - target)^2 * loss_scale` into `grads` and returns the sum of squared errors.
+    /// `sum over texels t of (y - target)^2 * loss.of(t)` into `grads` and returns the
+    /// (unweighted) sum of squared errors.
     /// `noise` holds one generator per texel when latents are trained with simulated
     /// quantization; `train_latents` scatters into the level's latent gradients.
     #[allow(clippy::too_many_arguments)]
@@ -322,24 +359,16 @@ impl Model {
         target: &[f32],
         noise: Option<&[Rng]>,
         train_latents: bool,
-        loss_scale: f32,
+        loss: LossWeights<'_>,
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64 {
+        debug_assert!(loss.per_texel.is_none_or(|w| w.len() == texels.len()));
         #[cfg(target_arch = "x86_64")]
         if self.kernel == Kernel::Amx {
             // SAFETY: a model's kernel is one this CPU supports.
             let fused = unsafe {
-                self.train_pass_fused(
-                    mip,
-                    texels,
-                    target,
-                    noise,
-                    train_latents,
-                    loss_scale,
-                    work,
-                    grads,
-                )
+                self.train_pass_fused(mip, texels, target, noise, train_latents, loss, work, grads)
             };
             if let Some(sse) = fused {
                 return sse;
@@ -349,16 +378,7 @@ impl Model {
             self.kernel,
             self.train_pass_impl
                 / train_pass_avx512
-                / train_pass_avx2(
-                    mip,
-                    texels,
-                    target,
-                    noise,
-                    train_latents,
-                    loss_scale,
-                    work,
-                    grads
-                )
+                / train_pass_avx2(mip, texels, target, noise, train_latents, loss, work, grads)
         )
     }
 }

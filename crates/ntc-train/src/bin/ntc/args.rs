@@ -237,6 +237,15 @@ pub struct Settings {
     /// over the run, its mean --batch; 1: constant)
     #[arg(long, default_value_t = TrainConfig::default().batch_growth)]
     pub batch_growth: f32,
+    /// Level j's latents learn at --lr-latents times this to the power j (level 0 the
+    /// finest; 1: one rate for all)
+    #[arg(long, default_value_t = TrainConfig::default().latent_lr_level_ratio)]
+    pub latent_lr_level_ratio: f32,
+    /// Share (0 to 0.9) of each step's texels drawn where the error is, importance-weighted
+    /// so the loss stays the plain mean (0: uniform; measured +0.07 dB at 0.5, not the
+    /// default: docs/TRAINING.md)
+    #[arg(long, default_value_t = TrainConfig::default().error_sampling)]
+    pub error_sampling: f32,
     /// Steps between a level's latent updates (Adam on the gradients summed over them):
     /// more texel-samples per pass over the grids
     #[arg(long, default_value_t = TrainConfig::default().latent_interval,
@@ -328,6 +337,8 @@ impl Settings {
                     LatentInitArg::Uniform => ntc_train::train::LatentInit::Uniform,
                     LatentInitArg::Pca => ntc_train::train::LatentInit::Pca,
                 },
+                latent_lr_level_ratio: self.latent_lr_level_ratio,
+                error_sampling: self.error_sampling,
                 ..TrainConfig::default()
             },
             addressing: self.addressing.into(),
