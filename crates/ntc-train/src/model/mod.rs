@@ -348,9 +348,9 @@ impl Model {
     /// One training pass over `texels` of `mip` with targets `target`
     /// (`texels.len() x channels`): accumulates the gradient of
     /// `sum over texels t of (y - target)^2 * loss.of(t)` into `grads` and returns the
-    /// (unweighted) sum of squared errors.
-    /// `noise` holds one generator per texel when latents are trained with simulated
-    /// quantization; `train_latents` scatters into the level's latent gradients.
+    /// (unweighted) sum of squared errors; per-texel weights are one per texel (panics
+    /// otherwise). `noise` holds one generator per texel when latents are trained with
+    /// simulated quantization; `train_latents` scatters into the level's latent gradients.
     #[allow(clippy::too_many_arguments)]
     pub fn train_pass(
         &self,
@@ -363,7 +363,10 @@ impl Model {
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64 {
-        debug_assert!(loss.per_texel.is_none_or(|w| w.len() == texels.len()));
+        assert!(
+            loss.per_texel.is_none_or(|w| w.len() == texels.len()),
+            "one loss weight per texel"
+        );
         #[cfg(target_arch = "x86_64")]
         if self.kernel == Kernel::Amx {
             // SAFETY: a model's kernel is one this CPU supports.
