@@ -777,11 +777,23 @@ fn report_runs_codecs_and_agrees_with_eval() {
     assert_fails(&args(&[]), "already exists");
 
     // At a third of BC medium's rate: BC medium is encoded for it though no baseline is
-    // asked for, and the NTC file is within the rate tolerance of the figure `eval` gives.
+    // asked for, and the NTC file is within the rate tolerance of the figure `eval` gives
+    // (on a set large enough for that rate: at 32^2 the network alone is 12 BPPC).
+    let big = t.path("Big");
+    std::fs::create_dir_all(&big).unwrap();
+    write_material(&big, 256);
+    let o = ntc(&[
+        "eval",
+        "--baseline",
+        "bc-medium",
+        big.to_str().unwrap(),
+        "--json",
+    ]);
+    let b: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     let third = t.path("third");
     let o = ntc(&[
         "report",
-        mat.to_str().unwrap(),
+        big.to_str().unwrap(),
         "-o",
         third.to_str().unwrap(),
         "--profiles",
@@ -798,7 +810,7 @@ fn report_runs_codecs_and_agrees_with_eval() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("[2/2] Small NTC 1/3 BC medium"),
+        stderr(&o).contains("[2/2] Big NTC 1/3 BC medium"),
         "{}",
         stderr(&o)
     );
@@ -812,10 +824,10 @@ fn report_runs_codecs_and_agrees_with_eval() {
     let aim = b["ntc_target_bppc"].as_f64().unwrap();
     let got = rows[1]["bppc"].as_f64().unwrap();
     assert!((got / aim - 1.0).abs() <= 0.02, "{got} BPPC for {aim}");
-    assert!(third.join("ntc").join("Small_third-bc-medium.ntc").exists());
+    assert!(third.join("ntc").join("Big_third-bc-medium.ntc").exists());
     let md = std::fs::read_to_string(third.join("report.md")).unwrap();
     assert!(md.contains("--profiles '' --baselines ''"), "{md}");
-    assert!(md.contains("| Small | "), "{md}");
+    assert!(md.contains("| Big | "), "{md}");
     let o = ntc(&[
         "report",
         mat.to_str().unwrap(),
