@@ -48,15 +48,6 @@ impl ReportConfig {
 /// `NTC 1/3 BC medium`).
 pub const THIRD_OF_BC_MEDIUM: &str = "1/3 BC medium";
 
-/// What the kept `.ntc` file of a run is called after: the profile, or `third-bc-medium`.
-fn file_tag(profile: &str) -> &str {
-    if profile == THIRD_OF_BC_MEDIUM {
-        "third-bc-medium"
-    } else {
-        profile
-    }
-}
-
 /// Runs every codec of `config` on `set`, calling `done` after each. NTC materials are
 /// handed to `keep` (e.g. to be written next to the report) with a name for the file: the
 /// profile, or `third-bc-medium`.
@@ -76,7 +67,8 @@ pub fn run_set(
         done(&r);
         rows.push(r);
     }
-    let mut runs: Vec<(Options, String)> = config
+    // (options, what a failure names, the kept file's tag: the profile or third-bc-medium).
+    let mut runs: Vec<(Options, String, &str)> = config
         .profiles
         .iter()
         .map(|&profile| {
@@ -85,7 +77,7 @@ pub fn run_set(
                 train: config.train.clone(),
                 ..Options::default()
             };
-            (options, format!("profile {profile}"))
+            (options, format!("profile {profile}"), profile.name())
         })
         .collect();
     if config.third_of_bc_medium {
@@ -108,9 +100,13 @@ pub fn run_set(
             train: config.train.clone(),
             ..Options::default()
         };
-        runs.push((options, format!("{aim:.3} BPPC (a third of BC medium's)")));
+        runs.push((
+            options,
+            format!("{aim:.3} BPPC (a third of BC medium's)"),
+            "third-bc-medium",
+        ));
     }
-    for (options, what) in runs {
+    for (options, what, tag) in runs {
         let compressed = compress::compress_set(set, &options, |_| {})
             .with_context(|| format!("training {name} at {what}"))?;
         let mut r = compressed.measurement(name, set);
@@ -119,10 +115,7 @@ pub fn run_set(
                 profile: THIRD_OF_BC_MEDIUM.to_string(),
             };
         }
-        let Codec::Ntc { profile } = &r.codec else {
-            unreachable!("an NTC run measures as NTC")
-        };
-        keep(file_tag(profile), &compressed.material)?;
+        keep(tag, &compressed.material)?;
         done(&r);
         rows.push(r);
     }
