@@ -64,6 +64,20 @@ impl Profile {
         }
     }
 
+    /// The ratio of G1 to G0 channels [`fit_rate`] aims at when it fits this profile's
+    /// design to a rate: the table's, except 1.0's, where fewer G1 and more G0 channels at
+    /// the same rate scored higher (14/5 on an 8-channel set rather than 12/9: +0.18 dB over
+    /// three shared sets at equal time, docs/TRAINING.md "Rate").
+    pub fn channel_ratio(self) -> f64 {
+        match self {
+            Profile::P1_0 => 0.36,
+            p => {
+                let s = p.shape();
+                f64::from(s.c1) / f64::from(s.c0)
+            }
+        }
+    }
+
     /// The rate the profile is named for, in BPPC.
     pub fn bppc(self) -> f64 {
         self.name().parse().expect("profile names are numbers")
@@ -338,8 +352,8 @@ pub fn rate_range(hidden: &[usize], bppc: impl Fn(&Shape) -> f64) -> (f64, f64) 
 /// divisor (the grids stay at the paper's sizes: a G0 not aligned with the texels, W/2.02
 /// say, measured 2.8 dB worse at equal time) and bit depths, with `hidden` layers. Its two
 /// channel counts are chosen to land on the rate, so a set of more channels gets more latent
-/// channels; of the pairs that land, the one nearest the profile's ratio of G1 to G0
-/// channels is taken. When the nearest profile's design cannot land (a small set, where the
+/// channels; of the pairs that land, the one nearest the design's ratio of G1 to G0
+/// channels ([`Profile::channel_ratio`]) is taken. When the nearest profile's design cannot land (a small set, where the
 /// network outweighs the latents; or a rate its channel steps jump over), the next nearest
 /// is tried.
 ///
@@ -362,8 +376,7 @@ pub fn fit_rate(
         d(a).total_cmp(&d(b))
     });
     for &family in &families {
-        let reference = family.shape();
-        let ratio = f64::from(reference.c1) / f64::from(reference.c0);
+        let ratio = family.channel_ratio();
         let mut best: Option<(f64, Fitted)> = None;
         for c0 in 1..=ntc_format::MAX_GRID_CHANNELS {
             let d = designs(family, hidden, c0);

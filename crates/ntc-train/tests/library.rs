@@ -190,6 +190,46 @@ fn fitted_shapes_land_on_the_rate_for_any_channel_count() {
     }
 }
 
+/// Near profile 1.0's rate the fit puts most of the latent channels in G0 (its
+/// `channel_ratio`, 0.36 G1 per G0 channel, measured better than the table's 10/12), and
+/// the other designs keep their table's ratio.
+#[test]
+fn profile_1_fits_lean_to_g0_and_the_others_keep_the_table_s_ratio() {
+    for c in [8, 9, 10] {
+        let data = shape_only_set(1024, 1024, c);
+        for (x, profile) in [
+            (1.0, Profile::P1_0),
+            (1.15, Profile::P1_0),
+            (2.25, Profile::P2_25),
+        ] {
+            let o = Options {
+                bppc: Some(x),
+                ..Options::default()
+            };
+            let s = o.choose_shape(&data).unwrap().shape;
+            let ratio = f64::from(s.c1) / f64::from(s.c0);
+            let wanted = profile.channel_ratio();
+            let table = f64::from(profile.shape().c1) / f64::from(profile.shape().c0);
+            assert!(
+                (ratio / wanted).ln().abs() < 0.4,
+                "{c} channels at {x}: {}/{} (aim {wanted:.2})",
+                s.c0,
+                s.c1
+            );
+            if profile == Profile::P1_0 {
+                assert!(
+                    ratio < table * 0.7,
+                    "{c} channels at {x}: {}/{}",
+                    s.c0,
+                    s.c1
+                );
+            } else {
+                assert_eq!(wanted, table);
+            }
+        }
+    }
+}
+
 /// The rate of a chosen shape is the rate of the file training it writes, and more bits
 /// asked for give more bits: rates between the profiles, int8 weights, a small set.
 #[test]
