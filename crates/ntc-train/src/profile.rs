@@ -353,9 +353,9 @@ pub fn rate_range(hidden: &[usize], bppc: impl Fn(&Shape) -> f64) -> (f64, f64) 
 /// say, measured 2.8 dB worse at equal time) and bit depths, with `hidden` layers. Its two
 /// channel counts are chosen to land on the rate, so a set of more channels gets more latent
 /// channels; of the pairs that land, the one nearest the design's ratio of G1 to G0
-/// channels ([`Profile::channel_ratio`]) is taken. When the nearest profile's design cannot land (a small set, where the
-/// network outweighs the latents; or a rate its channel steps jump over), the next nearest
-/// is tried.
+/// channels ([`Profile::channel_ratio`]) is taken. When the nearest profile's design cannot
+/// land (a small set, where the network outweighs the latents; or a rate its channel steps
+/// jump over), the next nearest is tried.
 ///
 /// # Errors
 /// No design lands within the tolerance (naming the rates that are reachable), or a
