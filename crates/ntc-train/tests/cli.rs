@@ -762,14 +762,18 @@ fn report_runs_codecs_and_agrees_with_eval() {
     let e: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert!((e["psnr"].as_f64().unwrap() - rows[1]["psnr"].as_f64().unwrap()).abs() < 1e-9);
     assert_eq!(e["bytes"], rows[1]["bytes"]);
-    let o = ntc(&[
-        "eval",
-        "--baseline",
-        "bc-medium",
-        mat.to_str().unwrap(),
-        "--json",
-    ]);
-    let b: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    // `ntc eval --baseline bc-medium SET --json`, parsed.
+    let bc_medium = |set: &std::path::Path| -> serde_json::Value {
+        let o = ntc(&[
+            "eval",
+            "--baseline",
+            "bc-medium",
+            set.to_str().unwrap(),
+            "--json",
+        ]);
+        serde_json::from_str(&stdout(&o)).unwrap()
+    };
+    let b = bc_medium(&mat);
     assert!((b["psnr"].as_f64().unwrap() - rows[0]["psnr"].as_f64().unwrap()).abs() < 1e-9);
     assert_eq!(b["bytes"], rows[0]["bytes"]);
 
@@ -782,14 +786,7 @@ fn report_runs_codecs_and_agrees_with_eval() {
     let big = t.path("Big");
     std::fs::create_dir_all(&big).unwrap();
     write_material(&big, 256);
-    let o = ntc(&[
-        "eval",
-        "--baseline",
-        "bc-medium",
-        big.to_str().unwrap(),
-        "--json",
-    ]);
-    let b: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let b = bc_medium(&big);
     let third = t.path("third");
     let o = ntc(&[
         "report",
