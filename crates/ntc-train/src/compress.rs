@@ -193,7 +193,8 @@ impl Options {
         } else {
             PROFILE_RATE_TOLERANCE
         };
-        match fit_rate(target, tolerance, &table.hidden, self.rate_of(data)) {
+        let texels = u64::from(data.width) * u64::from(data.height);
+        match fit_rate(target, tolerance, &table.hidden, texels, self.rate_of(data)) {
             Ok(f) => Ok(ChosenShape {
                 shape: f.shape,
                 bppc: f.bppc,

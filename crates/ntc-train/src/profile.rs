@@ -19,6 +19,10 @@ pub struct Shape {
     pub hidden: Vec<usize>,
 }
 
+/// Sets with more texels than this in mip 0 are "large" to [`Profile::channel_ratio`]:
+/// 1024^2, the size its two ratios were measured on either side of.
+pub const LARGE_SET_TEXELS: u64 = 1024 * 1024;
+
 /// The reference profiles (the paper's Table 2), named by their approximate BPPC.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Profile {
@@ -65,12 +69,21 @@ impl Profile {
     }
 
     /// The ratio of G1 to G0 channels [`fit_rate`] aims at when it fits this profile's
-    /// design to a rate: the table's, except 1.0's, where fewer G1 and more G0 channels at
-    /// the same rate scored higher (14/5 on an 8-channel set rather than 12/9: +0.18 dB over
-    /// three shared sets at equal time, docs/TRAINING.md "Rate").
-    pub fn channel_ratio(self) -> f64 {
+    /// design to a rate for a set of `texels` texels in mip 0:
+    /// the table's, except 1.0's, and 2.25's on large sets. At 1.0, on sets up to 1024^2
+    /// texels, fewer G1 and more G0 channels at the same rate scored higher (14/5 on an
+    /// 8-channel set rather than 12/9: +0.18 dB over three shared sets at equal time); on
+    /// larger ones more G1 channels did, at 1.0 (8/12 rather than 12/5: +2.0 and +1.2 dB on
+    /// the two 2048^2 shared sets at 120 s) and at 2.25 (10/27 rather than 14/11: +0.39 and
+    /// +0.04 dB). Per texel, a larger texture of the same surface has less of its detail at
+    /// the finest scale, and the coarser G1 grid holds the rest for a quarter of G0's bits
+    /// per channel. docs/TRAINING.md "Rate".
+    pub fn channel_ratio(self, texels: u64) -> f64 {
+        let large = texels > LARGE_SET_TEXELS;
         match self {
+            Profile::P1_0 if large => 1.5,
             Profile::P1_0 => 0.36,
+            Profile::P2_25 if large => 2.7,
             p => {
                 let s = p.shape();
                 f64::from(s.c1) / f64::from(s.c0)
@@ -353,7 +366,7 @@ pub fn rate_range(hidden: &[usize], bppc: impl Fn(&Shape) -> f64) -> (f64, f64) 
 /// say, measured 2.8 dB worse at equal time) and bit depths, with `hidden` layers. Its two
 /// channel counts are chosen to land on the rate, so a set of more channels gets more latent
 /// channels; of the pairs that land, the one nearest the design's ratio of G1 to G0
-/// channels ([`Profile::channel_ratio`]) is taken. When the nearest profile's design cannot
+/// channels for a set of `texels` texels in mip 0 ([`Profile::channel_ratio`]) is taken. When the nearest profile's design cannot
 /// land (a small set, where the network outweighs the latents; or a rate its channel steps
 /// jump over), the next nearest is tried.
 ///
@@ -364,6 +377,7 @@ pub fn fit_rate(
     target: f64,
     tolerance: f64,
     hidden: &[usize],
+    texels: u64,
     bppc: impl Fn(&Shape) -> f64,
 ) -> Result<Fitted> {
     ensure!(
@@ -376,7 +390,7 @@ pub fn fit_rate(
         d(a).total_cmp(&d(b))
     });
     for &family in &families {
-        let ratio = family.channel_ratio();
+        let ratio = family.channel_ratio(texels);
         let mut best: Option<(f64, Fitted)> = None;
         for c0 in 1..=ntc_format::MAX_GRID_CHANNELS {
             let d = designs(family, hidden, c0);

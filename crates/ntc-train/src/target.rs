@@ -247,7 +247,9 @@ pub(crate) fn compress_to_target(
             let aim = last.bppc * 2f64.powf((OVER_DB - last.margin) / RESTART_SLOPE_DB);
             let (_, highest) = crate::profile::rate_range(&shape.hidden, &rate_of);
             let aim = aim.min(last.bppc * 4.0).min(highest * 0.97);
-            let Ok(fitted) = crate::profile::fit_rate(aim, 0.1, &shape.hidden, &rate_of) else {
+            let texels = u64::from(data.width) * u64::from(data.height);
+            let fitted = crate::profile::fit_rate(aim, 0.1, &shape.hidden, texels, &rate_of);
+            let Ok(fitted) = fitted else {
                 break;
             };
             shape = fitted.shape;

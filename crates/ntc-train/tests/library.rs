@@ -190,13 +190,15 @@ fn fitted_shapes_land_on_the_rate_for_any_channel_count() {
     }
 }
 
-/// Near profile 1.0's rate the fit puts most of the latent channels in G0 (its
-/// `channel_ratio`, 0.36 G1 per G0 channel, measured better than the table's 10/12), and
-/// the other designs keep their table's ratio.
+/// Near profile 1.0's rate the fit puts most of the latent channels in G0 on sets up to
+/// 1024^2 texels (its `channel_ratio`, 0.36 G1 per G0 channel, measured better than the
+/// table's 10/12) and most in G1 on larger ones (1.5, and 2.7 at 2.25's rate: measured
+/// better on 2048^2 sets), and the other designs keep their table's ratio.
 #[test]
-fn profile_1_fits_lean_to_g0_and_the_others_keep_the_table_s_ratio() {
-    for c in [8, 9, 10] {
-        let data = shape_only_set(1024, 1024, c);
+fn profile_1_s_fit_follows_the_set_size_and_the_others_keep_the_table_s_ratio() {
+    for (size, c) in [(1024, 8), (1024, 9), (1024, 10), (2048, 8), (2048, 9)] {
+        let data = shape_only_set(size, size, c);
+        let texels = u64::from(size) * u64::from(size);
         for (x, profile) in [
             (1.0, Profile::P1_0),
             (1.15, Profile::P1_0),
@@ -208,21 +210,19 @@ fn profile_1_fits_lean_to_g0_and_the_others_keep_the_table_s_ratio() {
             };
             let s = o.choose_shape(&data).unwrap().shape;
             let ratio = f64::from(s.c1) / f64::from(s.c0);
-            let wanted = profile.channel_ratio();
+            let wanted = profile.channel_ratio(texels);
             let table = f64::from(profile.shape().c1) / f64::from(profile.shape().c0);
-            assert!(
-                (ratio / wanted).ln().abs() < 0.4,
-                "{c} channels at {x}: {}/{} (aim {wanted:.2})",
-                s.c0,
-                s.c1
+            let at = format!(
+                "{size}^2, {c} channels at {x}: {}/{} (aim {wanted:.2})",
+                s.c0, s.c1
             );
-            if profile == Profile::P1_0 {
-                assert!(
-                    ratio < table * 0.7,
-                    "{c} channels at {x}: {}/{}",
-                    s.c0,
-                    s.c1
-                );
+            assert!((ratio / wanted).ln().abs() < 0.4, "{at}");
+            let large = texels > ntc_train::profile::LARGE_SET_TEXELS;
+            if large {
+                // More G1 than the table at both rates.
+                assert!(ratio > table * 1.4, "{at}");
+            } else if profile == Profile::P1_0 {
+                assert!(ratio < table * 0.7, "{at}");
             } else {
                 assert_eq!(wanted, table);
             }
