@@ -14,12 +14,15 @@
 //!    the search only ever removes channels;
 //! 3. while the file is more than [`ACCEPT_DB`] over the target: latent channels are taken
 //!    out of the model (those whose loss per bit saved is least, priced by setting each to
-//!    its mean on a sample of texels), as many as the slope says will leave [`AIM_DB`] over
-//!    it (a prior of [`PRIOR_SLOPE_DB`] per doubling, then the slope the moves measured), and the model is trained on for
-//!    [`MOVE`] of a run's length at [`CONTINUE_LR`] of the learning rates, packed and
-//!    measured; a move that takes out too much goes back to the smallest model that
-//!    reached and takes out fewer, and no move goes to a rate at or below one seen to miss;
-//!    a fresh run still short trains on as it is for the time left;
+//!    its mean on a sample of texels), as many as bring the rate nearest the one the slope
+//!    says will leave [`AIM_DB`] over it (a prior of [`PRIOR_SLOPE_DB`] per doubling, then
+//!    the slope the moves measured), and the model is trained on for [`MOVE`] of a run's
+//!    length (the last move, for what is left if that is at least half of it) at
+//!    [`CONTINUE_LR`] of the learning rates, packed and measured; a move that misses by
+//!    less than [`ACCEPT_DB`] trains on as it is for one move, and one that misses by more
+//!    (or still misses) goes back to the smallest model that reached and takes out fewer;
+//!    no move goes to a rate at or below one seen to miss; a fresh run still short trains
+//!    on as it is for the time left;
 //! 4. the file is the smallest that reached every target, or, if none did, the best.
 //!
 //! A file's quality is measured on the finished file, so the result reaches the target
@@ -216,6 +219,9 @@ pub(crate) fn compress_to_target(
     let mut best: Option<(Model, Shape, Trial)> = None;
     keep(&mut best, &model, &shape, &last);
     let mut restarted = false;
+    // Whether the last trial took channels out (rather than being a fresh run or a model
+    // trained on as it was).
+    let mut removed = false;
     // Runs' lengths spent, and the seed of the next move's draws.
     let (mut spent, mut seed) = (FIRST, 0u64);
     loop {
@@ -232,10 +238,16 @@ pub(crate) fn compress_to_target(
             (TOTAL - spent).min((TOTAL * run_seconds - elapsed - 2.0 * overhead) / run_seconds)
         };
         let fits = |length: f64| length <= left + 1e-9;
-        // A move never goes to a rate at or below one seen to miss.
+        // A move never goes to a rate at or below one seen to miss (and not reached there
+        // later).
         let miss = trials
             .iter()
-            .filter(|t| t.margin < 0.0)
+            .filter(|t| {
+                t.margin < 0.0
+                    && !trials
+                        .iter()
+                        .any(|u| u.margin >= 0.0 && (u.bppc - t.bppc).abs() < 1e-9)
+            })
             .map(|t| t.bppc)
             .fold(0.0, f64::max);
         if last.margin < 0.0 && !restarted && fits(FIRST) {
@@ -269,13 +281,20 @@ pub(crate) fn compress_to_target(
             last = t;
             continue;
         }
-        if last.margin < 0.0 && best.is_some() {
+        let near_miss = near_miss(last.margin, removed, best.is_some());
+        if last.margin < 0.0 && best.is_some() && !near_miss {
             // A move took out too much: back to the smallest model that reached, to take
             // out fewer (above the rate that missed).
             let (m, s, t) = best.clone().expect("checked");
             (model, shape, last) = (m, s, t);
         }
-        let (removals, length) = if last.margin < 0.0 {
+        let (removals, length) = if near_miss {
+            let length = MOVE.min(left);
+            if length < MOVE / 2.0 {
+                break;
+            }
+            (Vec::new(), length)
+        } else if last.margin < 0.0 {
             // Short after the fresh run: the model trains on as it is, for two moves' time
             // or what is left (a little is better than nothing).
             let length = left.min(2.0 * MOVE);
@@ -295,12 +314,16 @@ pub(crate) fn compress_to_target(
                 options.train.seed + seed,
             );
             let Some(removals) = planned else { break };
-            if !fits(MOVE) {
+            // The last move may be shorter than the others (at least half of one), so
+            // that what is left of the total is not lost to the trials' overhead.
+            let length = MOVE.min(left);
+            if length < MOVE / 2.0 {
                 break;
             }
-            (removals, MOVE)
+            (removals, length)
         };
         spent += length;
+        removed = !removals.is_empty();
         for &(grid, k) in &removals {
             model.remove_channel(grid, k);
         }
@@ -355,6 +378,16 @@ pub(crate) fn compress_to_target(
     Ok(file)
 }
 
+/// Whether a trial `margin` dB from the target (short: negative) trains on as it is for one
+/// move rather than going back to the smallest model that reached: when it missed by less
+/// than [`ACCEPT_DB`] just after channels were taken out (`removed`), and a model reached
+/// before (`reached`). Each continued run gains back some of what its removals cost:
+/// MetalPlates006 at 42 dB missed by 0.02 dB at 0.151 BPPC, and going back ended at 0.181
+/// BPPC, 1.32 dB over.
+fn near_miss(margin: f64, removed: bool, reached: bool) -> bool {
+    removed && reached && (-ACCEPT_DB..0.0).contains(&margin)
+}
+
 /// Keeps `model` as `best` when its trial reached the targets at a smaller rate.
 fn keep(best: &mut Option<(Model, Shape, Trial)>, model: &Model, shape: &Shape, t: &Trial) {
     if t.margin >= 0.0 && best.as_ref().is_none_or(|(_, _, b)| t.bppc < b.bppc) {
@@ -390,7 +423,9 @@ fn plan_removal(
         .collect();
     order.sort_by(|a, b| a.2.total_cmp(&b.2));
     let mut s = shape.clone();
+    // The channels in the order they go, and the rate after each.
     let mut chosen: Vec<(Grid, u32)> = Vec::new();
+    let mut rates: Vec<f64> = Vec::new();
     for (grid, k, _) in order {
         let mut next = s.clone();
         match grid {
@@ -404,16 +439,25 @@ fn plan_removal(
         }
         s = next;
         chosen.push((grid, k));
+        rates.push(r);
         if r <= aim {
             break;
         }
     }
-    if chosen.is_empty() {
-        return None;
-    }
+    chosen.truncate(nearest_to_aim(&rates, aim)?);
     // Highest index first, so that each index still names its channel.
     chosen.sort_by_key(|&(_, k)| std::cmp::Reverse(k));
     Some(chosen)
+}
+
+/// How many of the removals whose rates (falling, one after each) are `rates` to make: the
+/// count whose rate is nearest `aim` by ratio, at least one. A channel's step is 3 to 17% of
+/// the rate, so always going to or below the aim would overshoot it by up to a whole step
+/// (measured: Bricks075B at 36.57 dB went from +1.45 to -0.55 dB in one move, with no time
+/// left to go back). `None`: no removal at all.
+fn nearest_to_aim(rates: &[f64], aim: f64) -> Option<usize> {
+    let far = |r: f64| (r / aim).ln().abs();
+    (1..=rates.len()).min_by(|&a, &b| far(rates[a - 1]).total_cmp(&far(rates[b - 1])))
 }
 
 /// A mip's sampled texels, their targets, and each texel's weight in the pooled MSE.
@@ -517,4 +561,33 @@ fn share_of(options: &Options, data: &TextureSetData, length: f64, lr: f64) -> O
         }
     }
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::nearest_to_aim;
+
+    #[test]
+    fn a_move_stops_at_the_count_nearest_its_aim() {
+        // Bricks075B's move: 1.543 BPPC, aim 1.279; one, two, three G0 channels out.
+        let rates = [1.423, 1.303, 1.184];
+        assert_eq!(nearest_to_aim(&rates, 1.279), Some(2));
+        // Nearer the lower rate: all three.
+        assert_eq!(nearest_to_aim(&rates, 1.2), Some(3));
+        // The aim above the first removal's rate: still one out.
+        assert_eq!(nearest_to_aim(&rates, 1.5), Some(1));
+        assert_eq!(nearest_to_aim(&[], 1.0), None);
+    }
+
+    #[test]
+    fn a_near_miss_trains_on_once_and_a_far_one_goes_back() {
+        use super::near_miss;
+        assert!(near_miss(-0.02, true, true));
+        // Missed by more than the window, or after training on already, or nothing to go
+        // back to (then the search's other rules apply), or not short at all.
+        assert!(!near_miss(-0.55, true, true));
+        assert!(!near_miss(-0.02, false, true));
+        assert!(!near_miss(-0.02, true, false));
+        assert!(!near_miss(0.05, true, true));
+    }
 }
