@@ -74,14 +74,14 @@ impl Profile {
     /// texels, fewer G1 and more G0 channels at the same rate scored higher (14/5 on an
     /// 8-channel set rather than 12/9: +0.18 dB over three shared sets at equal time); on
     /// larger ones more G1 channels did, at 1.0 (8/12 rather than 12/5: +2.0 and +1.2 dB on
-    /// the two 2048^2 shared sets at 120 s) and at 2.25 (10/27 rather than 14/11: +0.39 and
-    /// +0.04 dB). Per texel, a larger texture of the same surface has less of its detail at
+    /// the two 2048^2 shared sets at 120 s, and 4/21 and 5/24 more still: +0.8 and +0.85 dB
+    /// over 8/13 and 10/14) and at 2.25 (10/27 rather than 14/11: +0.39 and +0.04 dB). Per texel, a larger texture of the same surface has less of its detail at
     /// the finest scale, and the coarser G1 grid holds the rest for a quarter of G0's bits
     /// per channel. docs/TRAINING.md "Rate".
     pub fn channel_ratio(self, texels: u64) -> f64 {
         let large = texels > LARGE_SET_TEXELS;
         match self {
-            Profile::P1_0 if large => 1.5,
+            Profile::P1_0 if large => 4.5,
             Profile::P1_0 => 0.36,
             Profile::P2_25 if large => 2.7,
             p => {

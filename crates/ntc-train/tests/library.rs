@@ -192,7 +192,7 @@ fn fitted_shapes_land_on_the_rate_for_any_channel_count() {
 
 /// Near profile 1.0's rate the fit puts most of the latent channels in G0 on sets up to
 /// 1024^2 texels (its `channel_ratio`, 0.36 G1 per G0 channel, measured better than the
-/// table's 10/12) and most in G1 on larger ones (1.5, and 2.7 at 2.25's rate: measured
+/// table's 10/12) and most in G1 on larger ones (4.5, and 2.7 at 2.25's rate: measured
 /// better on 2048^2 sets), and the other designs keep their table's ratio.
 #[test]
 fn profile_1_s_fit_follows_the_set_size_and_the_others_keep_the_table_s_ratio() {
