@@ -11,7 +11,7 @@ use ntc_format::{Addressing, GridShape, LayerShape, Material, WeightPrecision};
 use crate::eval::{self, Codec, Measurement, Quality};
 use crate::load::{self, LoadOptions, TextureSetData};
 use crate::model::Model;
-use crate::profile::{Profile, Shape, ShapeOverrides, fit_rate, level_layout};
+use crate::profile::{Fitted, Profile, Shape, ShapeOverrides, fit_rate, level_layout};
 use crate::train::{self, Progress, TrainConfig, TrainReport};
 
 /// Everything that decides what [`compress`] makes.
@@ -120,6 +120,19 @@ impl Options {
         self.rate_of(data)(shape)
     }
 
+    /// [`fit_rate`] for `data`: the shape of `hidden` layers that lands within `tolerance`
+    /// of `target` BPPC by [`Options::rate_of`], with the set's size choosing the ratio.
+    pub(crate) fn fit_rate(
+        &self,
+        data: &TextureSetData,
+        target: f64,
+        tolerance: f64,
+        hidden: &[usize],
+    ) -> Result<Fitted> {
+        let texels = u64::from(data.width) * u64::from(data.height);
+        fit_rate(target, tolerance, hidden, texels, self.rate_of(data))
+    }
+
     /// [`Options::shape_bppc`] for many shapes of one set: the parts that do not depend on
     /// the shape (texture set, metadata, precision) are made once.
     pub fn rate_of<'a>(&'a self, data: &'a TextureSetData) -> impl Fn(&Shape) -> f64 + 'a {
@@ -193,8 +206,7 @@ impl Options {
         } else {
             PROFILE_RATE_TOLERANCE
         };
-        let texels = u64::from(data.width) * u64::from(data.height);
-        match fit_rate(target, tolerance, &table.hidden, texels, self.rate_of(data)) {
+        match self.fit_rate(data, target, tolerance, &table.hidden) {
             Ok(f) => Ok(ChosenShape {
                 shape: f.shape,
                 bppc: f.bppc,

@@ -69,15 +69,15 @@ impl Profile {
     }
 
     /// The ratio of G1 to G0 channels [`fit_rate`] aims at when it fits this profile's
-    /// design to a rate for a set of `texels` texels in mip 0:
-    /// the table's, except 1.0's, and 2.25's on large sets. At 1.0, on sets up to 1024^2
-    /// texels, fewer G1 and more G0 channels at the same rate scored higher (14/5 on an
-    /// 8-channel set rather than 12/9: +0.18 dB over three shared sets at equal time); on
-    /// larger ones more G1 channels did, at 1.0 (8/12 rather than 12/5: +2.0 and +1.2 dB on
-    /// the two 2048^2 shared sets at 120 s, and 4/21 and 5/24 more still: +0.8 and +0.85 dB
-    /// over 8/13 and 10/14) and at 2.25 (10/27 rather than 14/11: +0.39 and +0.04 dB). Per texel, a larger texture of the same surface has less of its detail at
-    /// the finest scale, and the coarser G1 grid holds the rest for a quarter of G0's bits
-    /// per channel. docs/TRAINING.md "Rate".
+    /// design to a rate for a set of `texels` texels in mip 0: the table's, except 1.0's,
+    /// and 2.25's on large sets. At 1.0, on sets up to 1024^2 texels, fewer G1 and more G0
+    /// channels at the same rate scored higher (14/5 on an 8-channel set rather than 12/9:
+    /// +0.18 dB over three shared sets at equal time); on larger ones more G1 channels did,
+    /// at 1.0 (8/12 rather than 12/5: +2.0 and +1.2 dB on the two 2048^2 shared sets at
+    /// 120 s, and 4/21 and 5/24 more still: +0.8 and +0.85 dB over 8/13 and 10/14) and at
+    /// 2.25 (10/27 rather than 14/11: +0.39 and +0.04 dB). Per texel, a larger texture of
+    /// the same surface has less of its detail at the finest scale, and the coarser G1 grid
+    /// holds the rest for a quarter of G0's bits per channel. docs/TRAINING.md "Rate".
     pub fn channel_ratio(self, texels: u64) -> f64 {
         let large = texels > LARGE_SET_TEXELS;
         match self {
@@ -366,9 +366,9 @@ pub fn rate_range(hidden: &[usize], bppc: impl Fn(&Shape) -> f64) -> (f64, f64) 
 /// say, measured 2.8 dB worse at equal time) and bit depths, with `hidden` layers. Its two
 /// channel counts are chosen to land on the rate, so a set of more channels gets more latent
 /// channels; of the pairs that land, the one nearest the design's ratio of G1 to G0
-/// channels for a set of `texels` texels in mip 0 ([`Profile::channel_ratio`]) is taken. When the nearest profile's design cannot
-/// land (a small set, where the network outweighs the latents; or a rate its channel steps
-/// jump over), the next nearest is tried.
+/// channels for a set of `texels` texels in mip 0 ([`Profile::channel_ratio`]) is taken.
+/// When the nearest profile's design cannot land (a small set, where the network outweighs
+/// the latents; or a rate its channel steps jump over), the next nearest is tried.
 ///
 /// # Errors
 /// No design lands within the tolerance (naming the rates that are reachable), or a

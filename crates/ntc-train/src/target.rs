@@ -238,6 +238,9 @@ pub(crate) fn compress_to_target(
             (TOTAL - spent).min((TOTAL * run_seconds - elapsed - 2.0 * overhead) / run_seconds)
         };
         let fits = |length: f64| length <= left + 1e-9;
+        // A move's length: a fifth of a run, the last one what is left if that is at least
+        // half of it (so that the rest is not lost to the trials' overhead).
+        let move_length = (left >= MOVE / 2.0).then(|| MOVE.min(left));
         // A move never goes to a rate at or below one seen to miss (and not reached there
         // later).
         let miss = trials
@@ -259,9 +262,7 @@ pub(crate) fn compress_to_target(
             let aim = last.bppc * 2f64.powf((OVER_DB - last.margin) / RESTART_SLOPE_DB);
             let (_, highest) = crate::profile::rate_range(&shape.hidden, &rate_of);
             let aim = aim.min(last.bppc * 4.0).min(highest * 0.97);
-            let texels = u64::from(data.width) * u64::from(data.height);
-            let fitted = crate::profile::fit_rate(aim, 0.1, &shape.hidden, texels, &rate_of);
-            let Ok(fitted) = fitted else {
+            let Ok(fitted) = options.fit_rate(data, aim, 0.1, &shape.hidden) else {
                 break;
             };
             shape = fitted.shape;
@@ -289,10 +290,7 @@ pub(crate) fn compress_to_target(
             (model, shape, last) = (m, s, t);
         }
         let (removals, length) = if near_miss {
-            let length = MOVE.min(left);
-            if length < MOVE / 2.0 {
-                break;
-            }
+            let Some(length) = move_length else { break };
             (Vec::new(), length)
         } else if last.margin < 0.0 {
             // Short after the fresh run: the model trains on as it is, for two moves' time
@@ -303,6 +301,8 @@ pub(crate) fn compress_to_target(
             }
             (Vec::new(), length)
         } else {
+            // No time for a move: no pricing of the channels either.
+            let Some(length) = move_length else { break };
             let aim = last.bppc * 2f64.powf((AIM_DB - last.margin) / slope);
             let planned = plan_removal(
                 &model,
@@ -314,12 +314,6 @@ pub(crate) fn compress_to_target(
                 options.train.seed + seed,
             );
             let Some(removals) = planned else { break };
-            // The last move may be shorter than the others (at least half of one), so
-            // that what is left of the total is not lost to the trials' overhead.
-            let length = MOVE.min(left);
-            if length < MOVE / 2.0 {
-                break;
-            }
             (removals, length)
         };
         spent += length;
