@@ -133,6 +133,27 @@ impl Options {
         fit_rate(target, tolerance, hidden, texels, self.rate_of(data))
     }
 
+    /// The hidden layers the run trains for `data`: `--hidden`'s, else
+    /// [`crate::profile::hidden_layers`] for the rate aimed at and the run's length (its
+    /// time budget, or the default one for the set's size; a step run counts as short).
+    pub fn hidden(&self, data: &TextureSetData) -> Vec<usize> {
+        if let Some(h) = &self.overrides.hidden {
+            return h.clone();
+        }
+        let t = &self.train;
+        let seconds = match (t.steps, t.time_budget) {
+            (Some(_), None) => None,
+            (_, budget) => Some(
+                budget
+                    .unwrap_or_else(|| train::default_time_budget(data.width, data.height))
+                    .as_secs_f64(),
+            ),
+        };
+        let texels = u64::from(data.width) * u64::from(data.height);
+        let target = self.bppc.unwrap_or(self.profile.bppc());
+        crate::profile::hidden_layers(target, texels, seconds)
+    }
+
     /// [`Options::shape_bppc`] for many shapes of one set: the parts that do not depend on
     /// the shape (texture set, metadata, precision) are made once.
     pub fn rate_of<'a>(&'a self, data: &'a TextureSetData) -> impl Fn(&Shape) -> f64 + 'a {
@@ -190,7 +211,8 @@ impl Options {
     /// # Errors
     /// An override the format cannot store; a `bppc` no shape reaches for this set.
     pub fn choose_shape(&self, data: &TextureSetData) -> Result<ChosenShape> {
-        let table = self.shape()?;
+        let mut table = self.shape()?;
+        table.hidden = self.hidden(data);
         let table_choice = |note: String| ChosenShape {
             bppc: self.shape_bppc(&table, data),
             shape: table.clone(),

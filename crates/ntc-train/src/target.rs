@@ -167,7 +167,9 @@ pub(crate) fn compress_to_target(
     let rate_of = options.rate_of(data);
 
     // 1. The first run.
-    let first = share_of(options, data, FIRST, 1.0);
+    // The whole run's network, not the shorter first trial's.
+    let mut first = share_of(options, data, FIRST, 1.0);
+    first.overrides.hidden = Some(options.hidden(data));
     let chosen = first.choose_shape(data)?;
     progress(Event::Shape(&chosen));
     let mut shape = chosen.shape.clone();

@@ -230,6 +230,49 @@ fn profile_1_s_fit_follows_the_set_size_and_the_others_keep_the_table_s_ratio() 
     }
 }
 
+/// A long run (600 s or more per 1024^2 texels) near profile 1.0's rate trains three
+/// hidden layers, still within the rate; shorter runs, step runs, other designs and small
+/// sets keep two, and `--hidden` overrides either.
+#[test]
+fn long_runs_near_profile_1_0_train_a_third_hidden_layer() {
+    use std::time::Duration;
+    let hidden = |(w, h): (u32, u32), bppc: f64, budget: Option<u64>, steps: Option<u32>| {
+        let data = shape_only_set(w, h, 8);
+        let mut o = Options {
+            bppc: Some(bppc),
+            ..Options::default()
+        };
+        o.train.time_budget = budget.map(Duration::from_secs);
+        o.train.steps = steps;
+        let chosen = o.choose_shape(&data).unwrap();
+        assert!(
+            (chosen.bppc / bppc - 1.0).abs() <= ntc_train::RATE_TOLERANCE,
+            "{w}x{h} at {bppc}: {:.4}",
+            chosen.bppc
+        );
+        assert_eq!(chosen.shape.hidden, o.hidden(&data));
+        chosen.shape.hidden.len()
+    };
+    assert_eq!(hidden((1024, 1024), 1.111, Some(600), None), 3);
+    assert_eq!(hidden((1024, 1024), 1.111, Some(600), Some(1_000_000)), 3);
+    assert_eq!(hidden((1024, 512), 1.185, Some(300), None), 3);
+    assert_eq!(hidden((1024, 1024), 0.9, Some(900), None), 3);
+    // Shorter (the default budget is 300 s for 1024^2), a step run, 0.5's or 2.25's
+    // design, a set under 512^2 texels, a 2048^2 set at 1200 s (300 s per 1024^2).
+    assert_eq!(hidden((1024, 1024), 1.111, Some(599), None), 2);
+    assert_eq!(hidden((1024, 1024), 1.111, None, None), 2);
+    assert_eq!(hidden((1024, 1024), 1.111, None, Some(100_000)), 2);
+    assert_eq!(hidden((1024, 1024), 0.5, Some(600), None), 2);
+    assert_eq!(hidden((1024, 1024), 2.25, Some(600), None), 2);
+    assert_eq!(hidden((256, 256), 1.111, Some(600), None), 2);
+    assert_eq!(hidden((2048, 2048), 1.111, Some(1200), None), 2);
+    let data = shape_only_set(1024, 1024, 8);
+    let mut o = Options::default();
+    o.train.time_budget = Some(Duration::from_secs(600));
+    o.overrides.hidden = Some(vec![32, 48]);
+    assert_eq!(o.choose_shape(&data).unwrap().shape.hidden, vec![32, 48]);
+}
+
 /// The rate of a chosen shape is the rate of the file training it writes, and more bits
 /// asked for give more bits: rates between the profiles, int8 weights, a small set.
 #[test]

@@ -296,7 +296,9 @@ pub struct Settings {
     /// Manual shape: bits per G1 value (1, 2, 4 or 8).
     #[arg(long, help_heading = "Manual shape")]
     pub b1: Option<Bits>,
-    /// Manual shape: hidden layer widths, comma-separated.
+    /// Manual shape: hidden layer widths, comma-separated [default: 64,64; 64,64,64 for a
+    /// run of 600 s or more per 1024x1024 texels near profile 1.0's rate, on sets of at least
+    /// 512x512]
     #[arg(long, value_delimiter = ',', help_heading = "Manual shape")]
     pub hidden: Option<Vec<usize>>,
 }
