@@ -31,12 +31,13 @@ pub const LONG_RUN_SECONDS: f64 = 600.0;
 /// (the paper's), or three of 64 (the depth of NVIDIA's SDK) for a long run
 /// ([`LONG_RUN_SECONDS`]; `seconds`, `None` for a step run) of profile 1.0's design (the
 /// profile nearest `target` BPPC) on a set of at least 512^2 texels. At a third of BC
-/// medium's rate with 600 s, the third layer scored +0.17, +0.18 and +0.33 dB on three shared
-/// 1024-class sets for 8 KiB more network (the fit takes a latent channel out where that
-/// oversteps the rate); at 150 s it tied (the deeper network makes 35% fewer steps). Not
-/// measured at other designs or shorter runs, where the network is a larger share of the
-/// file or of the step. The decoders run any depth: a third layer is 44% more of a texel's
-/// multiply-adds at this design. docs/TRAINING.md "A third hidden layer".
+/// medium's rate with 600 s, the third layer scored +0.17, +0.18 and +0.33 dB on three
+/// shared 1024-class sets for 8 KiB more network (the fit takes a latent channel out where
+/// that oversteps the rate); at 150 s it tied (the deeper network makes 35% fewer steps).
+/// Not measured at other designs or shorter runs, where the network is a larger share of
+/// the file or of the step. The decoders run any depth: a third layer is 44% more of a
+/// texel's multiply-adds at this design. docs/TRAINING.md "A third hidden layer for long
+/// runs".
 pub fn hidden_layers(target: f64, texels: u64, seconds: Option<f64>) -> Vec<usize> {
     let long =
         seconds.is_some_and(|s| s * (1024.0 * 1024.0) / texels.max(1) as f64 >= LONG_RUN_SECONDS);
