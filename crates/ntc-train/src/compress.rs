@@ -140,15 +140,10 @@ impl Options {
         if let Some(h) = &self.overrides.hidden {
             return h.clone();
         }
-        let t = &self.train;
-        let seconds = match (t.steps, t.time_budget) {
-            (Some(_), None) => None,
-            (_, budget) => Some(
-                budget
-                    .unwrap_or_else(|| train::default_time_budget(data.width, data.height))
-                    .as_secs_f64(),
-            ),
-        };
+        let seconds = self
+            .train
+            .budget(data.width, data.height)
+            .map(|b| b.as_secs_f64());
         let texels = u64::from(data.width) * u64::from(data.height);
         let target = self.bppc.unwrap_or(self.profile.bppc());
         crate::profile::hidden_layers(target, texels, seconds)

@@ -50,11 +50,17 @@ pub fn hidden_layers(target: f64, texels: u64, seconds: Option<f64>) -> Vec<usiz
 
 /// The reference profile whose rate is nearest `bppc`, by ratio.
 pub fn nearest(bppc: f64) -> Profile {
-    let d = |p: &Profile| (p.bppc() / bppc).ln().abs();
-    Profile::ALL
-        .into_iter()
-        .min_by(|a, b| d(a).total_cmp(&d(b)))
-        .expect("profiles exist")
+    by_nearness(bppc)[0]
+}
+
+/// Every reference profile, nearest `bppc` (by ratio) first.
+fn by_nearness(bppc: f64) -> Vec<Profile> {
+    let mut profiles = Profile::ALL.to_vec();
+    profiles.sort_by(|a, b| {
+        let d = |p: &Profile| (p.bppc() / bppc).ln().abs();
+        d(a).total_cmp(&d(b))
+    });
+    profiles
 }
 
 /// The reference profiles (the paper's Table 2), named by their approximate BPPC.
@@ -418,11 +424,7 @@ pub fn fit_rate(
         target.is_finite() && target > 0.0,
         "the rate must be a positive number of bits per pixel per channel, not {target}"
     );
-    let mut families = Profile::ALL.to_vec();
-    families.sort_by(|a, b| {
-        let d = |p: &Profile| (p.bppc() / target).ln().abs();
-        d(a).total_cmp(&d(b))
-    });
+    let families = by_nearness(target);
     for &family in &families {
         let ratio = family.channel_ratio(texels);
         let mut best: Option<(f64, Fitted)> = None;

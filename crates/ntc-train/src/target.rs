@@ -531,12 +531,10 @@ fn channel_costs(model: &Model, data: &TextureSetData, seed: u64) -> Vec<(Grid, 
 /// The seconds of one run: its time budget (or the default one for the set's size); a
 /// step run's, as it comes (no bound: the moves are then bounded by their count).
 fn run_seconds(options: &Options, data: &TextureSetData) -> f64 {
-    match (options.train.steps, options.train.time_budget) {
-        (Some(_), None) => f64::INFINITY,
-        (_, budget) => budget
-            .unwrap_or_else(|| crate::train::default_time_budget(data.width, data.height))
-            .as_secs_f64(),
-    }
+    options
+        .train
+        .budget(data.width, data.height)
+        .map_or(f64::INFINITY, |b| b.as_secs_f64())
 }
 
 /// `options` for `length` of a run (its time budget, or its steps when it has no budget),
@@ -547,15 +545,12 @@ fn share_of(options: &Options, data: &TextureSetData, length: f64, lr: f64) -> O
     let t = &mut o.train;
     t.lr_latents *= lr as f32;
     t.lr_network *= lr as f32;
-    match (t.steps, t.time_budget) {
-        (Some(n), None) => t.steps = Some(((f64::from(n) * length).ceil() as u32).max(1)),
-        (steps, budget) => {
-            let budget = budget
-                .unwrap_or_else(|| crate::train::default_time_budget(data.width, data.height));
-            t.time_budget = Some(budget.mul_f64(length));
-            t.steps = steps.map(|n| ((f64::from(n) * length).ceil() as u32).max(1));
-        }
+    if let Some(budget) = t.budget(data.width, data.height) {
+        t.time_budget = Some(budget.mul_f64(length));
     }
+    t.steps = t
+        .steps
+        .map(|n| ((f64::from(n) * length).ceil() as u32).max(1));
     o
 }
 

@@ -139,6 +139,18 @@ pub fn default_time_budget(width: u32, height: u32) -> Duration {
     Duration::from_secs_f64(FULL * share.clamp(0.1, 1.0))
 }
 
+impl TrainConfig {
+    /// The time budget a run of this configuration trains for on a `width x height` set:
+    /// its own, or [`default_time_budget`] when it gives neither a budget nor steps; `None`
+    /// for a step run (steps alone).
+    pub fn budget(&self, width: u32, height: u32) -> Option<Duration> {
+        match (self.steps, self.time_budget) {
+            (Some(_), None) => None,
+            (_, budget) => Some(budget.unwrap_or_else(|| default_time_budget(width, height))),
+        }
+    }
+}
+
 /// How far a run is: by steps alone (a step run, deterministic), or by the clock of a
 /// time budget with an optional cap on steps.
 #[derive(Clone, Copy, Debug)]
@@ -149,12 +161,9 @@ enum Schedule {
 
 impl Schedule {
     fn of(config: &TrainConfig, width: u32, height: u32) -> Schedule {
-        match (config.steps, config.time_budget) {
-            (Some(steps), None) => Schedule::Steps(steps),
-            (cap, budget) => Schedule::Budget {
-                budget: budget.unwrap_or_else(|| default_time_budget(width, height)),
-                cap,
-            },
+        match (config.budget(width, height), config.steps) {
+            (Some(budget), cap) => Schedule::Budget { budget, cap },
+            (None, steps) => Schedule::Steps(steps.expect("a run without a budget has steps")),
         }
     }
 
