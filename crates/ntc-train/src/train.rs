@@ -78,9 +78,10 @@ pub struct TrainConfig {
     /// count and the kernel alone; `None` without `steps`: [`default_time_budget`] for the
     /// set's size.
     pub time_budget: Option<Duration>,
-    /// Train for int8 weights: the finetune (frozen latents) becomes quantization-aware,
-    /// with every layer's inputs and weights rounded to int8 in the forward pass
-    /// ([`crate::model::Quant::Simulated`]), and the model exports as an int8 network.
+    /// Train for int8 weights: the last 20% of the run (the finetune included) is
+    /// quantization-aware, with every layer's inputs and weights rounded to int8 in the
+    /// forward pass ([`crate::model::Quant::Simulated`]), and the model exports as an int8
+    /// network.
     pub int8: bool,
     /// How `compress` starts the latents (applied after [`init_model`]).
     pub latent_init: LatentInit,

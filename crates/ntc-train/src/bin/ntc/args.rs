@@ -255,8 +255,8 @@ pub struct Settings {
     /// the others up later (the dense pass's update; no faster than it on 2 AVX-512 cores)
     #[arg(long)]
     pub sparse_latents: bool,
-    /// Precision of the network's weights: f16 (every decoder), or int8 (the finetune trains
-    /// for it; GPUs run it as packed 8-bit integer dot products)
+    /// Precision of the network's weights: f16 (every decoder), or int8 (the last 20% of the
+    /// run trains for it; GPUs run it as packed 8-bit integer dot products)
     #[arg(long, value_enum, default_value_t = WeightsArg::F16)]
     pub weights: WeightsArg,
     /// Normal maps use the DirectX convention (green = -Y); they are flipped to OpenGL and
@@ -297,8 +297,8 @@ pub struct Settings {
     #[arg(long, help_heading = "Manual shape")]
     pub b1: Option<Bits>,
     /// Manual shape: hidden layer widths, comma-separated [default: 64,64; 64,64,64 for a
-    /// run of 600 s or more per 1024x1024 texels near profile 1.0's rate, on sets of at least
-    /// 512x512]
+    /// run of 600 s or more per 1024x1024 texels near profile 1.0's rate (with a manual shape: the
+    /// --profile or --bppc given), on sets of at least 512x512]
     #[arg(long, value_delimiter = ',', help_heading = "Manual shape")]
     pub hidden: Option<Vec<usize>>,
 }
