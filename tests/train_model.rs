@@ -769,8 +769,8 @@ fn int8_training_stays_close_to_f16() {
 }
 
 /// A time budget alone sets a run's length and its schedule: the run ends once the budget
-/// is spent (not at some default step count), and its finetune takes the budget's last
-/// `finetune_fraction`; `steps` given beside a budget caps the run.
+/// is spent (not at some default step count), and its rounded tail (straight-through, then
+/// any finetune) takes the budget's last share; `steps` given beside a budget caps the run.
 #[test]
 fn a_time_budget_alone_sets_the_length_and_the_schedule() {
     let data = synthetic_set(32, 32, 3);
@@ -787,7 +787,7 @@ fn a_time_budget_alone_sets_the_length_and_the_schedule() {
         let mut first_finetune = None;
         let mut last = None;
         let report = train(&mut model, &data, &config, |p| {
-            if p.finetuning && first_finetune.is_none() {
+            if p.rounded && first_finetune.is_none() {
                 first_finetune = Some(p.elapsed);
             }
             last = Some(*p);
@@ -811,8 +811,9 @@ fn a_time_budget_alone_sets_the_length_and_the_schedule() {
         (last.step, last.steps, last.done),
         (report.steps, report.steps, 1.0)
     );
-    let finetune = finetune.expect("the run reached its finetune");
-    let share = 1.0 - TrainConfig::default().finetune_fraction;
+    let finetune = finetune.expect("the run reached its rounded tail");
+    let defaults = TrainConfig::default();
+    let share = 1.0 - defaults.finetune_fraction - defaults.straight_through_fraction;
     assert!(
         finetune.as_secs_f64() >= f64::from(share) * budget.as_secs_f64(),
         "finetune began at {finetune:?} of {budget:?}"

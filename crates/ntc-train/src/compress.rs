@@ -256,6 +256,22 @@ impl Options {
             "--batch-growth must be 1 to 16, not {}",
             t.batch_growth
         );
+        for (name, share) in [
+            ("--straight-through", t.straight_through_fraction),
+            ("--finetune", t.finetune_fraction),
+        ] {
+            ensure!(
+                (0.0..=0.9).contains(&share),
+                "{name} must be a share of the run from 0 to 0.9, not {share}"
+            );
+        }
+        ensure!(
+            t.straight_through_fraction + t.finetune_fraction <= 0.9,
+            "--straight-through and --finetune together must leave a tenth of the run to \
+             noisy training, not {} + {}",
+            t.straight_through_fraction,
+            t.finetune_fraction
+        );
         for (name, lr) in [
             ("--lr-latents", t.lr_latents),
             ("--lr-network", t.lr_network),

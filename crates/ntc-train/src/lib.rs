@@ -5,7 +5,7 @@
 //! pipeline call: [`load`] reads a material folder or manifest into stored values and their
 //! mip chain; [`train::init_model`] lays out the feature levels of a [`profile::Shape`];
 //! [`train::train`] optimises latents and network (simulated quantization, Adam, cosine
-//! annealing, rounding and a network-only finetune); [`material_from_model`] packs the
+//! annealing, a straight-through tail on rounded latents); [`material_from_model`] packs the
 //! result as an `ntc_format::Material`; [`eval`] measures it ([`eval::Measurement`] is the
 //! one record of a measurement) and [`decompress`] writes the maps back as images.
 //! [`batch`] runs a whole library of materials, sharded, resumable and cached (`ntc batch`).

@@ -1,5 +1,6 @@
 //! The training loop: LOD sampling, simulated quantization, Adam with cosine annealing,
-//! the final rounding and the network-only finetune (`docs/MODEL.md`, paper §4.2, §5.1).
+//! the straight-through tail on rounded latents, the final rounding and the optional
+//! network-only finetune (`docs/MODEL.md`, paper §4.2, §5.1).
 
 use std::time::{Duration, Instant};
 
@@ -32,7 +33,7 @@ pub enum LatentInit {
 /// Settings of one training run.
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
-    /// Most optimiser steps (the last `finetune_fraction` of the run with frozen, rounded
+    /// Most optimiser steps (the last `straight_through_fraction` of the run on rounded
     /// latents). `None`: as many as [`TrainConfig::time_budget`] allows.
     pub steps: Option<u32>,
     /// Texels per step, on average over the run (see [`TrainConfig::batch_growth`]).
@@ -52,8 +53,17 @@ pub struct TrainConfig {
     pub lr_latents: f32,
     /// Adam learning rate of the network.
     pub lr_network: f32,
-    /// Share of steps, at the end, that train the network on the rounded latents.
+    /// Share of steps, at the end, that train the network alone on the rounded, frozen
+    /// latents. 0 by default: the straight-through tail does its work and more
+    /// (`docs/TRAINING.md`, "Rounded reads at the end").
     pub finetune_fraction: f32,
+    /// Share of steps, before the finetune, whose latent reads are rounded to their codes
+    /// instead of noisy (simulated quantization), the gradient passing straight through the
+    /// rounding: network and latents train together on the values the file will store, and
+    /// a latent moves to another code when its gradient carries it over a rounding
+    /// boundary. 0.15 measured best at equal wall time (`docs/TRAINING.md`, "Rounded reads
+    /// at the end").
+    pub straight_through_fraction: f32,
     /// Share of steps whose mip is drawn uniformly instead of by area.
     pub uniform_lod_fraction: f32,
     /// A level's latents take one Adam step per this many of its training steps, on the
@@ -71,7 +81,7 @@ pub struct TrainConfig {
     /// (`docs/TRAINING.md`, "A sparse latent update, tried").
     pub sparse_latents: bool,
     /// Train for this long. The schedule runs on the budget's clock: the learning rates'
-    /// cosine decay, the finetune (its last `finetune_fraction`) and int8 training follow the
+    /// cosine decay, the straight-through tail, the finetune and int8 training follow the
     /// fraction of the budget spent (or of `steps`, when given, whichever is further), so a
     /// run of any length gets the whole schedule and ends on time, however unequal its steps
     /// are. `None` with `steps`: exactly `steps` steps, a function of the seed, the thread
@@ -106,7 +116,8 @@ impl Default for TrainConfig {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             lr_latents: 0.12,
             lr_network: 0.005,
-            finetune_fraction: 0.05,
+            finetune_fraction: 0.0,
+            straight_through_fraction: 0.15,
             uniform_lod_fraction: 0.05,
             latent_interval: 4,
             sparse_latents: false,
@@ -230,12 +241,13 @@ pub struct Progress {
     pub done: f32,
     /// Smoothed training MSE over recent steps.
     pub loss: f64,
-    /// `10 log10(1 / loss)`: a rough PSNR estimate (noisy latents, sampled mips).
+    /// `10 log10(1 / loss)`: a rough PSNR estimate (noisy or rounded latents, sampled mips).
     pub psnr_estimate: f64,
     /// Time since training started.
     pub elapsed: Duration,
-    /// True once the latents are rounded and frozen.
-    pub finetuning: bool,
+    /// True once the latents are read rounded, as the file stores them (the
+    /// straight-through tail, then any finetune).
+    pub rounded: bool,
 }
 
 /// The result of a training run.
@@ -464,6 +476,12 @@ pub fn train(
         "the latent learning rate's ratio between levels must be positive, not {}",
         config.latent_lr_level_ratio
     );
+    let (st, ft) = (config.straight_through_fraction, config.finetune_fraction);
+    ensure!(
+        (0.0..=0.9).contains(&st) && (0.0..=0.9).contains(&ft) && st + ft <= 0.9,
+        "the straight-through and finetune shares must be 0 to 0.9 and leave a tenth of the \
+         run to noisy training, not {st} and {ft}"
+    );
     ensure!(
         (1.0..=16.0).contains(&config.batch_growth),
         "the batch growth must be 1 to 16, not {}",
@@ -544,6 +562,15 @@ fn train_in_pool(
             );
             model.quantize_latents();
             frozen = true;
+        }
+        // The straight-through tail: from here the latents train on rounded reads.
+        let rounded = config.straight_through_fraction + finetune;
+        if config.straight_through_fraction > 0.0
+            && !frozen
+            && !model.rounded_reads
+            && schedule.in_tail(step, elapsed, rounded, |n| finetune_start(n, rounded))
+        {
+            model.rounded_reads = true;
         }
         if config.int8 && !simulating && schedule.in_tail(step, elapsed, INT8_FRACTION, int8_start)
         {
@@ -727,7 +754,7 @@ fn train_in_pool(
             loss: smoothed,
             psnr_estimate: 10.0 * (1.0 / smoothed).log10(),
             elapsed,
-            finetuning: frozen,
+            rounded: frozen || model.rounded_reads,
         });
     }
     if !frozen {
@@ -741,6 +768,9 @@ fn train_in_pool(
         );
         model.quantize_latents();
     }
+    // The rounding is over: the latents now hold their codes, and a later run (rate
+    // control's continued runs) starts on noisy reads again.
+    model.rounded_reads = false;
     if config.int8 && !simulating {
         // No step trained for int8 (a run too short): int8 after training, unadapted.
         let scales = int8_input_scales(model, config.seed);
@@ -755,8 +785,8 @@ fn train_in_pool(
 }
 
 /// Share of steps, at the end, that train for int8 (`TrainConfig::int8`): the network
-/// adapts to its rounded inputs and weights while the latents still train, then through the
-/// finetune.
+/// adapts to its rounded inputs and weights while the latents still train (and through any
+/// finetune).
 const INT8_FRACTION: f32 = 0.2;
 
 fn int8_start(steps: u32) -> u32 {
@@ -861,6 +891,8 @@ fn update_latents(
     }
 }
 
+/// The first step of a run's last `fraction` of `steps` (at least one step before the
+/// end; `steps` itself, never reached, for a fraction of 0).
 fn finetune_start(steps: u32, fraction: f32) -> u32 {
     let finetune = ((steps as f32 * fraction).ceil() as u32).min(steps.saturating_sub(1));
     steps - finetune

@@ -161,6 +161,7 @@ impl Model {
                 .collect(),
             // Decoding must match the reference decoder: an FP32 kernel, never a bf16 one.
             kernel: Kernel::detect().exact(),
+            rounded_reads: false,
         };
         model.sync_transposed();
         model

@@ -1,6 +1,7 @@
 //! A tile's network inputs: the four G0 cells around each texel, the bilinear blend of G1,
 //! the positional encoding and the LOD, in `ntc_format::ReferenceDecoder`'s layout; with
-//! uniform noise of one quantization step on every latent value read while training.
+//! uniform noise of one quantization step on every latent value read while training, or
+//! (the run's straight-through tail) each value rounded to its code.
 
 use ntc_format::{grid_axis, lod_input, positional_encoding};
 
@@ -67,10 +68,47 @@ pub(super) fn noise_key(rng: &Rng) -> u32 {
     (s ^ (s >> 32)) as u32
 }
 
+// What a read of a latent value sees: the value itself (decoding), the value with uniform
+// noise of one quantization step (simulated quantization) or the value rounded to its
+// grid's nearest code (straight-through: the backward pass treats the rounding as the
+// identity, so it needs no change).
+const PLAIN: u8 = 0;
+const NOISY: u8 = 1;
+const ROUNDED: u8 = 2;
+
+/// `ntc_format::dequantize(ntc_format::quantize(v, bits), bits)` in a form that vectorises
+/// (ties to even where `quantize` rounds them away from zero: the two differ only on a value
+/// exactly halfway between two codes, where both codes are as near).
+#[derive(Clone, Copy)]
+struct Rounding {
+    n: f32,
+    q: f32,
+    lo: f32,
+    hi: f32,
+}
+
+impl Rounding {
+    fn of(bits: u8) -> Rounding {
+        let n = (1u32 << bits) as f32;
+        Rounding {
+            n,
+            q: 1.0 / n,
+            lo: -(n / 2.0 - 1.0),
+            hi: n / 2.0,
+        }
+    }
+
+    #[inline(always)]
+    fn apply(self, v: f32) -> f32 {
+        (v * self.n).round_ties_even().clamp(self.lo, self.hi) * self.q
+    }
+}
+
 impl Model {
     /// Fills the tile's inputs for `texels` (at most [`TILE`]) of `mip`. With `noise`, each
     /// latent value read gets uniform noise of one quantization step's width (simulated
-    /// quantization), drawn from the per-texel generators.
+    /// quantization), drawn from the per-texel generators, or, once the model's
+    /// `rounded_reads` is set, is rounded to its code instead.
     #[inline(always)]
     pub(super) fn gather(
         &self,
@@ -80,8 +118,11 @@ impl Model {
         work: &mut TileWork,
     ) {
         match noise {
-            Some(n) => self.gather_with::<true, false>(mip, texels, &n[..texels.len()], work),
-            None => self.gather_with::<false, false>(mip, texels, &[], work),
+            Some(_) if self.rounded_reads => {
+                self.gather_with::<ROUNDED, false>(mip, texels, &[], work)
+            }
+            Some(n) => self.gather_with::<NOISY, false>(mip, texels, &n[..texels.len()], work),
+            None => self.gather_with::<PLAIN, false>(mip, texels, &[], work),
         }
     }
 
@@ -96,8 +137,11 @@ impl Model {
         work: &mut TileWork,
     ) {
         match noise {
-            Some(n) => self.gather_with::<true, true>(mip, texels, &n[..texels.len()], work),
-            None => self.gather_with::<false, true>(mip, texels, &[], work),
+            Some(_) if self.rounded_reads => {
+                self.gather_with::<ROUNDED, true>(mip, texels, &[], work)
+            }
+            Some(n) => self.gather_with::<NOISY, true>(mip, texels, &n[..texels.len()], work),
+            None => self.gather_with::<PLAIN, true>(mip, texels, &[], work),
         }
     }
 
@@ -139,7 +183,7 @@ impl Model {
     }
 
     #[inline(always)]
-    fn gather_with<const NOISE: bool, const LOCATED: bool>(
+    fn gather_with<const READ: u8, const LOCATED: bool>(
         &self,
         mip: u32,
         texels: &[(u32, u32)],
@@ -153,11 +197,13 @@ impl Model {
         let kp = padded(k);
         let lod = lod_input(mip, self.mip_count);
         let (h0, h1) = (0.5 * g0.step(), 0.5 * g1.step());
+        let (r0, r1) = (Rounding::of(g0.bits), Rounding::of(g1.bits));
+        let noisy = READ == NOISY;
         if !LOCATED {
             self.locate(mip, texels, &mut work.taps);
         }
         for (t, &(x, y)) in texels.iter().enumerate() {
-            let key = if NOISE { noise_key(&rngs[t]) } else { 0 };
+            let key = if noisy { noise_key(&rngs[t]) } else { 0 };
             let row = &mut work.acts[0][t * kp..t * kp + k];
             let taps = &work.taps[t];
             for (n, &base) in taps.g0.iter().enumerate() {
@@ -167,17 +213,21 @@ impl Model {
                     *o = v;
                 }
             }
-            if NOISE {
+            if noisy {
                 // One loop over the four cells' values, which lie side by side in the row.
                 for (i, o) in row[..4 * c0].iter_mut().enumerate() {
                     *o += noise(key, i as u32, h0);
                 }
+            } else if READ == ROUNDED {
+                for o in &mut row[..4 * c0] {
+                    *o = r0.apply(*o);
+                }
             }
             let [fx, fy] = taps.g1_frac;
             let out = &mut row[4 * c0..4 * c0 + c1];
-            if NOISE {
-                // The four corners side by side, each value with its own noise, then the
-                // bilinear blend of the noisy corners.
+            if READ != PLAIN {
+                // The four corners side by side, each value with its own noise (or rounded),
+                // then the bilinear blend of the corners.
                 let corners = &mut work.g1_corners[..4 * c1];
                 for (n, &base) in taps.g1.iter().enumerate() {
                     let dst = &mut corners[n * c1..(n + 1) * c1];
@@ -185,9 +235,15 @@ impl Model {
                         *o = v;
                     }
                 }
-                let first = (4 * c0) as u32;
-                for (i, o) in corners.iter_mut().enumerate() {
-                    *o += noise(key, first + i as u32, h1);
+                if noisy {
+                    let first = (4 * c0) as u32;
+                    for (i, o) in corners.iter_mut().enumerate() {
+                        *o += noise(key, first + i as u32, h1);
+                    }
+                } else {
+                    for o in corners.iter_mut() {
+                        *o = r1.apply(*o);
+                    }
                 }
                 let (v0, rest) = corners.split_at(c1);
                 let (v1, rest) = rest.split_at(c1);
@@ -248,6 +304,77 @@ mod tests {
             .collect();
         for (what, c) in [("within", corr(within)), ("across", corr(across))] {
             assert!(c.abs() < 0.05, "{what} texels: correlation {c}");
+        }
+    }
+
+    /// A training pass with rounded reads is exactly a pass without noise over the model whose
+    /// latents are rounded to their codes, gradients included (the straight-through
+    /// estimator: the rounding passes the gradient on unchanged), on every kernel this CPU
+    /// runs; and it differs from a pass over the unrounded latents, so the reads do round.
+    #[test]
+    fn rounded_reads_train_as_the_rounded_model() {
+        let data = crate::bench::synthetic_set(40, 24, 5);
+        let mut rng = Rng::new(9);
+        for profile in [
+            crate::profile::Profile::ALL[0],
+            crate::profile::Profile::ALL[2],
+        ] {
+            let mut model = crate::train::init_model(&data, &profile.shape(), 7);
+            for level in &mut model.levels {
+                for g in [&mut level.g0, &mut level.g1] {
+                    let (lo, hi) = g.range();
+                    for v in &mut g.values {
+                        *v = rng.uniform(lo, hi);
+                    }
+                }
+            }
+            let mut rounded = model.clone();
+            rounded.rounded_reads = true;
+            let mut quantized = model.clone();
+            quantized.quantize_latents();
+            for kernel in crate::kernels::Kernel::ALL
+                .into_iter()
+                .filter(|k| k.is_supported())
+            {
+                let run = |m: &Model, mip: u32, noisy: bool| {
+                    let mut m = m.clone();
+                    assert!(m.set_kernel(kernel));
+                    let (w, h) = m.mip_size(mip);
+                    let mut rng = Rng::new(u64::from(mip) + 100);
+                    let texels: Vec<(u32, u32)> =
+                        (0..70).map(|_| (rng.below(w), rng.below(h))).collect();
+                    let noise: Vec<Rng> = (0..70).map(|j| Rng::stream(1, 2, j)).collect();
+                    let target = vec![0.5f32; texels.len() * m.channels()];
+                    let mut work = m.tile_work();
+                    let mut grads = m.grads();
+                    let sse = m.train_pass(
+                        mip,
+                        &texels,
+                        &target,
+                        noisy.then_some(&noise[..]),
+                        true,
+                        crate::model::LossWeights::uniform(1.0),
+                        &mut work,
+                        &mut grads,
+                    );
+                    (sse, grads)
+                };
+                for mip in [0u32, 3] {
+                    let seeded = |m, noisy| run(m, mip, noisy);
+                    let (sse_r, g_r) = seeded(&rounded, true);
+                    let (sse_q, g_q) = seeded(&quantized, false);
+                    let (sse_u, _) = seeded(&model, false);
+                    assert_eq!(sse_r, sse_q, "{profile} {kernel:?} mip {mip}: loss");
+                    assert_eq!(g_r.w, g_q.w, "{profile} {kernel:?} mip {mip}: weights");
+                    assert_eq!(g_r.b, g_q.b, "{profile} {kernel:?} mip {mip}: biases");
+                    let latents = |g: &crate::model::Grads| {
+                        let all = g.g0.iter().chain(&g.g1);
+                        all.map(|l| l.values.clone()).collect::<Vec<_>>()
+                    };
+                    assert_eq!(latents(&g_r), latents(&g_q), "{profile} {kernel:?} latents");
+                    assert_ne!(sse_r, sse_u, "{profile} {kernel:?} mip {mip}: not rounded");
+                }
+            }
         }
     }
 }

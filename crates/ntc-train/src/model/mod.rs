@@ -213,6 +213,7 @@ impl Model {
             mapping: vec![OutputMapping::default(); channels],
             derived: Vec::new(),
             kernel: Kernel::detect(),
+            rounded_reads: false,
         };
         model.sync_transposed();
         model

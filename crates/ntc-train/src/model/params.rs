@@ -197,4 +197,7 @@ pub struct Model {
     /// 1.2), with their mappings; empty while training (the trainer fits network channels).
     pub derived: Vec<(ntc_format::Derivation, OutputMapping)>,
     pub(super) kernel: Kernel,
+    /// Whether training reads see each latent rounded to its grid's codes (straight-through:
+    /// the gradient flows to the unrounded value) instead of with uniform noise.
+    pub(crate) rounded_reads: bool,
 }

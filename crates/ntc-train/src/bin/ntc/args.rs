@@ -215,8 +215,8 @@ pub struct Settings {
     /// Texels per step, on average over the run (see --batch-growth).
     #[arg(long, default_value_t = TrainConfig::default().batch)]
     pub batch: usize,
-    /// Train for this many seconds; the learning-rate decay and the finetune are fitted to
-    /// it [default: 300 for a 1024x1024 set, in proportion to the texel count below that, at
+    /// Train for this many seconds; the learning-rate decay and the rounded tail are fitted
+    /// to it [default: 300 for a 1024x1024 set, in proportion to the texel count below that, at
     /// least 30; none with --steps alone]
     #[arg(long, value_name = "SECS", value_parser = time_budget)]
     pub time_budget: Option<Duration>,
@@ -246,6 +246,17 @@ pub struct Settings {
     /// default: docs/TRAINING.md)
     #[arg(long, default_value_t = TrainConfig::default().error_sampling)]
     pub error_sampling: f32,
+    /// Share of the run, at its end, whose latent reads are rounded to the codes the file
+    /// stores (the gradient passing straight through the rounding) instead of noisy (0 to
+    /// 0.9; 0: noise until the end or the finetune, as in the paper)
+    #[arg(long, value_name = "SHARE",
+          default_value_t = TrainConfig::default().straight_through_fraction)]
+    pub straight_through: f32,
+    /// Share of the run, at its very end, that trains the network alone on the rounded,
+    /// frozen latents (0 to 0.9; the paper's last phase; measured no better than ending on
+    /// the straight-through tail: docs/TRAINING.md)
+    #[arg(long, value_name = "SHARE", default_value_t = TrainConfig::default().finetune_fraction)]
+    pub finetune: f32,
     /// Steps between a level's latent updates (Adam on the gradients summed over them):
     /// more texel-samples per pass over the grids
     #[arg(long, default_value_t = TrainConfig::default().latent_interval,
@@ -332,6 +343,8 @@ impl Settings {
                 lr_network: self.lr_network,
                 batch_growth: self.batch_growth,
                 latent_interval: self.latent_interval,
+                straight_through_fraction: self.straight_through,
+                finetune_fraction: self.finetune,
                 sparse_latents: self.sparse_latents,
                 time_budget: self.time_budget,
                 int8: self.weights == WeightsArg::Int8,

@@ -103,7 +103,7 @@ fn compress_library(args: &BatchArgs, library: &std::path::Path) -> Result<usize
                     p.step,
                     p.steps,
                     p.psnr_estimate,
-                    if p.finetuning { ", finetune" } else { "" },
+                    if p.rounded { ", rounded" } else { "" },
                     p.elapsed.as_secs_f64()
                 );
             }

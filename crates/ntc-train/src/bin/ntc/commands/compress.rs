@@ -141,7 +141,7 @@ impl Reporter {
     }
 
     fn update(&mut self, p: &Progress) {
-        let phase = if p.finetuning { " (finetune)" } else { "" };
+        let phase = if p.rounded { " (rounded)" } else { "" };
         if let Some(bar) = &self.bar {
             bar.set_length(u64::from(p.steps));
             bar.set_position(u64::from(p.step));
