@@ -784,18 +784,18 @@ fn a_time_budget_alone_sets_the_length_and_the_schedule() {
             threads: 1,
             ..Default::default()
         };
-        let mut first_finetune = None;
+        let mut first_rounded = None;
         let mut last = None;
         let report = train(&mut model, &data, &config, |p| {
-            if p.rounded && first_finetune.is_none() {
-                first_finetune = Some(p.elapsed);
+            if p.rounded && first_rounded.is_none() {
+                first_rounded = Some(p.elapsed);
             }
             last = Some(*p);
         })
         .unwrap();
-        (report, first_finetune, last.expect("progress was reported"))
+        (report, first_rounded, last.expect("progress was reported"))
     };
-    let (report, finetune, last) = run(None, budget);
+    let (report, rounded, last) = run(None, budget);
     assert!(
         report.elapsed >= budget,
         "ended early: {:?}",
@@ -811,22 +811,22 @@ fn a_time_budget_alone_sets_the_length_and_the_schedule() {
         (last.step, last.steps, last.done),
         (report.steps, report.steps, 1.0)
     );
-    let finetune = finetune.expect("the run reached its rounded tail");
+    let rounded = rounded.expect("the run reached its rounded tail");
     let defaults = TrainConfig::default();
     let share = 1.0 - defaults.finetune_fraction - defaults.straight_through_fraction;
     assert!(
-        finetune.as_secs_f64() >= f64::from(share) * budget.as_secs_f64(),
-        "finetune began at {finetune:?} of {budget:?}"
+        rounded.as_secs_f64() >= f64::from(share) * budget.as_secs_f64(),
+        "the rounded tail began at {rounded:?} of {budget:?}"
     );
     // A cap of steps ends a long budget early, with the whole schedule.
-    let (report, finetune, last) = run(Some(30), Duration::from_secs(600));
+    let (report, rounded, last) = run(Some(30), Duration::from_secs(600));
     assert_eq!(report.steps, 30);
     assert!(
         report.elapsed < Duration::from_secs(60),
         "{:?}",
         report.elapsed
     );
-    assert!(finetune.is_some() && last.done == 1.0, "{last:?}");
+    assert!(rounded.is_some() && last.done == 1.0, "{last:?}");
 }
 
 /// With neither steps nor a budget, a run trains for the default budget of its set's size:

@@ -551,7 +551,7 @@ fn train_in_pool(
     let mut refreshes = 0;
     while !schedule.done(step, elapsed) {
         let finetune = config.finetune_fraction;
-        if !frozen && schedule.in_tail(step, elapsed, finetune, |n| finetune_start(n, finetune)) {
+        if !frozen && schedule.in_tail(step, elapsed, finetune, |n| tail_start(n, finetune)) {
             finish_sparse(
                 model,
                 &mut sparse_g0,
@@ -568,7 +568,7 @@ fn train_in_pool(
         if config.straight_through_fraction > 0.0
             && !frozen
             && !model.rounded_reads
-            && schedule.in_tail(step, elapsed, rounded, |n| finetune_start(n, rounded))
+            && schedule.in_tail(step, elapsed, rounded, |n| tail_start(n, rounded))
         {
             model.rounded_reads = true;
         }
@@ -893,9 +893,9 @@ fn update_latents(
 
 /// The first step of a run's last `fraction` of `steps` (at least one step before the
 /// end; `steps` itself, never reached, for a fraction of 0).
-fn finetune_start(steps: u32, fraction: f32) -> u32 {
-    let finetune = ((steps as f32 * fraction).ceil() as u32).min(steps.saturating_sub(1));
-    steps - finetune
+fn tail_start(steps: u32, fraction: f32) -> u32 {
+    let tail = ((steps as f32 * fraction).ceil() as u32).min(steps.saturating_sub(1));
+    steps - tail
 }
 
 /// Sums the workers' gradients for one grid (in worker order, so results do not depend on
