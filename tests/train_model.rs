@@ -208,15 +208,33 @@ fn gradients_match_finite_differences(kernel: Kernel) {
 #[test]
 fn trainer_forward_equals_the_reference_decoder_on_the_written_file() {
     let data = synthetic_set(19, 11, 4);
-    let mut model = init_model(&data, &Shape::profile("0.5").unwrap(), 1);
+    let model = init_model(&data, &Shape::profile("0.5").unwrap(), 1);
+    forward_equals_the_reference_after_training(&data, model);
+}
+
+/// The same at level 0 grid sizes no profile's layout has (rate control's resize): the
+/// trainer's sample positions and gradients at any grid size are the format's.
+#[test]
+fn trainer_forward_equals_the_reference_decoder_with_resized_grids() {
+    use ntc_train::model::Grid;
+    let data = synthetic_set(37, 29, 4);
+    let mut model = init_model(&data, &Shape::profile("1.0").unwrap(), 1);
+    let l = &model.levels[0];
+    let (g0, g1) = ((l.g0.width, l.g0.height), (l.g1.width, l.g1.height));
+    model.resize_grid(0, Grid::G0, g0.0 - 2, g0.1 - 1);
+    model.resize_grid(0, Grid::G1, g1.0 - 1, g1.1);
+    forward_equals_the_reference_after_training(&data, model);
+}
+
+fn forward_equals_the_reference_after_training(data: &TextureSetData, mut model: Model) {
     let config = TrainConfig {
         steps: Some(30),
         batch: 128,
         threads: 2,
         ..Default::default()
     };
-    train(&mut model, &data, &config, |_| {}).unwrap();
-    let material = ntc_train::material_from_model(&model, &data, vec![]);
+    train(&mut model, data, &config, |_| {}).unwrap();
+    let material = ntc_train::material_from_model(&model, data, vec![]);
     let bytes = material.to_bytes().unwrap();
     let read = Material::from_bytes(&bytes, &Limits::default()).unwrap();
     let reference = ReferenceDecoder::new(&read).unwrap();

@@ -8,17 +8,38 @@ use ntc_train::train::{TrainConfig, init_model, train};
 
 /// A material trained for `steps` on a `w x h` synthetic set of `c` channels.
 pub fn trained(w: u32, h: u32, c: usize, profile: &str, steps: u32) -> Material {
-    trained_with(w, h, c, profile, steps, false)
+    trained_with(w, h, c, profile, steps, false, false)
+}
+
+/// [`trained`] with level 0's grids resampled to sizes no profile's layout has before it
+/// trains (rate control's step finer than a channel, `Model::resize_grid`).
+pub fn trained_resized(w: u32, h: u32, c: usize, profile: &str, steps: u32) -> Material {
+    trained_with(w, h, c, profile, steps, false, true)
 }
 
 /// A material trained for int8 weights (`TrainConfig::int8`), labelled as a PBR set.
 pub fn trained_int8() -> Material {
-    label_pbr(trained_with(40, 24, 7, "0.5", 60, true))
+    label_pbr(trained_with(40, 24, 7, "0.5", 60, true, false))
 }
 
-fn trained_with(w: u32, h: u32, c: usize, profile: &str, steps: u32, int8: bool) -> Material {
+fn trained_with(
+    w: u32,
+    h: u32,
+    c: usize,
+    profile: &str,
+    steps: u32,
+    int8: bool,
+    resized: bool,
+) -> Material {
     let data = synthetic_set(w, h, c);
     let mut model = init_model(&data, &Shape::profile(profile).unwrap(), 3);
+    if resized {
+        use ntc_train::model::Grid;
+        let l = &model.levels[0];
+        let (g0, g1) = ((l.g0.width, l.g0.height), (l.g1.width, l.g1.height));
+        model.resize_grid(0, Grid::G0, g0.0 - 1, g0.1 - 3);
+        model.resize_grid(0, Grid::G1, g1.0 - 1, g1.1 - 2);
+    }
     let config = TrainConfig {
         steps: Some(steps),
         batch: 1024,
@@ -107,6 +128,10 @@ pub fn all() -> Vec<(&'static str, Material)> {
             label_pbr(trained(40, 24, 7, "0.5", 60)),
         ),
         ("trained 37x64 profile 1.0, 9 channels, clamp", p1),
+        (
+            "trained 37x64 profile 1.0, level 0 grids resized, 9 channels",
+            trained_resized(37, 64, 9, "1.0", 40),
+        ),
         ("golden 13x7 (bits 1/2/4/8), wrap", golden),
         ("golden 13x7, clamp", golden_clamp),
         (

@@ -153,14 +153,7 @@ impl Options {
     /// the shape (texture set, metadata, precision) are made once.
     pub fn rate_of<'a>(&'a self, data: &'a TextureSetData) -> impl Fn(&Shape) -> f64 + 'a {
         let mips = data.mips.len() as u32;
-        let precision = if self.train.int8 {
-            WeightPrecision::Int8
-        } else {
-            WeightPrecision::F16
-        };
-        let mut metadata = self.metadata(100_000);
-        metadata.push(("psnr".to_string(), "00.000".to_string()));
-        let texture_set = crate::model::texture_set_of(data, mips, self.addressing);
+        let layout_rate = self.layout_rate(data);
         move |shape: &Shape| {
             let levels: Vec<[GridShape; 2]> =
                 level_layout(data.width, data.height, mips, shape.g0_shift)
@@ -178,10 +171,34 @@ impl Options {
                         ]
                     })
                     .collect();
-            let widths: Vec<u32> = std::iter::once(ntc_format::input_len(shape.c0, shape.c1))
-                .chain(shape.hidden.iter().map(|&h| h as u32))
-                .chain(std::iter::once(data.network_channels() as u32))
-                .collect();
+            layout_rate(&levels, &shape.hidden)
+        }
+    }
+
+    /// The BPPC of a file of `data` with these grids (every level's G0 and G1, finest
+    /// first) and hidden layers: [`Options::rate_of`] for a layout no [`Shape`] describes,
+    /// such as a trained model's after [`Model::resize_grid`].
+    pub fn layout_rate<'a>(
+        &'a self,
+        data: &'a TextureSetData,
+    ) -> impl Fn(&[[GridShape; 2]], &[usize]) -> f64 + 'a {
+        let mips = data.mips.len() as u32;
+        let precision = if self.train.int8 {
+            WeightPrecision::Int8
+        } else {
+            WeightPrecision::F16
+        };
+        let mut metadata = self.metadata(100_000);
+        metadata.push(("psnr".to_string(), "00.000".to_string()));
+        let texture_set = crate::model::texture_set_of(data, mips, self.addressing);
+        move |levels: &[[GridShape; 2]], hidden: &[usize]| {
+            let widths: Vec<u32> = std::iter::once(ntc_format::input_len(
+                levels[0][0].channels,
+                levels[0][1].channels,
+            ))
+            .chain(hidden.iter().map(|&h| h as u32))
+            .chain(std::iter::once(data.network_channels() as u32))
+            .collect();
             // int8 networks keep the first layer's last input (the LOD) in f32 (`train.rs`).
             let layers: Vec<LayerShape> = widths
                 .windows(2)
@@ -193,7 +210,7 @@ impl Options {
                 })
                 .collect();
             let bytes =
-                ntc_format::encoded_len(&texture_set, &levels, precision, &layers, &metadata);
+                ntc_format::encoded_len(&texture_set, levels, precision, &layers, &metadata);
             ntc_format::bppc(bytes, data.width, data.height, data.channel_count())
         }
     }

@@ -21,13 +21,17 @@
 //!    [`CONTINUE_LR`] of the learning rates, packed and measured; a move that misses by
 //!    less than [`ACCEPT_DB`] trains on as it is for one move, and one that misses by more
 //!    (or still misses) goes back to the smallest model that reached and takes out fewer;
-//!    no move goes to a rate at or below one seen to miss; a fresh run still short trains
+//!    no move goes to a rate at or below one seen to miss; where no channel can go without
+//!    that (or none is left), the move resamples level 0's G0 or G1 to fewer cells instead
+//!    (whichever loses least per bit saved, at the size nearest the aimed rate: a step of a
+//!    cell row, where one channel can be 17% of the rate); a fresh run still short trains
 //!    on as it is for the time left;
 //! 4. the file is the smallest that reached every target, or, if none did, the best.
 //!
 //! A file's quality is measured on the finished file, so the result reaches the target
-//! unless no trial did; what is left over it is about one channel's step (3 to 8% of the
-//! rate at the reference profiles) and what the continued runs gain besides. The trials
+//! unless no trial did; what is left over it is what the last moves' steps leave (a channel,
+//! 3 to 17% of the rate, then a resize between the rates that reached and missed) and what
+//! the continued runs gain besides. The trials
 //! stop before they would pass twice one run's length (and, with a time budget, twice its
 //! time). Every trial is reported.
 
@@ -35,6 +39,8 @@ use anyhow::{Result, bail, ensure};
 
 use crate::compress::{Compressed, Event, Options, fit_and_pack, fresh_model};
 use crate::load::TextureSetData;
+use ntc_format::GridShape;
+
 use crate::model::{Grid, Model};
 use crate::profile::Shape;
 use crate::rng::Rng;
@@ -93,6 +99,9 @@ pub struct Trial {
     pub continued: bool,
     /// Latent channels per G0 and G1 cell.
     pub channels: (u32, u32),
+    /// The cells across and down of level 0's G0 and G1 (smaller than the profile's layout
+    /// after a move that resized one, [`Model::resize_grid`]).
+    pub level0: [(u32, u32); 2],
     /// Its pooled PSNR, dB.
     pub psnr: f64,
     /// Its worst shortfall over the targets, dB (positive: every target reached).
@@ -165,6 +174,7 @@ pub(crate) fn compress_to_target(
     let total = std::time::Instant::now();
     let run_seconds = run_seconds(options, data);
     let rate_of = options.rate_of(data);
+    let layout_rate = options.layout_rate(data);
 
     // 1. The first run.
     // The whole run's network, not the shorter first trial's.
@@ -191,6 +201,10 @@ pub(crate) fn compress_to_target(
             length,
             continued,
             channels: (model.grid_channels(Grid::G0), model.grid_channels(Grid::G1)),
+            level0: {
+                let l = &model.levels[0];
+                [(l.g0.width, l.g0.height), (l.g1.width, l.g1.height)]
+            },
             psnr: c.quality.psnr,
             margin: target.margin(data, &c),
             seconds: c.seconds,
@@ -293,7 +307,7 @@ pub(crate) fn compress_to_target(
         }
         let (removals, length) = if near_miss {
             let Some(length) = move_length else { break };
-            (Vec::new(), length)
+            (Plan::Remove(Vec::new()), length)
         } else if last.margin < 0.0 {
             // Short after the fresh run: the model trains on as it is, for two moves' time
             // or what is left (a little is better than nothing).
@@ -301,31 +315,40 @@ pub(crate) fn compress_to_target(
             if length < MOVE / 2.0 {
                 break;
             }
-            (Vec::new(), length)
+            (Plan::Remove(Vec::new()), length)
         } else {
             // No time for a move: no pricing of the channels either.
             let Some(length) = move_length else { break };
             let aim = last.bppc * 2f64.powf((AIM_DB - last.margin) / slope);
-            let planned = plan_removal(
-                &model,
-                &shape,
-                data,
-                &rate_of,
-                aim,
-                miss,
-                options.train.seed + seed,
-            );
-            let Some(removals) = planned else { break };
-            (removals, length)
+            let pricing = Pricing::new(&model, data, options.train.seed + seed);
+            let planned = plan_removal(&model, &shape, &pricing, &layout_rate, aim, miss);
+            // Where no channel can go (the next step would reach a rate seen to miss, or
+            // none is left), a finer step: one grid of level 0 resampled smaller.
+            match planned {
+                Some(removals) => (Plan::Remove(removals), length),
+                None => {
+                    let Some((grid, w, h)) =
+                        plan_resize(&model, &shape, &pricing, &layout_rate, aim, miss)
+                    else {
+                        break;
+                    };
+                    (Plan::Resize(grid, w, h), length)
+                }
+            }
         };
         spent += length;
         removed = !removals.is_empty();
-        for &(grid, k) in &removals {
-            model.remove_channel(grid, k);
+        match removals {
+            Plan::Remove(list) => {
+                for (grid, k) in list {
+                    model.remove_channel(grid, k);
+                }
+            }
+            Plan::Resize(grid, w, h) => model.resize_grid(0, grid, w, h),
         }
         shape.c0 = model.grid_channels(Grid::G0);
         shape.c1 = model.grid_channels(Grid::G1);
-        let rate = rate_of(&shape);
+        let rate = layout_rate(&model.layout(), &shape.hidden);
         let mut o = share_of(options, data, length, f64::from(CONTINUE_LR));
         // The metadata's profile: the rate the shape gives.
         o.bppc = Some((rate * 1000.0).round() / 1000.0);
@@ -391,18 +414,46 @@ fn keep(best: &mut Option<(Model, Shape, Trial)>, model: &Model, shape: &Shape, 
     }
 }
 
+/// What a move does to the model before it trains on.
+enum Plan {
+    /// Takes out these channels (none: trains on as it is).
+    Remove(Vec<(Grid, u32)>),
+    /// Resamples level 0's grid to this many cells across and down.
+    Resize(Grid, u32, u32),
+}
+
+impl Plan {
+    fn is_empty(&self) -> bool {
+        matches!(self, Plan::Remove(list) if list.is_empty())
+    }
+}
+
+/// The rate of `model`'s layout with `c0`, `c1` channels.
+fn rate_with_channels(
+    model: &Model,
+    layout_rate: &impl Fn(&[[GridShape; 2]], &[usize]) -> f64,
+    hidden: &[usize],
+    (c0, c1): (u32, u32),
+) -> f64 {
+    let mut layout = model.layout();
+    for [g0, g1] in &mut layout {
+        (g0.channels, g1.channels) = (c0, c1);
+    }
+    layout_rate(&layout, hidden)
+}
+
 /// The channels to take out so that the rate falls to `aim` (at least one, and never to a
 /// rate at or below `miss`): the ones whose loss per bit saved is least. `None`: none can go.
 fn plan_removal(
     model: &Model,
     shape: &Shape,
-    data: &TextureSetData,
-    rate_of: &impl Fn(&Shape) -> f64,
+    pricing: &Pricing,
+    layout_rate: &impl Fn(&[[GridShape; 2]], &[usize]) -> f64,
     aim: f64,
     miss: f64,
-    seed: u64,
 ) -> Option<Vec<(Grid, u32)>> {
-    let costs = channel_costs(model, data, seed);
+    let costs = pricing.channel_costs(model);
+    let rate_of = |s: &Shape| rate_with_channels(model, layout_rate, &s.hidden, (s.c0, s.c1));
     let rate = rate_of(shape);
     let step = |grid: Grid| {
         let mut s = shape.clone();
@@ -463,39 +514,54 @@ type Sample = (u32, Vec<(u32, u32)>, Vec<f32>, f64);
 /// proportion to its area, at least 64).
 const COST_TEXELS: u32 = 16384;
 
-/// What each latent channel is worth: the rise of the pooled MSE, on a sample of texels of
-/// every mip, when the channel is set to its mean ([`Model::flatten_channel`]).
-fn channel_costs(model: &Model, data: &TextureSetData, seed: u64) -> Vec<(Grid, u32, f64)> {
-    use rayon::prelude::*;
-    let fit = data.network_view();
-    let c = model.channels();
-    let mut rng = Rng::stream(seed, 0xC057, 0);
-    // Per mip: the texels, their targets, and each texel's weight in the pooled MSE.
-    let area = |m: u32| {
-        let (w, h) = model.mip_size(m);
-        f64::from(w) * f64::from(h)
-    };
-    let samples: Vec<Sample> = (0..model.mip_count)
-        .map(|m| {
+/// Prices changes to a model: its pooled MSE on a fixed sample of texels of every mip.
+struct Pricing {
+    /// Per mip: the texels, their targets, and each texel's weight in the pooled MSE.
+    samples: Vec<Sample>,
+    /// The network's channels per texel.
+    channels: usize,
+}
+
+impl Pricing {
+    /// [`COST_TEXELS`] texels of mip 0 of `data` and fewer of the others, drawn from `seed`.
+    fn new(model: &Model, data: &TextureSetData, seed: u64) -> Pricing {
+        let fit = data.network_view();
+        let c = model.channels();
+        let mut rng = Rng::stream(seed, 0xC057, 0);
+        let area = |m: u32| {
             let (w, h) = model.mip_size(m);
-            let n = (COST_TEXELS >> (2 * m).min(31)).max(64).min(w * h);
-            let texels: Vec<(u32, u32)> = (0..n).map(|_| (rng.below(w), rng.below(h))).collect();
-            let target = &fit.mips[m as usize].data;
-            let targets = texels
-                .iter()
-                .flat_map(|&(x, y)| {
-                    let at = (y as usize * w as usize + x as usize) * c;
-                    target[at..at + c].iter().copied()
-                })
-                .collect();
-            (m, texels, targets, area(m) / f64::from(n))
-        })
-        .collect();
-    let mse = |model: &Model| {
+            f64::from(w) * f64::from(h)
+        };
+        let samples = (0..model.mip_count)
+            .map(|m| {
+                let (w, h) = model.mip_size(m);
+                let n = (COST_TEXELS >> (2 * m).min(31)).max(64).min(w * h);
+                let texels: Vec<(u32, u32)> =
+                    (0..n).map(|_| (rng.below(w), rng.below(h))).collect();
+                let target = &fit.mips[m as usize].data;
+                let targets = texels
+                    .iter()
+                    .flat_map(|&(x, y)| {
+                        let at = (y as usize * w as usize + x as usize) * c;
+                        target[at..at + c].iter().copied()
+                    })
+                    .collect();
+                (m, texels, targets, area(m) / f64::from(n))
+            })
+            .collect();
+        Pricing {
+            samples,
+            channels: c,
+        }
+    }
+
+    /// The pooled MSE of `model` on the sample.
+    fn mse(&self, model: &Model) -> f64 {
+        let c = self.channels;
         let mut work = model.tile_work();
         let mut out = vec![0.0f32; crate::model::TILE * c];
         let (mut sum, mut weight) = (0.0f64, 0.0f64);
-        for (m, texels, targets, w) in &samples {
+        for (m, texels, targets, w) in &self.samples {
             for (t, y) in texels
                 .chunks(crate::model::TILE)
                 .zip(targets.chunks(crate::model::TILE * c))
@@ -512,20 +578,84 @@ fn channel_costs(model: &Model, data: &TextureSetData, seed: u64) -> Vec<(Grid, 
             }
         }
         sum / weight / c as f64
-    };
-    let base = mse(model);
-    let candidates: Vec<(Grid, u32)> = [Grid::G0, Grid::G1]
-        .into_iter()
-        .flat_map(|g| (0..model.grid_channels(g)).map(move |k| (g, k)))
-        .collect();
-    candidates
-        .into_par_iter()
-        .map(|(g, k)| {
-            let mut m = model.clone();
-            m.flatten_channel(g, k);
-            (g, k, (mse(&m) - base).max(0.0))
-        })
-        .collect()
+    }
+
+    /// What each latent channel is worth: the rise of the pooled MSE when the channel is
+    /// set to its mean ([`Model::flatten_channel`]).
+    fn channel_costs(&self, model: &Model) -> Vec<(Grid, u32, f64)> {
+        use rayon::prelude::*;
+        let base = self.mse(model);
+        let candidates: Vec<(Grid, u32)> = [Grid::G0, Grid::G1]
+            .into_iter()
+            .flat_map(|g| (0..model.grid_channels(g)).map(move |k| (g, k)))
+            .collect();
+        candidates
+            .into_par_iter()
+            .map(|(g, k)| {
+                let mut m = model.clone();
+                m.flatten_channel(g, k);
+                (g, k, (self.mse(&m) - base).max(0.0))
+            })
+            .collect()
+    }
+}
+
+/// The smallest share of its cells a resize leaves a grid (per move): below it, taking a
+/// channel out is the coarser step no longer.
+const RESIZE_MIN_CELLS: f64 = 0.5;
+
+/// A step finer than a channel, for when no channel can go (`plan_removal` gave `None`):
+/// level 0's G0 or G1, whichever loses least per bit saved (priced by resampling it), at
+/// the size (both axes scaled alike) whose rate is nearest `aim`, above `miss`, and at
+/// least [`RESIZE_MIN_CELLS`] of its cells. Level 0 holds 15/16 of each grid's cells, so its
+/// size sets the rate almost alone, in steps of a cell row. `None`: no smaller size fits.
+fn plan_resize(
+    model: &Model,
+    shape: &Shape,
+    pricing: &Pricing,
+    layout_rate: &impl Fn(&[[GridShape; 2]], &[usize]) -> f64,
+    aim: f64,
+    miss: f64,
+) -> Option<(Grid, u32, u32)> {
+    let layout = model.layout();
+    let rate = layout_rate(&layout, &shape.hidden);
+    let base = pricing.mse(model);
+    let mut best: Option<(f64, (Grid, u32, u32))> = None;
+    for (i, grid) in [Grid::G0, Grid::G1].into_iter().enumerate() {
+        let (w, h) = (layout[0][i].width, layout[0][i].height);
+        let rate_at = |f: f64| {
+            let size = (
+                ((f64::from(w) * f).round() as u32).clamp(1, w),
+                ((f64::from(h) * f).round() as u32).clamp(1, h),
+            );
+            let mut l = layout.clone();
+            (l[0][i].width, l[0][i].height) = size;
+            (size, layout_rate(&l, &shape.hidden))
+        };
+        // The sizes a row apart, from the present one down to the smallest allowed: the
+        // one nearest the aim by ratio, above the miss.
+        let floor = RESIZE_MIN_CELLS.sqrt();
+        let rows = f64::from(w.max(h));
+        let pick = (1..)
+            .map(|k| 1.0 - f64::from(k) / rows)
+            .take_while(|&f| f >= floor)
+            .map(rate_at)
+            .filter(|&((sw, sh), r)| {
+                (sw, sh) != (w, h)
+                    && f64::from(sw * sh) >= RESIZE_MIN_CELLS * f64::from(w * h)
+                    && r > miss * 1.0005
+                    && r < rate
+            })
+            .min_by(|a, b| (a.1 / aim).ln().abs().total_cmp(&(b.1 / aim).ln().abs()));
+        let Some(((sw, sh), r)) = pick else { continue };
+        let mut m = model.clone();
+        m.resize_grid(0, grid, sw, sh);
+        let cost = (pricing.mse(&m) - base).max(0.0) / (rate - r);
+        if best.as_ref().is_none_or(|(c, _)| cost < *c) {
+            best = Some((cost, (grid, sw, sh)));
+        }
+    }
+    best.map(|(_, plan)| plan)
 }
 
 /// The seconds of one run: its time budget (or the default one for the set's size); a

@@ -446,6 +446,64 @@ fn a_quality_target_searches_the_rate_in_trials() {
     assert!(e.contains("\"normal\"") && e.contains("c0, c1"), "{e}");
 }
 
+/// Where no channel can go (one per grid), the moves resample level 0's grids instead: each
+/// trial a smaller file than the last, the channels unchanged, and the file the chosen
+/// trial's, with its level 0 grids smaller than the layout a fresh model gets.
+#[test]
+fn with_no_channel_to_take_out_a_move_resizes_a_grid() {
+    use ntc_train::target::QualityTarget;
+    let data = ntc_train::bench::synthetic_set(192, 160, 4);
+    let mut o = Options {
+        target: Some(QualityTarget {
+            psnr: Some(10.0),
+            channels: Vec::new(),
+        }),
+        ..Options::default()
+    };
+    // The lowest rate a fitted shape has: one channel per grid.
+    let (lowest, _) = ntc_train::profile::rate_range(&o.hidden(&data), o.rate_of(&data));
+    o.bppc = Some(lowest);
+    o.train.steps = Some(64);
+    o.train.batch = 256;
+    o.train.threads = 1;
+    let c = ntc_train::compress_set(&data, &o, |_| {}).unwrap();
+    let first = &c.trials[0];
+    assert_eq!(first.channels, (1, 1));
+    assert!(c.trials.len() >= 2, "{:?}", c.trials);
+    for w in c.trials.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        assert!(b.continued && b.channels == (1, 1), "{:?}", c.trials);
+        assert!(b.bppc < a.bppc, "{:?}", c.trials);
+        // One grid at a time, each axis no larger, the cells at least halved no further.
+        let smaller = |i: usize| b.level0[i].0 <= a.level0[i].0 && b.level0[i].1 <= a.level0[i].1;
+        assert!(
+            smaller(0) && smaller(1) && b.level0 != a.level0,
+            "{:?}",
+            c.trials
+        );
+        for i in 0..2 {
+            let cells = |t: &ntc_train::target::Trial| f64::from(t.level0[i].0 * t.level0[i].1);
+            assert!(cells(b) >= 0.5 * cells(a) - 1e-9, "{:?}", c.trials);
+        }
+    }
+    let kept = c.trials.iter().find(|t| t.chosen).unwrap();
+    assert!(kept == c.trials.last().unwrap() && kept.margin >= 0.0);
+    let l0 = &c.material.latents.levels[0];
+    assert_eq!(
+        [(l0.g0.width, l0.g0.height), (l0.g1.width, l0.g1.height)],
+        kept.level0
+    );
+    assert_ne!(kept.level0, first.level0);
+    assert_eq!(
+        kept.bppc,
+        ntc_format::bppc(c.bytes, data.width, data.height, data.channel_count())
+    );
+    // A file a reader accepts, as written.
+    let bytes = c.material.to_bytes().unwrap();
+    assert_eq!(bytes.len() as u64, c.bytes);
+    ntc_format::Material::from_bytes(&bytes, &ntc_format::Limits::default()).unwrap();
+}
+
 /// A 48x48 material folder of a colour map, a normal map whose vectors are unit length (or,
 /// `unit = false`, 0.8 of that) and a roughness map; `normal = false` leaves the normal map
 /// out.

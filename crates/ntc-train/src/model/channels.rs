@@ -5,6 +5,11 @@
 //! G1 blend (`c1`), the positional encoding and the LOD (`docs/FORMAT.md`). A G0 channel is
 //! four columns of the first layer, a G1 channel one. Every level has the same channel
 //! counts, so a channel goes from every level's grid at once.
+//!
+//! Where one channel is too coarse a step (at 0.15-0.2 BPPC one G1 channel is 17% of the
+//! rate), one level's grid is resampled to fewer cells instead ([`Model::resize_grid`]):
+//! the format lets each grid have any size (`docs/FORMAT.md` §3), and every decoder maps a
+//! texel to a grid by the grid's own size.
 
 use super::params::{Dense, LatentGrid, Model};
 
@@ -118,6 +123,76 @@ impl Model {
         }
     }
 
+    /// Every level's grids as the file will store them (finest level first): their sizes,
+    /// channels and bits.
+    pub fn layout(&self) -> Vec<[ntc_format::GridShape; 2]> {
+        let shape = |g: &LatentGrid| ntc_format::GridShape {
+            width: g.width,
+            height: g.height,
+            channels: g.channels,
+            bits: g.bits,
+        };
+        self.levels
+            .iter()
+            .map(|l| [shape(&l.g0), shape(&l.g1)])
+            .collect()
+    }
+
+    /// Resamples `grid` of level `level` to `width x height` cells (each at most the
+    /// present size): each new cell is the area-weighted mean of the old cells it covers
+    /// (both grids spanning the texture), one axis after the other. A constant grid stays
+    /// constant, and the same size changes nothing.
+    ///
+    /// # Panics
+    /// If `level` is not a level, or a new extent is 0 or above the present one.
+    pub fn resize_grid(&mut self, level: usize, grid: Grid, width: u32, height: u32) {
+        let g = match grid {
+            Grid::G0 => &mut self.levels[level].g0,
+            Grid::G1 => &mut self.levels[level].g1,
+        };
+        assert!(
+            (1..=g.width).contains(&width) && (1..=g.height).contains(&height),
+            "a {}x{} grid cannot be resized to {width}x{height}",
+            g.width,
+            g.height
+        );
+        let c = g.channels as usize;
+        let (w, h) = (g.width as usize, g.height as usize);
+        // Across: `h` rows of `width` cells.
+        let across = box_weights(g.width, width);
+        let mut rows = vec![0.0f32; h * width as usize * c];
+        for y in 0..h {
+            for (x, taps) in across.iter().enumerate() {
+                let out = &mut rows[(y * width as usize + x) * c..][..c];
+                for &(i, wt) in taps {
+                    let cell = &g.values[(y * w + i) * c..][..c];
+                    for (o, v) in out.iter_mut().zip(cell) {
+                        *o += wt * v;
+                    }
+                }
+            }
+        }
+        // Down: `height` rows of the resampled rows.
+        let down = box_weights(g.height, height);
+        let row = width as usize * c;
+        let mut values = vec![0.0f32; height as usize * row];
+        for (y, taps) in down.iter().enumerate() {
+            let out = &mut values[y * row..][..row];
+            for &(j, wt) in taps {
+                for (o, v) in out.iter_mut().zip(&rows[j * row..][..row]) {
+                    *o += wt * v;
+                }
+            }
+        }
+        // The means stay in the training range (a convex blend of values in it), but keep
+        // the rounding of the weights from stepping over its ends.
+        let (lo, hi) = g.range();
+        for v in &mut values {
+            *v = v.clamp(lo, hi);
+        }
+        (g.width, g.height, g.values) = (width, height, values);
+    }
+
     fn replace_first_layer(&mut self, inputs: usize, rows: &[f32], b: &[f32]) {
         let old = &self.layers[0];
         self.layers[0] = Dense::from_rows(inputs, old.outputs, old.activation, rows, b);
@@ -126,6 +201,25 @@ impl Model {
         }
         self.sync_transposed();
     }
+}
+
+/// For each of `to` cells spanning what `from` cells span (`to <= from`), the old cells it
+/// covers and the share of its width each covers (summing to 1).
+fn box_weights(from: u32, to: u32) -> Vec<Vec<(usize, f32)>> {
+    // In units of 1 / (from * to): old cell `i` spans `[i to, (i + 1) to)`, new cell `k`
+    // spans `[k from, (k + 1) from)`, so the overlaps are exact integers.
+    let (from, to) = (u64::from(from), u64::from(to));
+    (0..to)
+        .map(|k| {
+            let (a, b) = (k * from, (k + 1) * from);
+            (a / to..b.div_ceil(to))
+                .filter_map(|i| {
+                    let overlap = b.min((i + 1) * to).saturating_sub(a.max(i * to));
+                    (overlap > 0).then(|| (i as usize, (overlap as f64 / from as f64) as f32))
+                })
+                .collect()
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -204,5 +298,80 @@ mod tests {
                 "{which:?}: removing a flat channel moved a texel by {d}"
             );
         }
+    }
+
+    #[test]
+    fn box_weights_cover_each_new_cell_once() {
+        for (from, to) in [(8, 8), (8, 5), (512, 476), (7, 1), (3, 2)] {
+            let w = box_weights(from, to);
+            assert_eq!(w.len(), to as usize);
+            // Each new cell's shares sum to 1; each old cell gives `to / from` in all.
+            let mut given = vec![0.0f64; from as usize];
+            for taps in &w {
+                let sum: f32 = taps.iter().map(|t| t.1).sum();
+                assert!((sum - 1.0).abs() < 1e-5, "{from}->{to}: {sum}");
+                for &(i, s) in taps {
+                    given[i] += f64::from(s);
+                }
+            }
+            for g in given {
+                assert!((g - f64::from(to) / f64::from(from)).abs() < 1e-5);
+            }
+        }
+        assert_eq!(box_weights(4, 4)[2], vec![(2, 1.0)]);
+        assert_eq!(box_weights(3, 2)[0], vec![(0, 2.0 / 3.0), (1, 1.0 / 3.0)]);
+    }
+
+    #[test]
+    fn resizing_a_grid_keeps_its_mean_and_the_same_size_changes_nothing() {
+        let mut m = model();
+        let before = m.clone();
+        for which in [Grid::G0, Grid::G1] {
+            let g = grid(&m, which);
+            let (w, h) = (g.width, g.height);
+            m.resize_grid(0, which, w, h);
+            assert_eq!(grid(&m, which), grid(&before, which));
+        }
+        assert_eq!(m, before);
+        for which in [Grid::G0, Grid::G1] {
+            let g = grid(&m, which).clone();
+            let c = g.channels;
+            let (w, h) = (g.width * 3 / 4, g.height - 1);
+            let mean = |g: &LatentGrid, k: u32| {
+                let n = g.cells() as f64;
+                g.values
+                    .chunks_exact(c as usize)
+                    .map(|cell| f64::from(cell[k as usize]))
+                    .sum::<f64>()
+                    / n
+            };
+            let mut r = m.clone();
+            r.resize_grid(0, which, w, h);
+            let out = grid(&r, which);
+            assert_eq!((out.width, out.height, out.channels), (w, h, c));
+            assert_eq!(out.values.len(), out.cells() * c as usize);
+            for k in 0..c {
+                assert!((mean(out, k) - mean(&g, k)).abs() < 1e-5, "{which:?} {k}");
+            }
+            // Not the same values: a used grid resampled moves the decoded texels.
+            let d = worst(&decoded(&m), &decoded(&r));
+            assert!(d > 1e-4, "{which:?}: resizing changed nothing ({d})");
+            // The other levels and grids are untouched.
+            assert_eq!(r.levels[1..], m.levels[1..]);
+        }
+        // A constant grid stays constant.
+        let mut flat = m.clone();
+        for v in &mut flat.levels[0].g1.values {
+            *v = 0.125;
+        }
+        let (w, h) = (flat.levels[0].g1.width, flat.levels[0].g1.height);
+        flat.resize_grid(0, Grid::G1, w - 1, h / 2);
+        assert!(
+            flat.levels[0]
+                .g1
+                .values
+                .iter()
+                .all(|v| (v - 0.125).abs() < 1e-6)
+        );
     }
 }

@@ -200,8 +200,9 @@ pub struct Settings {
     pub bppc: Option<f64>,
     /// Find the smallest file whose pooled PSNR reaches this many dB, in at most twice one
     /// run's time: a run at the first rate (--bppc or the profile's), then latent channels
-    /// taken out of the trained model, each step trained on and measured (docs/TRAINING.md
-    /// "Rate control").
+    /// taken out of the trained model (or, where a channel is too coarse a step, its finest
+    /// grid resampled smaller), each step trained on and measured (docs/TRAINING.md "Rate
+    /// control").
     #[arg(long, value_name = "DB", help_heading = "Rate control")]
     pub target_psnr: Option<f64>,
     /// A channel (normal.x) or a map (normal: each of its channels) that must reach DB too;

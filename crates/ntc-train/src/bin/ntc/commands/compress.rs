@@ -50,10 +50,14 @@ pub fn run(args: &CompressArgs) -> Result<()> {
             Event::Trial(t) => {
                 reporter.finish();
                 eprintln!(
-                    "trial: {:.3} BPPC (c0 {}, c1 {}), {} for {:.0}% of a run's length: PSNR {:.2} dB, {:+.2} dB from the target ({:.0} s)",
+                    "trial: {:.3} BPPC (c0 {}, c1 {}; level 0 G0 {}x{}, G1 {}x{}), {} for {:.0}% of a run's length: PSNR {:.2} dB, {:+.2} dB from the target ({:.0} s)",
                     t.bppc,
                     t.channels.0,
                     t.channels.1,
+                    t.level0[0].0,
+                    t.level0[0].1,
+                    t.level0[1].0,
+                    t.level0[1].1,
                     if t.continued { "continued" } else { "trained" },
                     t.length * 100.0,
                     t.psnr,
