@@ -31,16 +31,14 @@
 //! A file's quality is measured on the finished file, so the result reaches the target
 //! unless no trial did; what is left over it is what the last moves' steps leave (a channel,
 //! 3 to 17% of the rate, then a resize between the rates that reached and missed) and what
-//! the continued runs gain besides. The trials
-//! stop before they would pass twice one run's length (and, with a time budget, twice its
-//! time). Every trial is reported.
+//! the continued runs gain besides. The trials stop before they would pass twice one run's
+//! length (and, with a time budget, twice its time). Every trial is reported.
 
 use anyhow::{Result, bail, ensure};
+use ntc_format::GridShape;
 
 use crate::compress::{Compressed, Event, Options, fit_and_pack, fresh_model};
 use crate::load::TextureSetData;
-use ntc_format::GridShape;
-
 use crate::model::{Grid, Model};
 use crate::profile::Shape;
 use crate::rng::Rng;
@@ -269,11 +267,13 @@ pub(crate) fn compress_to_target(
             })
             .map(|t| t.bppc)
             .fold(0.0, f64::max);
-        if last.margin < 0.0 && !restarted && fits(FIRST) {
-            // Short: channels added to a trained model barely help in a short continued run
-            // (measured: a quarter of a dB for 30% more rate), nor does training it on (0.06
-            // dB for 0.4 of a run), so a fresh run at a rate that should land over the
-            // target, which moves then trim.
+        if fresh_run_next(last.margin, best.is_some(), restarted) && fits(FIRST) {
+            // Short, and no trial reached: channels added to a trained model barely help in
+            // a short continued run (measured: a quarter of a dB for 30% more rate), nor does
+            // training it on (0.06 dB for 0.4 of a run), so a fresh run at a rate that should
+            // land over the target, which moves then trim. (A move that misses after one
+            // reached goes back to that one instead, below: Rock029 at 35 dB once spent 0.8
+            // of a run on a fresh run at 1.084 BPPC after 0.995 had reached and 0.875 missed.)
             (restarted, spent) = (true, spent + FIRST);
             let aim = last.bppc * 2f64.powf((OVER_DB - last.margin) / RESTART_SLOPE_DB);
             let (_, highest) = crate::profile::rate_range(&shape.hidden, &rate_of);
@@ -305,7 +305,7 @@ pub(crate) fn compress_to_target(
             let (m, s, t) = best.clone().expect("checked");
             (model, shape, last) = (m, s, t);
         }
-        let (removals, length) = if near_miss {
+        let (plan, length) = if near_miss {
             let Some(length) = move_length else { break };
             (Plan::Remove(Vec::new()), length)
         } else if last.margin < 0.0 {
@@ -325,7 +325,7 @@ pub(crate) fn compress_to_target(
             // Where no channel can go (the next step would reach a rate seen to miss, or
             // none is left), a finer step: one grid of level 0 resampled smaller.
             match planned {
-                Some(removals) => (Plan::Remove(removals), length),
+                Some(list) => (Plan::Remove(list), length),
                 None => {
                     let Some((grid, w, h)) =
                         plan_resize(&model, &shape, &pricing, &layout_rate, aim, miss)
@@ -337,8 +337,8 @@ pub(crate) fn compress_to_target(
             }
         };
         spent += length;
-        removed = !removals.is_empty();
-        match removals {
+        removed = !plan.is_empty();
+        match plan {
             Plan::Remove(list) => {
                 for (grid, k) in list {
                     model.remove_channel(grid, k);
@@ -395,6 +395,14 @@ pub(crate) fn compress_to_target(
     file.trials = trials;
     file.seconds = total.elapsed().as_secs_f64();
     Ok(file)
+}
+
+/// Whether the search's next trial is the one fresh run at a higher rate: after a trial
+/// short of the target (`margin` negative) when none has reached it (`reached`) and no
+/// fresh run was made yet (`restarted`). A move that misses after a trial reached goes back
+/// to that trial's model instead.
+fn fresh_run_next(margin: f64, reached: bool, restarted: bool) -> bool {
+    margin < 0.0 && !reached && !restarted
 }
 
 /// Whether a trial `margin` dB from the target (short: negative) trains on as it is for one
@@ -698,6 +706,16 @@ mod tests {
         // The aim above the first removal's rate: still one out.
         assert_eq!(nearest_to_aim(&rates, 1.5), Some(1));
         assert_eq!(nearest_to_aim(&[], 1.0), None);
+    }
+
+    #[test]
+    fn only_a_search_that_never_reached_restarts_afresh() {
+        use super::fresh_run_next;
+        assert!(fresh_run_next(-0.5, false, false));
+        // A move missed after a trial reached: back to that one, not a fresh run.
+        assert!(!fresh_run_next(-0.31, true, false));
+        assert!(!fresh_run_next(-0.5, false, true));
+        assert!(!fresh_run_next(0.3, false, false));
     }
 
     #[test]
