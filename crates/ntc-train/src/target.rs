@@ -18,7 +18,9 @@
 //!    says will leave [`AIM_DB`] over it (a prior of [`PRIOR_SLOPE_DB`] per doubling, then
 //!    the slope the moves measured), and the model is trained on for [`MOVE`] of a run's
 //!    length (the last move, for what is left if that is at least half of it) at
-//!    [`CONTINUE_LR`] of the learning rates, packed and measured; a move that misses by
+//!    [`CONTINUE_LR`] of the learning rates on a fresh run's schedule after a cut of more
+//!    than [`LARGE_CUT`] of the rate, else at [`FINETUNE_LR`] of them with all but a tenth
+//!    on rounded reads ([`FINETUNE_ROUNDED`]), packed and measured; a move that misses by
 //!    less than [`ACCEPT_DB`] trains on as it is for one move, and one that misses by more
 //!    (or still misses) goes back to the smallest model that reached and takes out fewer;
 //!    no move goes to a rate at or below one seen to miss; where no channel can go without
@@ -65,8 +67,29 @@ pub const FIRST: f64 = 0.8;
 /// Each move's continued run, as a share of a run's length.
 pub const MOVE: f64 = 0.2;
 
-/// The learning rates of a continued run, as a share of a fresh run's.
+/// The learning rates of a continued run after a large cut ([`LARGE_CUT`]), as a share of
+/// a fresh run's; its schedule is otherwise a fresh run's (noisy reads, then the rounded
+/// tail).
 pub const CONTINUE_LR: f32 = 0.5;
+
+/// The learning rates of a continued run after a small cut (or none: a near miss trained
+/// on), as a share of a fresh run's.
+pub const FINETUNE_LR: f32 = 0.25;
+
+/// The share of a continued run after a small cut on rounded latent reads (straight-through,
+/// `TrainConfig::straight_through_fraction`; a fresh run has 0.15): the model it continues
+/// already ends on rounded reads, and a small cut needs a tenth of noisy reads at most.
+/// Measured on Ground048 at 32.93 dB (120 s, seed 1): its first move, 0.995 to 0.935 BPPC,
+/// lost 1.13 dB with a fresh run's schedule at half the learning rates, 0.60 dB with this
+/// share at half, 0.50 dB at a quarter, and the near miss after it then gained 0.07 dB
+/// where MetalPlates006's had lost 0.60 on a fresh run's schedule.
+pub const FINETUNE_ROUNDED: f32 = 0.9;
+
+/// A move that takes out more than this share of the rate is a large cut, which needs the
+/// noisy reads and the higher learning rates to recover: MetalPlates006's move from 0.507
+/// to 0.181 BPPC (64%) scored 42.41 dB on a fresh run's schedule at half the rates and 40.52
+/// on the small cut's.
+pub const LARGE_CUT: f64 = 0.25;
 
 /// The whole search's time, in runs.
 const TOTAL: f64 = 2.0;
@@ -323,8 +346,22 @@ pub(crate) fn compress_to_target(
             let pricing = Pricing::new(&model, data, options.train.seed + seed);
             let planned = plan_removal(&model, &shape, &pricing, &layout_rate, aim, miss);
             // Where no channel can go (the next step would reach a rate seen to miss, or
-            // none is left), a finer step: one grid of level 0 resampled smaller.
+            // none is left), or the one channel that would is a coarse step, a finer step:
+            // one grid of level 0 resampled smaller.
+            let coarse = planned.as_ref().is_some_and(|list| {
+                list.len() == 1 && {
+                    let mut m = model.clone();
+                    m.remove_channel(list[0].0, list[0].1);
+                    let after = layout_rate(&m.layout(), &shape.hidden);
+                    1.0 - after / layout_rate(&model.layout(), &shape.hidden) > COARSE_STEP
+                }
+            });
+            let resize = || plan_resize(&model, &shape, &pricing, &layout_rate, aim, miss);
             match planned {
+                Some(_) if coarse && resize().is_some() => {
+                    let (grid, w, h) = resize().expect("checked");
+                    (Plan::Resize(grid, w, h), length)
+                }
                 Some(list) => (Plan::Remove(list), length),
                 None => {
                     let Some((grid, w, h)) =
@@ -349,7 +386,12 @@ pub(crate) fn compress_to_target(
         shape.c0 = model.grid_channels(Grid::G0);
         shape.c1 = model.grid_channels(Grid::G1);
         let rate = layout_rate(&model.layout(), &shape.hidden);
-        let mut o = share_of(options, data, length, f64::from(CONTINUE_LR));
+        let (lr, rounded) = continued_schedule(1.0 - rate / last.bppc);
+        let mut o = share_of(options, data, length, f64::from(lr));
+        if let Some(share) = rounded {
+            o.train.straight_through_fraction = share;
+            o.train.finetune_fraction = 0.0;
+        }
         // The metadata's profile: the rate the shape gives.
         o.bppc = Some((rate * 1000.0).round() / 1000.0);
         let before = std::time::Instant::now();
@@ -395,6 +437,17 @@ pub(crate) fn compress_to_target(
     file.trials = trials;
     file.seconds = total.elapsed().as_secs_f64();
     Ok(file)
+}
+
+/// A continued run's learning rates (as a share of a fresh run's) and, when it differs from
+/// the run's own, its share on rounded reads, after a move that took out `cut` of the rate
+/// (0: trained on as it is).
+fn continued_schedule(cut: f64) -> (f32, Option<f32>) {
+    if cut > LARGE_CUT {
+        (CONTINUE_LR, None)
+    } else {
+        (FINETUNE_LR, Some(FINETUNE_ROUNDED))
+    }
 }
 
 /// Whether the search's next trial is the one fresh run at a higher rate: after a trial
@@ -608,6 +661,15 @@ impl Pricing {
     }
 }
 
+/// A single channel's removal that takes out more than this share of the rate is a coarse
+/// step, and a resize that reaches the aim goes instead: on MetalPlates006 at 42 dB, three
+/// runs took (1, 4) to (1, 3) channels at 0.151 BPPC and missed by 0.24 to 0.43 dB, where
+/// (1, 4) with G1 resampled to the same 0.151 reached, +0.13 dB.
+const COARSE_STEP: f64 = 0.10;
+
+/// The smallest ratio of the present rate to one seen to miss for which a resize is tried.
+const RESIZE_MIN_RATIO: f64 = 1.02;
+
 /// The smallest share of its cells a resize leaves a grid (per move): below it, taking a
 /// channel out is the coarser step no longer.
 const RESIZE_MIN_CELLS: f64 = 0.5;
@@ -627,6 +689,18 @@ fn plan_resize(
 ) -> Option<(Grid, u32, u32)> {
     let layout = model.layout();
     let rate = layout_rate(&layout, &shape.hidden);
+    // Between a rate that reached and one that missed, closer than this says nothing the
+    // continued run's own noise does not.
+    if rate < miss * RESIZE_MIN_RATIO {
+        return None;
+    }
+    // An aim at or below a rate seen to miss (the moves cost more than the slope says):
+    // halfway, by ratio, between it and the present rate.
+    let aim = if aim <= miss * 1.0005 {
+        (rate * miss).sqrt()
+    } else {
+        aim
+    };
     let base = pricing.mse(model);
     let mut best: Option<(f64, (Grid, u32, u32))> = None;
     for (i, grid) in [Grid::G0, Grid::G1].into_iter().enumerate() {
@@ -706,6 +780,21 @@ mod tests {
         // The aim above the first removal's rate: still one out.
         assert_eq!(nearest_to_aim(&rates, 1.5), Some(1));
         assert_eq!(nearest_to_aim(&[], 1.0), None);
+    }
+
+    #[test]
+    fn a_small_cut_finetunes_on_rounded_reads_and_a_large_one_trains_as_a_fresh_run() {
+        use super::{CONTINUE_LR, FINETUNE_LR, FINETUNE_ROUNDED, continued_schedule};
+        assert_eq!(
+            continued_schedule(0.0),
+            (FINETUNE_LR, Some(FINETUNE_ROUNDED))
+        );
+        assert_eq!(
+            continued_schedule(0.06),
+            (FINETUNE_LR, Some(FINETUNE_ROUNDED))
+        );
+        assert_eq!(continued_schedule(0.64), (CONTINUE_LR, None));
+        const { assert!(FINETUNE_LR < CONTINUE_LR && FINETUNE_ROUNDED <= 0.9) };
     }
 
     #[test]
