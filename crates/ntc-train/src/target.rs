@@ -256,8 +256,8 @@ pub(crate) fn compress_to_target(
     let mut best: Option<(Model, Shape, Trial)> = None;
     keep(&mut best, &model, &shape, &last);
     let mut restarted = false;
-    // Whether the last trial took channels out (rather than being a fresh run or a model
-    // trained on as it was).
+    // Whether the last trial took bits out, channels or cells (rather than being a fresh
+    // run or a model trained on as it was).
     let mut removed = false;
     // Runs' lengths spent, and the seed of the next move's draws.
     let (mut spent, mut seed) = (FIRST, 0u64);
@@ -356,21 +356,13 @@ pub(crate) fn compress_to_target(
                     1.0 - after / layout_rate(&model.layout(), &shape.hidden) > COARSE_STEP
                 }
             });
-            let resize = || plan_resize(&model, &shape, &pricing, &layout_rate, aim, miss);
-            match planned {
-                Some(_) if coarse && resize().is_some() => {
-                    let (grid, w, h) = resize().expect("checked");
-                    (Plan::Resize(grid, w, h), length)
-                }
-                Some(list) => (Plan::Remove(list), length),
-                None => {
-                    let Some((grid, w, h)) =
-                        plan_resize(&model, &shape, &pricing, &layout_rate, aim, miss)
-                    else {
-                        break;
-                    };
-                    (Plan::Resize(grid, w, h), length)
-                }
+            let finer = (planned.is_none() || coarse)
+                .then(|| plan_resize(&model, &shape, &pricing, &layout_rate, aim, miss))
+                .flatten();
+            match (planned, finer) {
+                (_, Some((grid, w, h))) => (Plan::Resize(grid, w, h), length),
+                (Some(list), None) => (Plan::Remove(list), length),
+                (None, None) => break,
             }
         };
         spent += length;
@@ -460,7 +452,7 @@ fn fresh_run_next(margin: f64, reached: bool, restarted: bool) -> bool {
 
 /// Whether a trial `margin` dB from the target (short: negative) trains on as it is for one
 /// move rather than going back to the smallest model that reached: when it missed by less
-/// than [`ACCEPT_DB`] just after channels were taken out (`removed`), and a model reached
+/// than [`ACCEPT_DB`] just after bits were taken out (`removed`), and a model reached
 /// before (`reached`). Each continued run gains back some of what its removals cost:
 /// MetalPlates006 at 42 dB missed by 0.02 dB at 0.151 BPPC, and going back ended at 0.181
 /// BPPC, 1.32 dB over.
@@ -662,9 +654,9 @@ impl Pricing {
 }
 
 /// A single channel's removal that takes out more than this share of the rate is a coarse
-/// step, and a resize that reaches the aim goes instead: on MetalPlates006 at 42 dB, three
-/// runs took (1, 4) to (1, 3) channels at 0.151 BPPC and missed by 0.24 to 0.43 dB, where
-/// (1, 4) with G1 resampled to the same 0.151 reached, +0.13 dB.
+/// step, and a resize goes instead where one fits: on MetalPlates006 at 42 dB, four runs
+/// took (1, 4) to (1, 3) channels at 0.151 BPPC and missed by 0.17 to 0.43 dB, where (1, 4)
+/// with G1 resampled to the same 0.151 reached, +0.13 dB.
 const COARSE_STEP: f64 = 0.10;
 
 /// The smallest ratio of the present rate to one seen to miss for which a resize is tried.
@@ -674,7 +666,8 @@ const RESIZE_MIN_RATIO: f64 = 1.02;
 /// channel out is the coarser step no longer.
 const RESIZE_MIN_CELLS: f64 = 0.5;
 
-/// A step finer than a channel, for when no channel can go (`plan_removal` gave `None`):
+/// A step finer than a channel, for when no channel can go (`plan_removal` gave `None`) or
+/// the one that would is a coarse step ([`COARSE_STEP`]):
 /// level 0's G0 or G1, whichever loses least per bit saved (priced by resampling it), at
 /// the size (both axes scaled alike) whose rate is nearest `aim`, above `miss`, and at
 /// least [`RESIZE_MIN_CELLS`] of its cells. Level 0 holds 15/16 of each grid's cells, so its
