@@ -349,12 +349,14 @@ pub(crate) fn compress_to_target(
             // none is left), or the one channel that would is a coarse step, a finer step:
             // one grid of level 0 resampled smaller.
             let coarse = planned.as_ref().is_some_and(|list| {
-                list.len() == 1 && {
-                    let mut m = model.clone();
-                    m.remove_channel(list[0].0, list[0].1);
-                    let after = layout_rate(&m.layout(), &shape.hidden);
-                    1.0 - after / layout_rate(&model.layout(), &shape.hidden) > COARSE_STEP
-                }
+                let (c0, c1) = (shape.c0, shape.c1);
+                let after = match list.as_slice() {
+                    [(Grid::G0, _)] => (c0 - 1, c1),
+                    [(Grid::G1, _)] => (c0, c1 - 1),
+                    _ => return false,
+                };
+                let rate_with = |c| rate_with_channels(&model, &layout_rate, &shape.hidden, c);
+                1.0 - rate_with(after) / rate_with((c0, c1)) > COARSE_STEP
             });
             let finer = (planned.is_none() || coarse)
                 .then(|| plan_resize(&model, &shape, &pricing, &layout_rate, aim, miss))
