@@ -21,13 +21,13 @@
 //!    [`CONTINUE_LR`] of the learning rates on a fresh run's schedule after a cut of more
 //!    than [`LARGE_CUT`] of the rate, else at [`FINETUNE_LR`] of them with all but a tenth
 //!    on rounded reads ([`FINETUNE_ROUNDED`]), packed and measured; a move that misses by
-//!    less than [`ACCEPT_DB`] trains on as it is for one move, and one that misses by more
-//!    (or still misses) goes back to the smallest model that reached and takes out fewer;
-//!    no move goes to a rate at or below one seen to miss; where no channel can go without
-//!    that (or none is left), the move resamples level 0's G0 or G1 to fewer cells instead
-//!    (whichever loses least per bit saved, at the size nearest the aimed rate: a step of a
-//!    cell row, where one channel can be 17% of the rate); a fresh run still short trains
-//!    on as it is for the time left;
+//!    less than [`ACCEPT_DB`] (after a large cut, [`LARGE_CUT_NEAR_DB`]) trains on as it is
+//!    for one move, and one that misses by more (or still misses) goes back to the smallest
+//!    model that reached and takes out fewer; no move goes to a rate at or below one seen
+//!    to miss; where no channel can go without that (or none is left), the move resamples
+//!    level 0's G0 or G1 to fewer cells instead (whichever loses least per bit saved, at
+//!    the size nearest the aimed rate: a step of a cell row, where one channel can be 17%
+//!    of the rate); a fresh run still short trains on as it is for the time left;
 //! 4. the file is the smallest that reached every target, or, if none did, the best.
 //!
 //! A file's quality is measured on the finished file, so the result reaches the target
@@ -90,6 +90,15 @@ pub const FINETUNE_ROUNDED: f32 = 0.9;
 /// to 0.181 BPPC (64%) scored 42.41 dB on a fresh run's schedule at half the rates and 40.52
 /// on the small cut's.
 pub const LARGE_CUT: f64 = 0.25;
+
+/// How far short a trial after a large cut ([`LARGE_CUT`]) may be and still train on
+/// (finetune) rather than go back, dB: its run has a fresh run's schedule, which ends
+/// short of what the finetune after it gains. On MetalPlates006 (120 s), the finetunes
+/// after large cuts gained 0.85 dB (0.181 BPPC at 42 dB, trained on as it was) and 1.14 dB
+/// (0.507 to 0.477 BPPC at 44 dB, taking out one more channel); its 0.299 BPPC at 44 dB,
+/// 0.27 dB short after a 37% cut, went back and the search ended at 0.477 BPPC, 1.43 dB
+/// over.
+pub const LARGE_CUT_NEAR_DB: f64 = 0.5;
 
 /// The whole search's time, in runs.
 const TOTAL: f64 = 2.0;
@@ -256,9 +265,9 @@ pub(crate) fn compress_to_target(
     let mut best: Option<(Model, Shape, Trial)> = None;
     keep(&mut best, &model, &shape, &last);
     let mut restarted = false;
-    // Whether the last trial took bits out, channels or cells (rather than being a fresh
-    // run or a model trained on as it was).
-    let mut removed = false;
+    // The share of the rate the last trial took out, channels or cells (0: a fresh run, or
+    // a model trained on as it was).
+    let mut cut = 0.0;
     // Runs' lengths spent, and the seed of the next move's draws.
     let (mut spent, mut seed) = (FIRST, 0u64);
     loop {
@@ -321,7 +330,7 @@ pub(crate) fn compress_to_target(
             last = t;
             continue;
         }
-        let near_miss = near_miss(last.margin, removed, best.is_some());
+        let near_miss = near_miss(last.margin, cut, best.is_some());
         if last.margin < 0.0 && best.is_some() && !near_miss {
             // A move took out too much: back to the smallest model that reached, to take
             // out fewer (above the rate that missed).
@@ -368,7 +377,7 @@ pub(crate) fn compress_to_target(
             }
         };
         spent += length;
-        removed = !plan.is_empty();
+        let removed = !plan.is_empty();
         match plan {
             Plan::Remove(list) => {
                 for (grid, k) in list {
@@ -380,7 +389,8 @@ pub(crate) fn compress_to_target(
         shape.c0 = model.grid_channels(Grid::G0);
         shape.c1 = model.grid_channels(Grid::G1);
         let rate = layout_rate(&model.layout(), &shape.hidden);
-        let (lr, rounded) = continued_schedule(1.0 - rate / last.bppc);
+        cut = if removed { 1.0 - rate / last.bppc } else { 0.0 };
+        let (lr, rounded) = continued_schedule(cut);
         let mut o = share_of(options, data, length, f64::from(lr));
         if let Some(share) = rounded {
             o.train.straight_through_fraction = share;
@@ -454,12 +464,18 @@ fn fresh_run_next(margin: f64, reached: bool, restarted: bool) -> bool {
 
 /// Whether a trial `margin` dB from the target (short: negative) trains on as it is for one
 /// move rather than going back to the smallest model that reached: when it missed by less
-/// than [`ACCEPT_DB`] just after bits were taken out (`removed`), and a model reached
-/// before (`reached`). Each continued run gains back some of what its removals cost:
+/// than [`ACCEPT_DB`] (after a large cut, [`LARGE_CUT_NEAR_DB`]) just after a move took out
+/// `cut` of the rate (0: none, it was trained on as it was), and a model reached before
+/// (`reached`). Each continued run gains back some of what its removals cost:
 /// MetalPlates006 at 42 dB missed by 0.02 dB at 0.151 BPPC, and going back ended at 0.181
 /// BPPC, 1.32 dB over.
-fn near_miss(margin: f64, removed: bool, reached: bool) -> bool {
-    removed && reached && (-ACCEPT_DB..0.0).contains(&margin)
+fn near_miss(margin: f64, cut: f64, reached: bool) -> bool {
+    let window = if cut > LARGE_CUT {
+        LARGE_CUT_NEAR_DB
+    } else {
+        ACCEPT_DB
+    };
+    cut > 0.0 && reached && (-window..0.0).contains(&margin)
 }
 
 /// Keeps `model` as `best` when its trial reached the targets at a smaller rate.
@@ -804,13 +820,21 @@ mod tests {
 
     #[test]
     fn a_near_miss_trains_on_once_and_a_far_one_goes_back() {
-        use super::near_miss;
-        assert!(near_miss(-0.02, true, true));
+        use super::{ACCEPT_DB, LARGE_CUT, LARGE_CUT_NEAR_DB, near_miss};
+        assert!(near_miss(-0.02, 0.06, true));
         // Missed by more than the window, or after training on already, or nothing to go
         // back to (then the search's other rules apply), or not short at all.
-        assert!(!near_miss(-0.55, true, true));
-        assert!(!near_miss(-0.02, false, true));
-        assert!(!near_miss(-0.02, true, false));
-        assert!(!near_miss(0.05, true, true));
+        assert!(!near_miss(-0.55, 0.06, true));
+        assert!(!near_miss(-0.02, 0.0, true));
+        assert!(!near_miss(-0.02, 0.06, false));
+        assert!(!near_miss(0.05, 0.06, true));
+        // After a large cut the window is wider: MetalPlates006's 0.299 BPPC at 44 dB,
+        // 0.27 dB short after a 37% cut, trains on; the same miss after a small cut goes
+        // back.
+        assert!(near_miss(-0.27, 0.37, true));
+        assert!(!near_miss(-0.27, 0.06, true));
+        assert!(!near_miss(-0.55, 0.37, true));
+        assert!(!near_miss(-0.27, 0.37, false));
+        const { assert!(LARGE_CUT_NEAR_DB > ACCEPT_DB && LARGE_CUT < 0.37) };
     }
 }
