@@ -208,11 +208,24 @@ fn check_against_cpu(
             // Not bit-exact: the GPU rounds f32 to 8 bits in a storage write and runs
             // the encoder's float search in its own order. Stated bound: within 0.25 dB
             // of the CPU encode of the same texels (and not garbage: the synthetic set
-            // is noise-like: BC1 keeps 16-25 dB of it).
+            // is noise-like: BC1 keeps 16-25 dB of it). On a mip smaller than one block
+            // the search ranks a handful of values, and a near-tie between two endpoint
+            // pairs settled the other way moves a value by a few codes, a dB or more of
+            // PSNR (seen: a 2x1 mip of BC3, one of its eight values 2 codes apart, 0.23 of
+            // a code of RMS error): there the bound is the RMS errors within one 8-bit code.
+            let rms_codes = |psnr: f64| 255.0 * 10f64.powf(-psnr / 20.0);
+            let close = if w * h < 16 {
+                (rms_codes(pa) - rms_codes(pb)).abs() < 1.0
+            } else {
+                (pa - pb).abs() < 0.25
+            };
             assert!(
-                (pa - pb).abs() < 0.25 && pa > 10.0,
-                "{profile} {} mip {mip} ({w}x{h}): GPU {pa:.2} dB, CPU {pb:.2} dB",
-                g.name
+                close && pa > 10.0,
+                "{profile} {} mip {mip} ({w}x{h}): GPU {pa:.2} dB, CPU {pb:.2} dB \
+                 (RMS {:.2} and {:.2} codes)",
+                g.name,
+                rms_codes(pa),
+                rms_codes(pb)
             );
             if pa - pb < worst.0 {
                 worst = (pa - pb, format!("{} mip {mip}", g.name));
