@@ -248,6 +248,10 @@ mod tests {
             ..Profile::P1_0.shape()
         };
         let mut m = crate::train::init_model(&data, &shape, 3);
+        // f32 products: the removal is exact arithmetic, and bf16 operands (where the CPU
+        // has them) would round the folded bias and the kept weights differently.
+        let exact = m.kernel().exact();
+        assert!(m.set_kernel(exact));
         // Random first-layer weights everywhere (a fresh model's are), so a wrong column
         // shows in the output.
         let mut rng = Rng::new(5);
