@@ -674,11 +674,12 @@ fn bf16_training_is_within_a_tenth_of_a_db_of_fp32() {
 }
 
 /// `latent_interval`: a level's latents take their Adam step once per that many of its
-/// steps (on the summed gradients), the network every step; 0 is refused by name.
+/// steps (on the summed gradients), the network every step, and grids large for the batch
+/// space them out further (`latent_values_per_texel`); 0 is refused by name.
 #[test]
 fn latents_update_once_per_interval() {
     let data = synthetic_set(32, 32, 3);
-    let run = |interval: u32, steps: u32| {
+    let run_spaced = |interval: u32, per_texel: u32, steps: u32| {
         let mut model = init_model(&data, &small_shape(), 7);
         let mut start = model.clone();
         for l in &mut start.levels {
@@ -693,6 +694,7 @@ fn latents_update_once_per_interval() {
             finetune_fraction: 0.0,
             uniform_lod_fraction: 0.0,
             latent_interval: interval,
+            latent_values_per_texel: per_texel,
             ..Default::default()
         };
         train(&mut model, &data, &config, |_| {}).unwrap();
@@ -704,11 +706,23 @@ fn latents_update_once_per_interval() {
             .any(|(a, b)| a.w != b.w);
         (latents_moved, network_moved)
     };
+    let run = |interval, steps| run_spaced(interval, 0, steps);
     // One step: the latents move only when they update every step.
     assert_eq!(run(1, 1), (true, true));
     assert_eq!(run(2, 1), (false, true));
     // Enough steps for every level drawn to reach its interval.
     assert_eq!(run(2, 40), (true, true));
+    // The default spacing leaves this small set's levels at the interval...
+    assert_eq!(
+        run_spaced(1, TrainConfig::default().latent_values_per_texel, 1),
+        (true, true)
+    );
+    // ...and at one value per texel of the 256-texel batch its finest level's grids (well
+    // over 512 values) update once per two steps or more, so one step moves no latent.
+    let model = init_model(&data, &small_shape(), 7);
+    let values = model.levels[0].g0.values.len() + model.levels[0].g1.values.len();
+    assert!(values > 512, "{values}");
+    assert_eq!(run_spaced(1, 1, 1), (false, true));
     let mut model = init_model(&data, &small_shape(), 7);
     let config = TrainConfig {
         latent_interval: 0,
@@ -734,6 +748,7 @@ fn sparse_latent_update_trains_like_the_dense_pass() {
             threads: 2,
             seed: 3,
             latent_interval: 1,
+            latent_values_per_texel: 0,
             sparse_latents: sparse,
             ..Default::default()
         };

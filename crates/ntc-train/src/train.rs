@@ -72,6 +72,16 @@ pub struct TrainConfig {
     /// the batch; spacing it out amortises it over more texel-samples. 4 measured best at
     /// equal wall time (`docs/TRAINING.md`, "The fused training step").
     pub latent_interval: u32,
+    /// Spaces a level's latent updates out further where its grids are large for the batch:
+    /// to one per `values / (batch x this)` of the level's steps (`values`: the level's G0
+    /// and G1 latents together), where that is more than [`Self::latent_interval`]; 0:
+    /// `latent_interval` alone. The dense pass costs about a step's worth of work per 1,100
+    /// latent values per texel of the batch on this project's machine, so 150 holds it near
+    /// an eighth of the run. It changes nothing on the 1024^2 shared sets at the default
+    /// batch (every level under 4.5 x 150 values per texel) and gives the 2048^2 sets'
+    /// first level 9 (profile 1.0) to 16 (2.25): +0.5 to +1.3 dB at equal wall time
+    /// ([`level_latent_interval`], `docs/TRAINING.md`, "The latent pass on large grids").
+    pub latent_values_per_texel: u32,
     /// The latents' Adam step visits only the cells the batch touched, catching the others
     /// up when next touched (`train/sparse.rs`: the dense pass's update, without the pass
     /// over the whole grid), on the grids large enough for it to pay (at most a quarter of
@@ -120,6 +130,7 @@ impl Default for TrainConfig {
             straight_through_fraction: 0.15,
             uniform_lod_fraction: 0.05,
             latent_interval: 4,
+            latent_values_per_texel: LATENT_VALUES_PER_TEXEL,
             sparse_latents: false,
             time_budget: None,
             int8: false,
@@ -128,6 +139,29 @@ impl Default for TrainConfig {
             latent_lr_level_ratio: 0.5,
         }
     }
+}
+
+/// [`TrainConfig::latent_values_per_texel`]'s default.
+pub const LATENT_VALUES_PER_TEXEL: u32 = 150;
+
+/// The most steps [`TrainConfig::latent_values_per_texel`] spaces a level's latent updates
+/// to (a tiny batch on a large set would otherwise leave its latents still for thousands of
+/// steps).
+pub const MAX_LATENT_SPACING: u32 = 64;
+
+/// The steps of a level between its latent updates, for a level of `values` latents (G0
+/// and G1 together): [`TrainConfig::latent_interval`], or more where the level's grids are
+/// large for the batch ([`TrainConfig::latent_values_per_texel`], at most
+/// [`MAX_LATENT_SPACING`] by that rule).
+pub fn level_latent_interval(config: &TrainConfig, values: usize) -> u32 {
+    let per_texel = config.latent_values_per_texel;
+    if per_texel == 0 {
+        return config.latent_interval;
+    }
+    let spaced = (values as f64 / (config.batch.max(1) as f64 * f64::from(per_texel))).round();
+    config
+        .latent_interval
+        .max(spaced.min(f64::from(MAX_LATENT_SPACING)) as u32)
 }
 
 /// The batch of a step `fraction` of the way through a run of mean batch `batch` growing
@@ -529,13 +563,23 @@ fn train_in_pool(
         .map(|l| Adam::new(l.g1.values.len()))
         .collect();
 
+    // Each level's steps between latent updates.
+    let intervals: Vec<u32> = model
+        .levels
+        .iter()
+        .map(|l| level_latent_interval(config, l.g0.values.len() + l.g1.values.len()))
+        .collect();
     // The grids whose latents take the sparse update (`None`: the dense pass).
-    let touches = config.batch * config.latent_interval as usize;
-    let sparse_for = |grid: &LatentGrid| {
+    let sparse_for = |grid: &LatentGrid, interval: u32| {
+        let touches = config.batch * interval as usize;
         (config.sparse_latents && sparse::pays(grid, touches)).then(sparse::Sparse::default)
     };
-    let mut sparse_g0: Vec<_> = model.levels.iter().map(|l| sparse_for(&l.g0)).collect();
-    let mut sparse_g1: Vec<_> = model.levels.iter().map(|l| sparse_for(&l.g1)).collect();
+    let mut sparse_g0: Vec<_> = (model.levels.iter().zip(&intervals))
+        .map(|(l, &i)| sparse_for(&l.g0, i))
+        .collect();
+    let mut sparse_g1: Vec<_> = (model.levels.iter().zip(&intervals))
+        .map(|(l, &i)| sparse_for(&l.g1, i))
+        .collect();
     let mut powers = sparse::Powers::default();
     // Steps of each level whose latent gradients await their Adam step.
     let mut pending = vec![0u32; model.levels.len()];
@@ -709,7 +753,7 @@ fn train_in_pool(
         if train_latents {
             pending[j] += 1;
         }
-        if train_latents && pending[j] >= config.latent_interval {
+        if train_latents && pending[j] >= intervals[j] {
             pending[j] = 0;
             let lr = config.lr_latents * anneal * config.latent_lr_level_ratio.powi(j as i32);
             let kernel = model.kernel();
@@ -1020,6 +1064,46 @@ fn grid_chunk_impl(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn large_grids_space_their_latent_updates_out() {
+        let config = TrainConfig::default();
+        // The 1024^2 shared sets' largest first level (Chainmail004 at 2.25: 512^2 x 18 +
+        // 256^2 x 12 values) keeps the interval; the 2048^2 sets' are spaced out.
+        assert_eq!(
+            level_latent_interval(&config, 512 * 512 * 18 + 256 * 256 * 12),
+            4
+        );
+        assert_eq!(
+            level_latent_interval(&config, 1024 * 1024 * 5 + 512 * 512 * 23),
+            9
+        );
+        assert_eq!(
+            level_latent_interval(&config, 1024 * 1024 * 11 + 512 * 512 * 31),
+            16
+        );
+        // Twice the batch, half the spacing; never under the interval; 0 turns it off.
+        let wide = TrainConfig {
+            batch: 2 * config.batch,
+            ..TrainConfig::default()
+        };
+        assert_eq!(
+            level_latent_interval(&wide, 1024 * 1024 * 11 + 512 * 512 * 31),
+            8
+        );
+        assert_eq!(level_latent_interval(&config, 0), 4);
+        let off = TrainConfig {
+            latent_values_per_texel: 0,
+            ..TrainConfig::default()
+        };
+        assert_eq!(level_latent_interval(&off, usize::MAX), 4);
+        let tiny = TrainConfig {
+            batch: 0,
+            latent_values_per_texel: 1,
+            ..TrainConfig::default()
+        };
+        assert_eq!(level_latent_interval(&tiny, usize::MAX), MAX_LATENT_SPACING);
+    }
 
     #[test]
     fn a_growing_batch_keeps_its_mean() {

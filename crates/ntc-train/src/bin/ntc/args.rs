@@ -263,6 +263,11 @@ pub struct Settings {
     #[arg(long, default_value_t = TrainConfig::default().latent_interval,
           value_parser = clap::value_parser!(u32).range(1..=64))]
     pub latent_interval: u32,
+    /// Space a level's latent updates out further where its grids are large for the batch:
+    /// one per (latent values / (batch x N)) of its steps where that is more than
+    /// --latent-interval (the 2048^2 sets' finest level: 9 to 16 steps); 0: the interval alone
+    #[arg(long, value_name = "N", default_value_t = TrainConfig::default().latent_values_per_texel)]
+    pub latent_values_per_texel: u32,
     /// Experimental: update only the latent cells the batch touched on large grids, catching
     /// the others up later (the dense pass's update; no faster than it on 2 AVX-512 cores)
     #[arg(long)]
@@ -344,6 +349,7 @@ impl Settings {
                 lr_network: self.lr_network,
                 batch_growth: self.batch_growth,
                 latent_interval: self.latent_interval,
+                latent_values_per_texel: self.latent_values_per_texel,
                 straight_through_fraction: self.straight_through,
                 finetune_fraction: self.finetune,
                 sparse_latents: self.sparse_latents,
