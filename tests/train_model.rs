@@ -679,7 +679,7 @@ fn bf16_training_is_within_a_tenth_of_a_db_of_fp32() {
 #[test]
 fn latents_update_once_per_interval() {
     let data = synthetic_set(32, 32, 3);
-    let run_spaced = |interval: u32, per_texel: u32, steps: u32| {
+    let run_spaced = |interval: u32, per_texel: u32, batch: usize, steps: u32| {
         let mut model = init_model(&data, &small_shape(), 7);
         let mut start = model.clone();
         for l in &mut start.levels {
@@ -688,7 +688,7 @@ fn latents_update_once_per_interval() {
         }
         let config = TrainConfig {
             steps: Some(steps),
-            batch: 256,
+            batch,
             threads: 1,
             seed: 7,
             finetune_fraction: 0.0,
@@ -699,30 +699,42 @@ fn latents_update_once_per_interval() {
         };
         train(&mut model, &data, &config, |_| {}).unwrap();
         let latents_moved = model.levels != start.levels;
+        let finest_moved = model.levels[0] != start.levels[0];
         let network_moved = model
             .layers
             .iter()
             .zip(&start.layers)
             .any(|(a, b)| a.w != b.w);
-        (latents_moved, network_moved)
+        (latents_moved, finest_moved, network_moved)
     };
-    let run = |interval, steps| run_spaced(interval, 0, steps);
+    let run = |interval, steps| {
+        let (latents, _, network) = run_spaced(interval, 0, 256, steps);
+        (latents, network)
+    };
     // One step: the latents move only when they update every step.
     assert_eq!(run(1, 1), (true, true));
     assert_eq!(run(2, 1), (false, true));
     // Enough steps for every level drawn to reach its interval.
     assert_eq!(run(2, 40), (true, true));
     // The default spacing leaves this small set's levels at the interval...
-    assert_eq!(
-        run_spaced(1, TrainConfig::default().latent_values_per_texel, 1),
-        (true, true)
-    );
-    // ...and at one value per texel of the 256-texel batch its finest level's grids (well
-    // over 512 values) update once per two steps or more, so one step moves no latent.
+    let per_texel = TrainConfig::default().latent_values_per_texel;
+    assert_eq!(run_spaced(1, per_texel, 256, 1), run_spaced(1, 0, 256, 1));
+    // ...and at one value per texel of a 64-texel batch the finest level's grids are large
+    // for it: their updates come once per 4 or more of its steps, so 3 steps leave them
+    // where they started, which 3 steps at the interval alone do not.
     let model = init_model(&data, &small_shape(), 7);
     let values = model.levels[0].g0.values.len() + model.levels[0].g1.values.len();
-    assert!(values > 512, "{values}");
-    assert_eq!(run_spaced(1, 1, 1), (false, true));
+    let spaced = TrainConfig {
+        batch: 64,
+        latent_interval: 1,
+        latent_values_per_texel: 1,
+        ..Default::default()
+    };
+    let spacing = ntc_train::train::level_latent_interval(&spaced, values);
+    assert!(spacing >= 4, "{values} values: every {spacing} steps");
+    assert!(run_spaced(1, 0, 64, 3).1);
+    let (_, finest_moved, network_moved) = run_spaced(1, 1, 64, 3);
+    assert!(!finest_moved && network_moved);
     let mut model = init_model(&data, &small_shape(), 7);
     let config = TrainConfig {
         latent_interval: 0,
