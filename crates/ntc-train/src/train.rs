@@ -66,8 +66,9 @@ pub struct TrainConfig {
     pub straight_through_fraction: f32,
     /// Share of steps whose mip is drawn uniformly instead of by area.
     pub uniform_lod_fraction: f32,
-    /// A level's latents take one Adam step per this many of its training steps, on the
-    /// sum of their gradients (1: every step). The update passes over the level's whole
+    /// A level's latents take one Adam step per this many of its training steps (or more,
+    /// on grids large for the batch: [`Self::latent_values_per_texel`]), on the sum of
+    /// their gradients (1: every step). The update passes over the level's whole
     /// grids, so it is the one part of a step whose cost grows with the texture rather than
     /// the batch; spacing it out amortises it over more texel-samples. 4 measured best at
     /// equal wall time (`docs/TRAINING.md`, "The fused training step").

@@ -258,8 +258,8 @@ pub struct Settings {
     /// the straight-through tail: docs/TRAINING.md)
     #[arg(long, value_name = "SHARE", default_value_t = TrainConfig::default().finetune_fraction)]
     pub finetune: f32,
-    /// Steps between a level's latent updates (Adam on the gradients summed over them):
-    /// more texel-samples per pass over the grids
+    /// Steps between a level's latent updates (Adam on the gradients summed over them), at
+    /// least: more texel-samples per pass over the grids
     #[arg(long, default_value_t = TrainConfig::default().latent_interval,
           value_parser = clap::value_parser!(u32).range(1..=64))]
     pub latent_interval: u32,
