@@ -884,3 +884,56 @@ fn the_default_budget_follows_the_set_size() {
     assert_eq!(default_time_budget(1024, 512), Duration::from_secs(150));
     assert_eq!(default_time_budget(64, 64), Duration::from_secs(30));
 }
+
+#[test]
+fn auto_init_starts_runs_short_for_their_grids_from_the_data() {
+    use ntc_train::train::{LatentInit, PCA_SAMPLES_PER_VALUE, starts_from_data};
+    let data = synthetic_set(32, 32, 3);
+    let model = init_model(&data, &small_shape(), 7);
+    let values = (model.levels[0].g0.values.len() + model.levels[0].g1.values.len()) as f64;
+    let batch = 64;
+    // The steps that give each first-level value `samples` texel-samples.
+    let steps_for = |samples: f64| (samples * values / batch as f64).round() as u32;
+    let decide = |init: LatentInit, steps: Option<u32>, budget: Option<Duration>| {
+        let config = TrainConfig {
+            steps,
+            time_budget: budget,
+            batch,
+            threads: 1,
+            seed: 7,
+            latent_init: init,
+            ..Default::default()
+        };
+        starts_from_data(&model, &data, &config).unwrap()
+    };
+    let (short, long) = (
+        steps_for(PCA_SAMPLES_PER_VALUE / 2.0),
+        steps_for(PCA_SAMPLES_PER_VALUE * 2.0),
+    );
+    assert!(short >= 1 && long > short);
+    // A step run: decided by its steps alone, with no probe.
+    assert_eq!(
+        decide(LatentInit::Auto, Some(short), None),
+        (true, Duration::ZERO)
+    );
+    assert_eq!(
+        decide(LatentInit::Auto, Some(long), None),
+        (false, Duration::ZERO)
+    );
+    // An explicit choice is kept whatever the run's length.
+    assert!(!decide(LatentInit::Uniform, Some(short), None).0);
+    assert!(decide(LatentInit::Pca, Some(long), None).0);
+    // A budgeted run times a probe: an hour on a 32^2 set is thousands of samples a value,
+    // a microsecond none (a step cap shortens a long budget).
+    let (from_data, probe) = decide(LatentInit::Auto, None, Some(Duration::from_secs(3600)));
+    assert!(!from_data && probe > Duration::ZERO);
+    assert!(decide(LatentInit::Auto, None, Some(Duration::from_micros(1))).0);
+    assert!(
+        decide(
+            LatentInit::Auto,
+            Some(short),
+            Some(Duration::from_secs(3600))
+        )
+        .0
+    );
+}

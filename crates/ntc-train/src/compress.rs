@@ -494,7 +494,10 @@ pub(crate) fn fresh_model(data: &TextureSetData, options: &Options, shape: &Shap
     let fit = data.network_view();
     let mut model = train::init_model(&fit, shape, options.train.seed);
     model.addressing = options.addressing;
-    if options.train.latent_init == train::LatentInit::Pca {
+    // A probe that fails fails the same way in the run itself, which reports it.
+    let (from_data, _) =
+        train::starts_from_data(&model, &fit, &options.train).unwrap_or((false, Duration::ZERO));
+    if from_data {
         train::latents_from_data(&mut model, &fit);
     }
     model

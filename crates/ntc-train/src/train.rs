@@ -23,8 +23,13 @@ pub use init::latents_from_data;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum LatentInit {
-    /// Uniform noise in +-0.1 ([`init_model`]).
+    /// [`Self::Pca`] for a run short for its grids, [`Self::Uniform`] otherwise
+    /// ([`starts_from_data`]): the head start paid in runs whose first-level latents each
+    /// get few texel-samples (+0.3 to +0.5 dB at 3 to 10 samples a value) and tied or lost
+    /// in longer ones (`docs/TRAINING.md`, "Latents initialised from the data").
     #[default]
+    Auto,
+    /// Uniform noise in +-0.1 ([`init_model`]).
     Uniform,
     /// The principal components of the texels each cell covers ([`latents_from_data`]).
     Pca,
@@ -135,7 +140,7 @@ impl Default for TrainConfig {
             sparse_latents: false,
             time_budget: None,
             int8: false,
-            latent_init: LatentInit::Uniform,
+            latent_init: LatentInit::Auto,
             error_sampling: 0.0,
             latent_lr_level_ratio: 0.5,
         }
@@ -163,6 +168,72 @@ pub fn level_latent_interval(config: &TrainConfig, values: usize) -> u32 {
     config
         .latent_interval
         .max(spaced.min(f64::from(MAX_LATENT_SPACING)) as u32)
+}
+
+/// [`LatentInit::Auto`] starts the latents from the data in a run that gives each latent
+/// value of the first level fewer texel-samples than this (the mean batch times the steps,
+/// over the level's G0 and G1 values): measured, the head start gained at 3 to 10 and tied
+/// or lost from 18 (`docs/TRAINING.md`, "Latents initialised from the data").
+pub const PCA_SAMPLES_PER_VALUE: f64 = 14.0;
+
+/// Whether [`LatentInit::Auto`] starts `model` (untrained, `data` its network's channels)
+/// from the data for a run of `config`: whether the run's texel-samples per first-level
+/// latent value are under [`PCA_SAMPLES_PER_VALUE`]. A step run knows its steps; a
+/// budgeted run's are its budget at the step rate of a probe, a few steps of a copy of the
+/// model timed after its first latent updates (a fraction of a second; the probe is
+/// discarded). Also returns the time the probe took. An explicit `Uniform` or `Pca` is
+/// taken as it is.
+///
+/// # Errors
+/// The probe's (the same as the run's: a configuration [`train`] refuses).
+pub fn starts_from_data(
+    model: &Model,
+    data: &TextureSetData,
+    config: &TrainConfig,
+) -> Result<(bool, Duration)> {
+    match config.latent_init {
+        LatentInit::Uniform => return Ok((false, Duration::ZERO)),
+        LatentInit::Pca => return Ok((true, Duration::ZERO)),
+        LatentInit::Auto => {}
+    }
+    let Some(first) = model.levels.first() else {
+        return Ok((false, Duration::ZERO));
+    };
+    let values = (first.g0.values.len() + first.g1.values.len()).max(1) as f64;
+    let start = Instant::now();
+    let (steps, probe_time) = match config.budget(model.width, model.height) {
+        None => (f64::from(config.steps.unwrap_or(0)), Duration::ZERO),
+        Some(budget) => {
+            // Two of the first level's latent updates, then two more timed, at the run's
+            // mean batch.
+            let interval = level_latent_interval(config, values as usize);
+            let half = (2 * interval).max(4);
+            let probe_config = TrainConfig {
+                steps: Some(2 * half),
+                time_budget: None,
+                batch_growth: 1.0,
+                error_sampling: 0.0,
+                int8: false,
+                latent_init: LatentInit::Uniform,
+                ..config.clone()
+            };
+            let mut probe = model.clone();
+            let mut at_half = Duration::ZERO;
+            let report = train(&mut probe, data, &probe_config, |p| {
+                if p.step == half {
+                    at_half = p.elapsed;
+                }
+            })?;
+            let per_step = (report.elapsed.saturating_sub(at_half)).as_secs_f64() / f64::from(half);
+            let by_time = budget.as_secs_f64() / per_step.max(1e-9);
+            let steps = config
+                .steps
+                .map_or(by_time, |cap| by_time.min(f64::from(cap)));
+            (steps, start.elapsed())
+        }
+    };
+    let samples = steps * config.batch as f64 / values;
+    Ok((samples < PCA_SAMPLES_PER_VALUE, probe_time))
 }
 
 /// The batch of a step `fraction` of the way through a run of mean batch `batch` growing

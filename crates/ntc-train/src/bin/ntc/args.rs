@@ -286,8 +286,10 @@ pub struct Settings {
     #[arg(long, value_enum, default_value_t = NormalZArg::Stored)]
     pub normal_z: NormalZArg,
     /// How the latents start: uniform noise, or the principal components of the texels
-    /// each grid cell covers
-    #[arg(long, value_enum, default_value_t = LatentInitArg::Uniform)]
+    /// each grid cell covers; auto: the latter for a run short for its grids (fewer than
+    /// 14 texel-samples per latent of the finest level: a short budget on a large set;
+    /// a budgeted run times a few probe steps first to count its steps)
+    #[arg(long, value_enum, default_value_t = LatentInitArg::Auto)]
     pub latent_init: LatentInitArg,
     /// Resample maps of different sizes to the largest instead of failing.
     #[arg(long)]
@@ -356,6 +358,7 @@ impl Settings {
                 time_budget: self.time_budget,
                 int8: self.weights == WeightsArg::Int8,
                 latent_init: match self.latent_init {
+                    LatentInitArg::Auto => ntc_train::train::LatentInit::Auto,
                     LatentInitArg::Uniform => ntc_train::train::LatentInit::Uniform,
                     LatentInitArg::Pca => ntc_train::train::LatentInit::Pca,
                 },
@@ -389,6 +392,7 @@ pub enum WeightsArg {
 /// `--latent-init`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum LatentInitArg {
+    Auto,
     Uniform,
     Pca,
 }
