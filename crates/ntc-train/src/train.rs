@@ -176,6 +176,9 @@ pub fn level_latent_interval(config: &TrainConfig, values: usize) -> u32 {
 /// or lost from 18 (`docs/TRAINING.md`, "Latents initialised from the data").
 pub const PCA_SAMPLES_PER_VALUE: f64 = 14.0;
 
+/// The least steps [`starts_from_data`]'s probe times (after as many untimed).
+const PROBE_STEPS: u32 = 32;
+
 /// Whether [`LatentInit::Auto`] starts `model` (untrained, `data` its network's channels)
 /// from the data for a run of `config`: whether the run's texel-samples per first-level
 /// latent value are under [`PCA_SAMPLES_PER_VALUE`]. A step run knows its steps; a
@@ -204,10 +207,11 @@ pub fn starts_from_data(
     let (steps, probe_time) = match config.budget(model.width, model.height) {
         None => (f64::from(config.steps.unwrap_or(0)), Duration::ZERO),
         Some(budget) => {
-            // Two of the first level's latent updates, then two more timed, at the run's
-            // mean batch.
+            // Whole latent intervals of the first level, at least 32 steps, then as many
+            // again timed (a hiccup in a few steps would miscount a short run), at the
+            // run's mean batch.
             let interval = level_latent_interval(config, values as usize);
-            let half = (2 * interval).max(4);
+            let half = interval * PROBE_STEPS.div_ceil(interval).max(2);
             let probe_config = TrainConfig {
                 steps: Some(2 * half),
                 time_budget: None,
