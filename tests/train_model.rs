@@ -723,7 +723,7 @@ fn latents_update_once_per_interval() {
     // for it: their updates come once per 4 or more of its steps, so 3 steps leave them
     // where they started, which 3 steps at the interval alone do not.
     let model = init_model(&data, &small_shape(), 7);
-    let values = model.levels[0].g0.values.len() + model.levels[0].g1.values.len();
+    let values = model.levels[0].latent_count();
     let spaced = TrainConfig {
         batch: 64,
         latent_interval: 1,
@@ -890,7 +890,7 @@ fn auto_init_starts_runs_short_for_their_grids_from_the_data() {
     use ntc_train::train::{LatentInit, PCA_SAMPLES_PER_VALUE, starts_from_data};
     let data = synthetic_set(32, 32, 3);
     let model = init_model(&data, &small_shape(), 7);
-    let values = (model.levels[0].g0.values.len() + model.levels[0].g1.values.len()) as f64;
+    let values = model.levels[0].latent_count() as f64;
     let batch = 64;
     // The steps that give each first-level value `samples` texel-samples.
     let steps_for = |samples: f64| (samples * values / batch as f64).round() as u32;

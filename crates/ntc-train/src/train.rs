@@ -202,7 +202,7 @@ pub fn starts_from_data(
     let Some(first) = model.levels.first() else {
         return Ok((false, Duration::ZERO));
     };
-    let values = (first.g0.values.len() + first.g1.values.len()).max(1) as f64;
+    let values = first.latent_count().max(1) as f64;
     let start = Instant::now();
     let (steps, probe_time) = match config.budget(model.width, model.height) {
         None => (f64::from(config.steps.unwrap_or(0)), Duration::ZERO),
@@ -643,7 +643,7 @@ fn train_in_pool(
     let intervals: Vec<u32> = model
         .levels
         .iter()
-        .map(|l| level_latent_interval(config, l.g0.values.len() + l.g1.values.len()))
+        .map(|l| level_latent_interval(config, l.latent_count()))
         .collect();
     // The grids whose latents take the sparse update (`None`: the dense pass).
     let sparse_for = |grid: &LatentGrid, interval: u32| {

@@ -59,6 +59,14 @@ pub struct ModelLevel {
     pub g1: LatentGrid,
 }
 
+impl ModelLevel {
+    /// The level's latent values, G0's and G1's together (what the spacing of its latent
+    /// updates and the choice of its start are measured against).
+    pub fn latent_count(&self) -> usize {
+        self.g0.values.len() + self.g1.values.len()
+    }
+}
+
 /// A fully connected layer in f32, stored with rows padded to a multiple of 16 floats
 /// (padding is zero and stays zero: it has no gradient).
 #[derive(Clone, Debug, PartialEq)]
