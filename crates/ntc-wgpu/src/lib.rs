@@ -47,6 +47,7 @@ mod shape;
 #[cfg(test)]
 mod tests;
 mod transcode;
+mod uniform;
 
 pub use decode::{ChannelLocation, DecodedMaterial, DecodedTexture, TextureEncoding};
 pub use error::{Error, Result};
@@ -60,9 +61,8 @@ pub use transcode::{BcMaterial, BcTexture, wgpu_format as bc_wgpu_format};
 /// layout (the contract between the uploader and `shaders/ntc_decode.wgsl`) and reading
 /// buffers back. Engines should not need it; it changes with the shaders.
 pub mod low_level {
-    pub use crate::material::{LevelUniform, MaterialUniform};
     pub use crate::readback::read_buffer;
-    pub use crate::shader::MATERIAL_UNIFORM_SIZE;
+    pub use crate::uniform::{LevelUniform, MATERIAL_UNIFORM_SIZE, MaterialUniform};
 }
 
 /// The `.ntc` format crate this runtime reads materials with.

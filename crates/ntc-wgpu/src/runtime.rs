@@ -7,11 +7,10 @@ use ntc_format::Material;
 use wgpu::util::DeviceExt as _;
 
 use crate::error::{Error, Result, scoped};
-use crate::material::{
-    GpuMaterial, MaterialUniform, int8_weight_bytes, pack_latents, weight_bytes, weight_values,
-};
-use crate::shader::{MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, binding};
+use crate::material::{GpuMaterial, int8_weight_bytes, pack_latents, weight_bytes, weight_values};
+use crate::shader::{Precision, bind_group_layout_entries, binding};
 use crate::shape::NetworkShape;
+use crate::uniform::{MATERIAL_UNIFORM_SIZE, MaterialUniform};
 
 type Pipelines = HashMap<String, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>;
 type PipelineCache = Arc<Mutex<Pipelines>>;

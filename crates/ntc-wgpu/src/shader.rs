@@ -3,8 +3,7 @@
 use std::fmt::Write as _;
 
 use crate::shape::NetworkShape;
-
-use crate::material::MaterialUniform;
+use crate::uniform::MATERIAL_UNIFORM_SIZE;
 
 /// The library's functions (`shaders/ntc_decode.wgsl`), after the generated prelude.
 pub(crate) const LIBRARY_WGSL: &str = include_str!("../../../shaders/ntc_decode.wgsl");
@@ -12,9 +11,6 @@ pub(crate) const LIBRARY_WGSL: &str = include_str!("../../../shaders/ntc_decode.
 pub(crate) const MLP_FLOAT_WGSL: &str = include_str!("../../../shaders/ntc_mlp_float.wgsl");
 /// The network for int8 weights (packed integer dot products), after the library.
 pub(crate) const MLP_INT8_WGSL: &str = include_str!("../../../shaders/ntc_mlp_int8.wgsl");
-
-/// Size in bytes of the material uniform (`NtcMaterial` in WGSL, [`MaterialUniform`]).
-pub const MATERIAL_UNIFORM_SIZE: u64 = std::mem::size_of::<MaterialUniform>() as u64;
 
 /// Arithmetic precision of the decoding network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -7,11 +7,9 @@ use std::mem::offset_of;
 use crate::decode::{
     PASS_WGSL, PassUniform, TextureEncoding, WORKGROUP, buffer_kernel, textures_kernel,
 };
-use crate::material::{LevelUniform, MaterialUniform};
-use crate::shader::{
-    MATERIAL_UNIFORM_SIZE, Precision, bind_group_layout_entries, library_source as shader_library,
-};
+use crate::shader::{Precision, bind_group_layout_entries, library_source as shader_library};
 use crate::shape::{LayerShape, NetworkShape};
+use crate::uniform::{LevelUniform, MATERIAL_UNIFORM_SIZE, MaterialUniform};
 
 fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
     let mut layers = Vec::new();
