@@ -1,15 +1,15 @@
 //! Decode on load: every mip of a material into ordinary textures, and mips into buffers.
 
-use std::fmt::Write as _;
-
 use ntc_format::{Channel, ColorSpace, MipImage, SampleFormat, SourceMap};
-use wgpu::util::DeviceExt as _;
 
 use crate::error::{Error, Result, scoped};
 use crate::material::GpuMaterial;
+use crate::pass::{
+    PASS_WGSL, PassUniform, PassUniforms, StorageDecode, StorageLabels, StorageOutput, WORKGROUP,
+    pass_uniform_entry,
+};
 use crate::readback::read_buffer;
 use crate::runtime::Runtime;
-use crate::shader::Precision;
 
 /// How a decoded texture stores its four components.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -51,13 +51,6 @@ impl TextureEncoding {
         match self {
             TextureEncoding::Srgb8 => wgpu::TextureFormat::Rgba8UnormSrgb,
             other => other.storage_format(),
-        }
-    }
-
-    fn wgsl(self) -> &'static str {
-        match self {
-            TextureEncoding::Unorm8 | TextureEncoding::Srgb8 => "rgba8unorm",
-            TextureEncoding::Float16 => "rgba16float",
         }
     }
 
@@ -139,6 +132,64 @@ pub struct DecodedTexture {
     pub channels: Vec<usize>,
 }
 
+impl DecodedTexture {
+    /// A texture of `size` with `mips` levels in `encoding`, holding `channels`, and its view.
+    fn new(
+        device: &wgpu::Device,
+        encoding: TextureEncoding,
+        channels: &[usize],
+        size: (u32, u32),
+        mips: u32,
+    ) -> Self {
+        let format = encoding.storage_format();
+        let view_formats = [encoding.view_format()];
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("ntc decoded"),
+            size: wgpu::Extent3d {
+                width: size.0,
+                height: size.1,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: mips,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::STORAGE_BINDING
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::COPY_DST,
+            view_formats: if view_formats[0] == format {
+                &[]
+            } else {
+                &view_formats
+            },
+        });
+        let view = texture.create_view(&wgpu::TextureViewDescriptor {
+            label: Some("ntc decoded"),
+            format: Some(encoding.view_format()),
+            usage: Some(wgpu::TextureUsages::TEXTURE_BINDING),
+            ..Default::default()
+        });
+        DecodedTexture {
+            texture,
+            view,
+            encoding,
+            channels: channels.to_vec(),
+        }
+    }
+
+    /// The view that decode on load writes mip `mip` through.
+    fn target(&self, mip: u32) -> wgpu::TextureView {
+        self.texture.create_view(&wgpu::TextureViewDescriptor {
+            label: Some("ntc decode target"),
+            format: Some(self.encoding.storage_format()),
+            base_mip_level: mip,
+            mip_level_count: Some(1),
+            ..Default::default()
+        })
+    }
+}
+
 /// A material decoded into ordinary textures (decode on load).
 #[derive(Debug)]
 pub struct DecodedMaterial {
@@ -176,77 +227,7 @@ impl DecodedMaterial {
     }
 }
 
-/// The kernels' workgroup size in x and y (`@workgroup_size` in their WGSL; a test checks).
-pub(crate) const WORKGROUP: u32 = 8;
-const PASS_UNIFORM_STRIDE: u64 = 256;
-
-pub(crate) const PASS_WGSL: &str = include_str!("../../../shaders/ntc_decode_pass.wgsl");
-const TEXTURES_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_textures.wgsl");
 const BUFFER_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_buffer.wgsl");
-
-/// The decode kernels' per-pass uniform (`NtcPass` in `shaders/ntc_decode_pass.wgsl`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct PassUniform {
-    pub mip: u32,
-    pub p0: u32,
-    pub p1: u32,
-    pub p2: u32,
-}
-
-pub(crate) fn pass_uniform_entry() -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding: 0,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: false,
-            min_binding_size: wgpu::BufferSize::new(size_of::<PassUniform>() as u64),
-        },
-        count: None,
-    }
-}
-
-/// Source of the decode-to-textures kernel for `textures` (encoding, channels): the library,
-/// the pass uniform, `shaders/ntc_decode_to_textures.wgsl`, and the prelude that file
-/// describes (a table of each texture's channels, the bindings, one store per binding).
-pub(crate) fn textures_kernel(library: &str, textures: &[(TextureEncoding, Vec<usize>)]) -> String {
-    let mut s = [library, PASS_WGSL, TEXTURES_WGSL].concat();
-    let table: Vec<String> = textures
-        .iter()
-        .map(|(_, channels)| {
-            let c = |i: usize| {
-                channels
-                    .get(i)
-                    .map_or("NTC_NO_CHANNEL".into(), |c| format!("{c}u"))
-            };
-            format!("vec4<u32>({}, {}, {}, {})", c(0), c(1), c(2), c(3))
-        })
-        .collect();
-    let _ = writeln!(
-        s,
-        "\n// Generated by ntc-wgpu for this pass's textures.\nconst NTC_OUTPUT_CHANNELS = array<vec4<u32>, {}>({});",
-        textures.len(),
-        table.join(", ")
-    );
-    for (k, (e, _)) in textures.iter().enumerate() {
-        let _ = writeln!(
-            s,
-            "@group(1) @binding({}) var ntc_out{k}: texture_storage_2d<{}, write>;",
-            k + 1,
-            e.wgsl()
-        );
-    }
-    s.push_str("fn ntc_store_outputs(xy: vec2<u32>, t: NtcTexel) {\n");
-    for k in 0..textures.len() {
-        let _ = writeln!(
-            s,
-            "    textureStore(ntc_out{k}, xy, ntc_output_value(t, {k}u));"
-        );
-    }
-    s.push_str("}\n");
-    s
-}
 
 /// Source of the decode-to-buffer kernel: the library, the pass uniform and
 /// `shaders/ntc_decode_to_buffer.wgsl`.
@@ -254,58 +235,7 @@ pub(crate) fn buffer_kernel(library: &str) -> String {
     [library, PASS_WGSL, BUFFER_WGSL].concat()
 }
 
-/// Binding 0 of a decode kernel's pass group: mip `mip`'s uniform in `uniforms`.
-pub(crate) fn pass_uniform_binding(uniforms: &wgpu::Buffer, mip: u32) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding: 0,
-        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-            buffer: uniforms,
-            offset: PASS_UNIFORM_STRIDE * u64::from(mip),
-            size: wgpu::BufferSize::new(size_of::<PassUniform>() as u64),
-        }),
-    }
-}
-
-/// Mip `mip`'s pass: its index only.
-fn mip_pass(mip: u32) -> PassUniform {
-    PassUniform {
-        mip,
-        ..Default::default()
-    }
-}
-
 impl Runtime {
-    /// The pass uniforms of mips `0..mips`, `pass(m)` each, one per
-    /// [`PASS_UNIFORM_STRIDE`] (bind them with [`pass_uniform_binding`]).
-    pub(crate) fn pass_uniforms(
-        &self,
-        mips: u32,
-        pass: impl Fn(u32) -> PassUniform,
-    ) -> wgpu::Buffer {
-        let mut bytes = vec![0u8; (PASS_UNIFORM_STRIDE * u64::from(mips)) as usize];
-        for m in 0..mips {
-            let at = (PASS_UNIFORM_STRIDE * u64::from(m)) as usize;
-            bytes[at..at + size_of::<PassUniform>()].copy_from_slice(bytemuck::bytes_of(&pass(m)));
-        }
-        self.device
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("ntc decode passes"),
-                contents: &bytes,
-                usage: wgpu::BufferUsages::UNIFORM,
-            })
-    }
-
-    /// A float material decodes at the runtime's precision (an int8 one at its own).
-    pub(crate) fn check_same_precision(&self, material: &GpuMaterial) -> Result<()> {
-        if material.precision != Precision::Int8 && material.precision != self.precision {
-            return Err(Error::InvalidArgument(format!(
-                "material uploaded at {:?}, runtime decodes at {:?}",
-                material.precision, self.precision
-            )));
-        }
-        Ok(())
-    }
-
     /// Decodes every mip of `material` into new textures (decode on load) and submits the
     /// work on the runtime's queue. The textures are ready for any later submission.
     ///
@@ -335,138 +265,46 @@ impl Runtime {
         material: &GpuMaterial,
     ) -> Result<DecodedMaterial> {
         self.check_same_precision(material)?;
-        let per_pass = self.device.limits().max_storage_textures_per_shader_stage as usize;
-        if per_pass == 0 {
-            return Err(Error::Limit {
-                limit: "max_storage_textures_per_shader_stage",
-                what: "decode on load".into(),
-                required: 1,
-                available: 0,
-            });
-        }
+        let per_pass = self.storage_textures_per_pass("decode on load")?;
         let plan = TexturePlan::new(&material.channels, &material.sources);
         let (w, h) = material.size();
-        let max_dim = self.device.limits().max_texture_dimension_2d;
-        if w.max(h) > max_dim {
-            return Err(Error::Limit {
-                limit: "max_texture_dimension_2d",
-                what: format!("decoding a {w}x{h} material into textures"),
-                required: w.max(h).into(),
-                available: max_dim.into(),
-            });
-        }
+        self.check_texture_size(w, h, || {
+            format!("decoding a {w}x{h} material into textures")
+        })?;
         let mips = material.mip_count;
         let device = &self.device;
         let textures = scoped(device, "creating decoded textures", || {
             plan.textures
                 .iter()
                 .map(|(encoding, channels)| {
-                    let format = encoding.storage_format();
-                    let view_formats = [encoding.view_format()];
-                    let texture = device.create_texture(&wgpu::TextureDescriptor {
-                        label: Some("ntc decoded"),
-                        size: wgpu::Extent3d {
-                            width: w,
-                            height: h,
-                            depth_or_array_layers: 1,
-                        },
-                        mip_level_count: mips,
-                        sample_count: 1,
-                        dimension: wgpu::TextureDimension::D2,
-                        format,
-                        usage: wgpu::TextureUsages::STORAGE_BINDING
-                            | wgpu::TextureUsages::TEXTURE_BINDING
-                            | wgpu::TextureUsages::COPY_SRC
-                            | wgpu::TextureUsages::COPY_DST,
-                        view_formats: if view_formats[0] == format {
-                            &[]
-                        } else {
-                            &view_formats
-                        },
-                    });
-                    let view = texture.create_view(&wgpu::TextureViewDescriptor {
-                        label: Some("ntc decoded"),
-                        format: Some(encoding.view_format()),
-                        usage: Some(wgpu::TextureUsages::TEXTURE_BINDING),
-                        ..Default::default()
-                    });
-                    DecodedTexture {
-                        texture,
-                        view,
-                        encoding: *encoding,
-                        channels: channels.clone(),
-                    }
+                    DecodedTexture::new(device, *encoding, channels, (w, h), mips)
                 })
                 .collect::<Vec<_>>()
         })
         .await?;
-        let uniforms = self.pass_uniforms(mips, mip_pass);
-        let library = material.shader_library(0);
-        for (chunk_index, chunk) in plan.textures.chunks(per_pass).enumerate() {
-            let first = chunk_index * per_pass;
-            let mut entries = vec![pass_uniform_entry()];
-            for (k, (e, _)) in chunk.iter().enumerate() {
-                entries.push(wgpu::BindGroupLayoutEntry {
-                    binding: k as u32 + 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: e.storage_format(),
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                    },
-                    count: None,
-                });
-            }
-            let (pipeline, pass_layout) = self
-                .compute_pipeline(
-                    textures_kernel(&library, chunk),
-                    "ntc_decode_to_textures",
-                    &entries,
-                )
-                .await?;
-            let groups = scoped(device, "binding decoded textures", || {
-                (0..mips)
-                    .map(|m| {
-                        let views: Vec<_> = textures[first..first + chunk.len()]
-                            .iter()
-                            .map(|t| {
-                                t.texture.create_view(&wgpu::TextureViewDescriptor {
-                                    label: Some("ntc decode target"),
-                                    format: Some(t.encoding.storage_format()),
-                                    base_mip_level: m,
-                                    mip_level_count: Some(1),
-                                    ..Default::default()
-                                })
-                            })
-                            .collect();
-                        let mut entries = vec![pass_uniform_binding(&uniforms, m)];
-                        for (k, v) in views.iter().enumerate() {
-                            entries.push(wgpu::BindGroupEntry {
-                                binding: k as u32 + 1,
-                                resource: wgpu::BindingResource::TextureView(v),
-                            });
-                        }
-                        device.create_bind_group(&wgpu::BindGroupDescriptor {
-                            label: Some("ntc decode pass"),
-                            layout: &pass_layout,
-                            entries: &entries,
-                        })
-                    })
-                    .collect::<Vec<_>>()
-            })
+        let uniforms = PassUniforms::new(device, mips, PassUniform::mip);
+        let outputs: Vec<StorageOutput> = plan
+            .textures
+            .iter()
+            .map(|(encoding, channels)| (encoding.storage_format(), channels.clone()))
+            .collect();
+        let texels: Vec<(u32, u32)> = (0..mips).map(|m| material.mip_size(m)).collect();
+        let decode = StorageDecode {
+            material,
+            outputs: &outputs,
+            kernel: "",
+            entry: "ntc_decode_to_textures",
+            uniforms: &uniforms,
+            texels: &texels,
+            per_pass,
+            labels: StorageLabels {
+                binding: "binding decoded textures",
+                group: "ntc decode pass",
+                pass: "ntc decode to textures",
+            },
+        };
+        self.record_storage_decode(encoder, &decode, |t, m| textures[t].target(m))
             .await?;
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("ntc decode to textures"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&pipeline);
-            pass.set_bind_group(0, material.bind_group(), &[]);
-            for (m, group) in groups.iter().enumerate() {
-                let (mw, mh) = material.mip_size(m as u32);
-                pass.set_bind_group(1, group, &[]);
-                pass.dispatch_workgroups(mw.div_ceil(WORKGROUP), mh.div_ceil(WORKGROUP), 1);
-            }
-        }
         Ok(DecodedMaterial {
             textures,
             locations: plan.locations,
@@ -521,14 +359,14 @@ impl Runtime {
                 &entries,
             )
             .await?;
-        let uniforms = self.pass_uniforms(mip + 1, mip_pass);
+        let uniforms = PassUniforms::new(&self.device, mip + 1, PassUniform::mip);
         let device = &self.device;
         let group = scoped(device, "binding a decode buffer", || {
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("ntc decode to buffer"),
                 layout: &pass_layout,
                 entries: &[
-                    pass_uniform_binding(&uniforms, mip),
+                    uniforms.binding(mip),
                     wgpu::BindGroupEntry {
                         binding: 1,
                         resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {

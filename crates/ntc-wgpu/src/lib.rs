@@ -40,6 +40,7 @@
 mod decode;
 mod error;
 mod material;
+mod pass;
 mod readback;
 mod runtime;
 mod shader;

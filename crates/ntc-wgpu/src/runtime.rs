@@ -252,6 +252,36 @@ impl Runtime {
         Ok(())
     }
 
+    /// `Error::Limit` if a `w` x `h` texture exceeds the device's 2D texture size.
+    pub(crate) fn check_texture_size(
+        &self,
+        w: u32,
+        h: u32,
+        what: impl FnOnce() -> String,
+    ) -> Result<()> {
+        let max_dim = self.device.limits().max_texture_dimension_2d;
+        if w.max(h) > max_dim {
+            return Err(Error::Limit {
+                limit: "max_texture_dimension_2d",
+                what: what(),
+                required: w.max(h).into(),
+                available: max_dim.into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// A float material decodes at the runtime's precision (an int8 one at its own).
+    pub(crate) fn check_same_precision(&self, material: &GpuMaterial) -> Result<()> {
+        if material.precision != Precision::Int8 && material.precision != self.precision {
+            return Err(Error::InvalidArgument(format!(
+                "material uploaded at {:?}, runtime decodes at {:?}",
+                material.precision, self.precision
+            )));
+        }
+        Ok(())
+    }
+
     /// A compute pipeline for `source` (cached by source text), entry point `entry`, with the
     /// material's layout at group 0 and a layout of `pass_entries` at group 1.
     pub(crate) async fn compute_pipeline(

@@ -4,9 +4,8 @@ use naga::valid::{Capabilities, ValidationFlags, Validator};
 
 use std::mem::offset_of;
 
-use crate::decode::{
-    PASS_WGSL, PassUniform, TextureEncoding, WORKGROUP, buffer_kernel, textures_kernel,
-};
+use crate::decode::{TextureEncoding, buffer_kernel};
+use crate::pass::{PASS_WGSL, PassUniform, WORKGROUP, textures_kernel};
 use crate::shader::{Precision, bind_group_layout_entries, library_source as shader_library};
 use crate::shape::{LayerShape, NetworkShape};
 use crate::uniform::{LevelUniform, MATERIAL_UNIFORM_SIZE, MaterialUniform};
@@ -81,7 +80,8 @@ fn every_library_variant_and_kernel_validates() {
                 (TextureEncoding::Srgb8, vec![0, 1, 2]),
                 (TextureEncoding::Unorm8, vec![0]),
                 (TextureEncoding::Float16, vec![0]),
-            ];
+            ]
+            .map(|(e, channels)| (e.storage_format(), channels));
             validate(&textures_kernel(&lib, &all), precision);
         }
     }
@@ -241,7 +241,7 @@ fn uniform_structs_match_their_wgsl_twins() {
 #[test]
 fn kernels_use_the_dispatch_workgroup_size() {
     let library = shader_library(&shapes()[0], 0, Precision::F32);
-    let textures = [(TextureEncoding::Unorm8, vec![0])];
+    let textures = [(wgpu::TextureFormat::Rgba8Unorm, vec![0])];
     for source in [
         buffer_kernel(&library),
         textures_kernel(&library, &textures),

@@ -17,12 +17,13 @@ use ntc_format::bc::{
     BcChannel, BcFormat, BcProfile, BcTexturePlan, bc_layout, prefer_split, split_alternative,
 };
 
-use crate::decode::{
-    ChannelLocation, PASS_WGSL, PassUniform, TextureEncoding, WORKGROUP, pass_uniform_binding,
-    pass_uniform_entry, textures_kernel,
-};
+use crate::decode::ChannelLocation;
 use crate::error::{Error, Result, scoped};
 use crate::material::GpuMaterial;
+use crate::pass::{
+    PASS_WGSL, PassUniform, PassUniforms, StorageDecode, StorageLabels, StorageOutput, WORKGROUP,
+    pass_uniform_entry,
+};
 use crate::readback::read_buffer;
 use crate::runtime::Runtime;
 
@@ -242,24 +243,8 @@ impl Runtime {
                  {w}x{h}: decode it to textures instead"
             )));
         }
-        let max_dim = self.device.limits().max_texture_dimension_2d;
-        if w.max(h) > max_dim {
-            return Err(Error::Limit {
-                limit: "max_texture_dimension_2d",
-                what: format!("transcoding a {w}x{h} material"),
-                required: w.max(h).into(),
-                available: max_dim.into(),
-            });
-        }
-        let per_pass = self.device.limits().max_storage_textures_per_shader_stage as usize;
-        if per_pass == 0 {
-            return Err(Error::Limit {
-                limit: "max_storage_textures_per_shader_stage",
-                what: "transcode on load".into(),
-                required: 1,
-                available: 0,
-            });
-        }
+        self.check_texture_size(w, h, || format!("transcoding a {w}x{h} material"))?;
+        let per_pass = self.storage_textures_per_pass("transcode on load")?;
         self.prepare_bc_encoder().await?;
         let channels: Vec<BcChannel> = material.channels.iter().map(BcChannel::from).collect();
         let mut plan = bc_layout(profile, &channels, &material.sources);
@@ -351,7 +336,7 @@ impl Runtime {
         let (pipeline, pass_layout) = self
             .compute_pipeline(source, "ntc_bc_error", &entries)
             .await?;
-        let uniforms = self.pass_uniforms(1, |_| PassUniform {
+        let uniforms = PassUniforms::new(device, 1, |_| PassUniform {
             mip: 0,
             p0: w,
             p1: h,
@@ -384,7 +369,7 @@ impl Runtime {
                         label: Some("ntc BC error pass"),
                         layout: &pass_layout,
                         entries: &[
-                            pass_uniform_binding(&uniforms, 0),
+                            uniforms.binding(0),
                             view(1, &sources[3 * n][0]),
                             view(2, &textures[3 * n].view),
                             view(3, &textures[3 * n + 1].view),
@@ -551,8 +536,9 @@ impl Runtime {
         .await?;
 
         // 1. Decode every mip into the padded sources, as many textures a pass as bind.
-        let uniforms = self.pass_uniforms(mips, |m| {
-            let (pw, ph) = padded(sizes[m as usize]);
+        let texels: Vec<(u32, u32)> = sizes.iter().map(|&s| padded(s)).collect();
+        let uniforms = PassUniforms::new(device, mips, |m| {
+            let (pw, ph) = texels[m as usize];
             PassUniform {
                 mip: m,
                 p0: pw,
@@ -560,63 +546,26 @@ impl Runtime {
                 p2: 0,
             }
         });
-        let library = material.shader_library(0);
-        let groups: Vec<(TextureEncoding, Vec<usize>)> = plan
+        let outputs: Vec<StorageOutput> = plan
             .iter()
-            .map(|t| (TextureEncoding::Unorm8, t.channels.clone()))
+            .map(|t| (wgpu::TextureFormat::Rgba8Unorm, t.channels.clone()))
             .collect();
-        for (chunk_index, chunk) in groups.chunks(per_pass).enumerate() {
-            let first = chunk_index * per_pass;
-            let mut entries = vec![pass_uniform_entry()];
-            for k in 0..chunk.len() {
-                entries.push(wgpu::BindGroupLayoutEntry {
-                    binding: k as u32 + 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: wgpu::TextureFormat::Rgba8Unorm,
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                    },
-                    count: None,
-                });
-            }
-            let source = textures_kernel(&library, chunk) + BC_WGSL;
-            let (pipeline, pass_layout) = self
-                .compute_pipeline(source, "ntc_decode_to_bc", &entries)
-                .await?;
-            let binds = scoped(device, "binding BC sources", || {
-                (0..mips as usize)
-                    .map(|m| {
-                        let mut entries = vec![pass_uniform_binding(&uniforms, m as u32)];
-                        for k in 0..chunk.len() {
-                            entries.push(wgpu::BindGroupEntry {
-                                binding: k as u32 + 1,
-                                resource: wgpu::BindingResource::TextureView(
-                                    &sources[first + k][m],
-                                ),
-                            });
-                        }
-                        device.create_bind_group(&wgpu::BindGroupDescriptor {
-                            label: Some("ntc BC decode pass"),
-                            layout: &pass_layout,
-                            entries: &entries,
-                        })
-                    })
-                    .collect::<Vec<_>>()
-            })
+        let decode = StorageDecode {
+            material,
+            outputs: &outputs,
+            kernel: BC_WGSL,
+            entry: "ntc_decode_to_bc",
+            uniforms: &uniforms,
+            texels: &texels,
+            per_pass,
+            labels: StorageLabels {
+                binding: "binding BC sources",
+                group: "ntc BC decode pass",
+                pass: "ntc decode for BC",
+            },
+        };
+        self.record_storage_decode(encoder, &decode, |t, m| sources[t][m as usize].clone())
             .await?;
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("ntc decode for BC"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&pipeline);
-            pass.set_bind_group(0, material.bind_group(), &[]);
-            for (m, group) in binds.iter().enumerate() {
-                let (pw, ph) = padded(sizes[m]);
-                pass.set_bind_group(1, group, &[]);
-                pass.dispatch_workgroups(pw.div_ceil(WORKGROUP), ph.div_ceil(WORKGROUP), 1);
-            }
-        }
 
         // 2. Encode every mip of every texture into its buffer.
         scoped(device, "encoding BC blocks", || {
