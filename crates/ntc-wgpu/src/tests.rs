@@ -246,7 +246,7 @@ fn kernels_use_the_dispatch_workgroup_size() {
         buffer_kernel(&library),
         textures_kernel(&library, &textures),
         // bc-high-adaptive's error pass: its workgroups are counted by the same constant.
-        [PASS_WGSL, crate::transcode::ERROR_WGSL].concat(),
+        [PASS_WGSL, crate::transcode::adaptive::ERROR_WGSL].concat(),
     ] {
         let module = validate(&source, Precision::F32);
         assert_eq!(module.entry_points.len(), 1);
