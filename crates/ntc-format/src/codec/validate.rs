@@ -234,119 +234,131 @@ fn validate_network(n: &Network, inputs: u32, channels: usize) -> Result<()> {
                 l.biases.len()
             )));
         }
-        // The largest magnitude the precision stores as a finite value: the writer relies on
-        // this check to store every weight finite.
-        let max = match n.precision {
-            WeightPrecision::F16 => f32::from(half::f16::MAX),
-            _ => f32::MAX,
-        };
-        // An int8 layer's integer weights; its float inputs' weights are f32 like a float
-        // layer's.
-        let float_inputs = l.int8.as_ref().map_or(0, |q| q.float_inputs) as usize;
-        let n_int = (l.inputs as usize).saturating_sub(float_inputs);
-        let weight_ok = |j: usize, w: f32| match n.precision {
-            WeightPrecision::Int8 if j % (l.inputs.max(1) as usize) < n_int => {
-                w.abs() <= crate::INT8_MAX as f32 && w == w.trunc()
-            }
-            _ => !w.is_nan() && w.abs() <= max,
-        };
-        if let Some((j, &v)) = l
-            .weights
-            .iter()
-            .enumerate()
-            .find(|(j, w)| !weight_ok(*j, **w))
-        {
-            let field = format!("layer {i} weight {j} at {:?} precision", n.precision);
-            let integer = j % (l.inputs.max(1) as usize) < n_int;
-            return Err(match n.precision {
-                WeightPrecision::Int8 if !integer => Error::NonFinite { field, value: v },
-                WeightPrecision::Int8 if v.is_finite() && v == v.trunc() => {
-                    Error::invalid(field, v as i64, "an integer in -127..=127")
-                }
-                WeightPrecision::Int8 => {
-                    Error::Inconsistent(format!("{field} is {v}: not an integer in -127..=127"))
-                }
-                _ => Error::NonFinite { field, value: v },
-            });
-        }
-        if let Some((j, &v)) = l
-            .biases
-            .iter()
-            .enumerate()
-            .find(|(_, v)| v.is_nan() || v.abs() > max)
-        {
-            return Err(Error::NonFinite {
-                field: format!("layer {i} bias {j} at {:?} precision", n.precision),
-                value: v,
-            });
-        }
-        match (n.precision, &l.int8) {
-            (WeightPrecision::Int8, Some(q)) => {
-                if !(q.input_scale.is_finite() && q.input_scale > 0.0) {
-                    return Err(Error::Inconsistent(format!(
-                        "layer {i} input scale is {}: it must be finite and positive",
-                        q.input_scale
-                    )));
-                }
-                if !(-crate::INT8_MAX..=crate::INT8_MAX).contains(&q.input_offset) {
-                    return Err(Error::invalid(
-                        format!("layer {i} input offset"),
-                        q.input_offset,
-                        "-127..=127",
-                    ));
-                }
-                if q.float_inputs > l.inputs {
-                    return Err(Error::invalid(
-                        format!("float inputs of layer {i}"),
-                        q.float_inputs,
-                        format!("0..={} (the layer's inputs)", l.inputs),
-                    ));
-                }
-                if l.inputs - q.float_inputs > crate::INT8_MAX_INPUTS {
-                    return Err(Error::invalid(
-                        format!("integer inputs of int8 layer {i}"),
-                        l.inputs - q.float_inputs,
-                        format!("0..={}", crate::INT8_MAX_INPUTS),
-                    ));
-                }
-                if q.row_scales.len() != l.outputs as usize {
-                    return Err(Error::Inconsistent(format!(
-                        "layer {i} has {} outputs but {} row scales",
-                        l.outputs,
-                        q.row_scales.len()
-                    )));
-                }
-                if let Some((j, &v)) = q
-                    .row_scales
-                    .iter()
-                    .enumerate()
-                    .find(|(_, v)| !v.is_finite())
-                {
-                    return Err(Error::NonFinite {
-                        field: format!("layer {i} row scale {j}"),
-                        value: v,
-                    });
-                }
-            }
-            (WeightPrecision::Int8, None) => {
-                return Err(Error::Inconsistent(format!(
-                    "layer {i} of an int8 network has no int8 scales"
-                )));
-            }
-            (_, Some(_)) => {
-                return Err(Error::Inconsistent(format!(
-                    "layer {i} has int8 scales but the network's precision is {:?}",
-                    n.precision
-                )));
-            }
-            (_, None) => {}
-        }
+        validate_layer_values(n.precision, i, l)?;
+        validate_int8_scales(n.precision, i, l)?;
         expected_inputs = l.outputs;
     }
     if expected_inputs as usize != channels {
         return Err(Error::Inconsistent(format!(
             "the network has {expected_inputs} outputs, the texture set {channels} network (not derived) channels"
         )));
+    }
+    Ok(())
+}
+
+/// Layer `i`'s weights and biases: each one a value `precision` stores (an int8 layer's
+/// integer weights in -127..=127, every other value finite within the precision's range).
+fn validate_layer_values(precision: WeightPrecision, i: usize, l: &Layer) -> Result<()> {
+    // The largest magnitude the precision stores as a finite value: the writer relies on
+    // this check to store every weight finite.
+    let max = match precision {
+        WeightPrecision::F16 => f32::from(half::f16::MAX),
+        _ => f32::MAX,
+    };
+    // An int8 layer's integer weights; its float inputs' weights are f32 like a float
+    // layer's.
+    let float_inputs = l.int8.as_ref().map_or(0, |q| q.float_inputs) as usize;
+    let n_int = (l.inputs as usize).saturating_sub(float_inputs);
+    let weight_ok = |j: usize, w: f32| match precision {
+        WeightPrecision::Int8 if j % (l.inputs.max(1) as usize) < n_int => {
+            w.abs() <= crate::INT8_MAX as f32 && w == w.trunc()
+        }
+        _ => !w.is_nan() && w.abs() <= max,
+    };
+    if let Some((j, &v)) = l
+        .weights
+        .iter()
+        .enumerate()
+        .find(|(j, w)| !weight_ok(*j, **w))
+    {
+        let field = format!("layer {i} weight {j} at {precision:?} precision");
+        let integer = j % (l.inputs.max(1) as usize) < n_int;
+        return Err(match precision {
+            WeightPrecision::Int8 if !integer => Error::NonFinite { field, value: v },
+            WeightPrecision::Int8 if v.is_finite() && v == v.trunc() => {
+                Error::invalid(field, v as i64, "an integer in -127..=127")
+            }
+            WeightPrecision::Int8 => {
+                Error::Inconsistent(format!("{field} is {v}: not an integer in -127..=127"))
+            }
+            _ => Error::NonFinite { field, value: v },
+        });
+    }
+    if let Some((j, &v)) = l
+        .biases
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.is_nan() || v.abs() > max)
+    {
+        return Err(Error::NonFinite {
+            field: format!("layer {i} bias {j} at {precision:?} precision"),
+            value: v,
+        });
+    }
+    Ok(())
+}
+
+/// Layer `i`'s int8 scales: present exactly when the network is int8, and each in range.
+fn validate_int8_scales(precision: WeightPrecision, i: usize, l: &Layer) -> Result<()> {
+    match (precision, &l.int8) {
+        (WeightPrecision::Int8, Some(q)) => {
+            if !(q.input_scale.is_finite() && q.input_scale > 0.0) {
+                return Err(Error::Inconsistent(format!(
+                    "layer {i} input scale is {}: it must be finite and positive",
+                    q.input_scale
+                )));
+            }
+            if !(-crate::INT8_MAX..=crate::INT8_MAX).contains(&q.input_offset) {
+                return Err(Error::invalid(
+                    format!("layer {i} input offset"),
+                    q.input_offset,
+                    "-127..=127",
+                ));
+            }
+            if q.float_inputs > l.inputs {
+                return Err(Error::invalid(
+                    format!("float inputs of layer {i}"),
+                    q.float_inputs,
+                    format!("0..={} (the layer's inputs)", l.inputs),
+                ));
+            }
+            if l.inputs - q.float_inputs > crate::INT8_MAX_INPUTS {
+                return Err(Error::invalid(
+                    format!("integer inputs of int8 layer {i}"),
+                    l.inputs - q.float_inputs,
+                    format!("0..={}", crate::INT8_MAX_INPUTS),
+                ));
+            }
+            if q.row_scales.len() != l.outputs as usize {
+                return Err(Error::Inconsistent(format!(
+                    "layer {i} has {} outputs but {} row scales",
+                    l.outputs,
+                    q.row_scales.len()
+                )));
+            }
+            if let Some((j, &v)) = q
+                .row_scales
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !v.is_finite())
+            {
+                return Err(Error::NonFinite {
+                    field: format!("layer {i} row scale {j}"),
+                    value: v,
+                });
+            }
+        }
+        (WeightPrecision::Int8, None) => {
+            return Err(Error::Inconsistent(format!(
+                "layer {i} of an int8 network has no int8 scales"
+            )));
+        }
+        (_, Some(_)) => {
+            return Err(Error::Inconsistent(format!(
+                "layer {i} has int8 scales but the network's precision is {precision:?}"
+            )));
+        }
+        (_, None) => {}
     }
     Ok(())
 }
