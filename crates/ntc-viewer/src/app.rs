@@ -2,19 +2,21 @@
 //! same app runs in a native window ([`run`]) and in a web page (`crate::web`); what waits on
 //! the GPU or the network is awaited (a [`Later`]), blocking only on native.
 
-use std::cell::RefCell;
+mod later;
+mod panel;
+
 use std::path::PathBuf;
-use std::rc::Rc;
 use std::sync::Arc;
 
 use anyhow::Result;
 use eframe::egui;
-use ntc_wgpu::format::Semantic;
 use ntc_wgpu::format::bc::BcProfile;
 use ntc_wgpu::{Runtime, RuntimeOptions, wgpu};
 
 use crate::render::{LoadedMaterial, Prepared, Renderer};
-use crate::scene::{Camera, Filter, Scene, View};
+use crate::scene::Scene;
+use later::Later;
+use panel::{Panel, Status};
 
 /// Where a material comes from.
 #[derive(Clone, Debug)]
@@ -49,7 +51,7 @@ pub struct Options {
     /// test hook; see `crate::web`).
     pub capture_after: Option<u32>,
     /// Transcode every material to BC textures with this profile at load, for
-    /// [`Filter::Transcoded`] (offered only then).
+    /// [`Filter::Transcoded`](crate::scene::Filter::Transcoded) (offered only then).
     pub bc: Option<BcProfile>,
 }
 
@@ -105,35 +107,6 @@ pub fn run(
     .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
-/// A value an async call delivers: at once on native (the call blocks), on a later frame on
-/// the web (the call is spawned on the page's event loop, which repaints when it is done).
-struct Later<T>(Rc<RefCell<Option<T>>>);
-
-impl<T: 'static> Later<T> {
-    fn spawn(future: impl Future<Output = T> + 'static, ctx: &egui::Context) -> Self {
-        let slot = Rc::new(RefCell::new(None));
-        #[cfg(not(target_arch = "wasm32"))]
-        {
-            let _ = ctx;
-            *slot.borrow_mut() = Some(pollster::block_on(future));
-        }
-        #[cfg(target_arch = "wasm32")]
-        {
-            let (slot, ctx) = (slot.clone(), ctx.clone());
-            wasm_bindgen_futures::spawn_local(async move {
-                let value = future.await;
-                *slot.borrow_mut() = Some(value);
-                ctx.request_repaint();
-            });
-        }
-        Later(slot)
-    }
-
-    fn take(&self) -> Option<T> {
-        self.0.borrow_mut().take()
-    }
-}
-
 /// A material on its way: its file's bytes (fetched or read from a drop), then on the GPU.
 enum Loading {
     /// Only the web page fetches or reads dropped files asynchronously.
@@ -167,9 +140,8 @@ pub struct ViewerApp {
     size: Option<(u32, u32)>,
     capture: Option<Capture>,
     bc: Option<BcProfile>,
-    accumulate: bool,
+    panel: Panel,
     texture: Option<(egui::TextureId, (u32, u32))>,
-    open_path: String,
     frame_ms: f32,
     last_time: Option<f64>,
     /// When the current picture's first frame was recorded (egui's clock, s).
@@ -219,9 +191,8 @@ impl ViewerApp {
             size: options.size,
             capture: options.capture_after.map(Capture::After),
             bc: options.bc,
-            accumulate: true,
+            panel: Panel::new(),
             texture: None,
-            open_path: String::new(),
             frame_ms: 0.0,
             last_time: None,
             first_frame: 0.0,
@@ -262,7 +233,7 @@ impl ViewerApp {
             Source::Url(url) => {
                 #[cfg(target_arch = "wasm32")]
                 {
-                    let fetch = Later::spawn(crate::web::fetch(url.clone()), &self.ctx);
+                    let fetch = Later::spawn(crate::page::fetch(url.clone()), &self.ctx);
                     self.loading = Some(Loading::Bytes(url, fetch));
                 }
                 #[cfg(not(target_arch = "wasm32"))]
@@ -356,185 +327,27 @@ impl ViewerApp {
         self.error = None;
     }
 
+    /// The side panel: the title and open box, then the settings and stats.
     fn controls(&mut self, ui: &mut egui::Ui) {
-        ui.heading("ntc-viewer");
-        ui.label(&self.name);
-        if let Some(e) = &self.error {
-            ui.colored_label(egui::Color32::LIGHT_RED, e);
-        }
-        ui.horizontal(|ui| {
-            ui.text_edit_singleline(&mut self.open_path);
-            if ui.button("Open").clicked() && !self.open_path.is_empty() {
-                let path = self.open_path.trim().to_string();
-                self.open(if cfg!(target_arch = "wasm32") {
-                    Source::Url(path)
-                } else {
-                    Source::Path(PathBuf::from(path))
-                });
-            }
-        });
-        ui.small(if cfg!(target_arch = "wasm32") {
-            "a URL, or drop a .ntc file on the page"
-        } else {
-            "or drop a .ntc file on the window"
-        });
-        if self.loading.is_some() || self.starting.is_some() {
-            ui.label("loading...");
-        }
-        ui.separator();
-
-        let transcoded = self.loaded.as_ref().is_some_and(|l| l.bc.is_some());
-        let s = &mut self.scene;
-        if s.filter == Filter::Transcoded && !transcoded && self.loaded.is_some() {
-            s.filter = Filter::Textures;
-        }
-        egui::ComboBox::from_label("filter")
-            .selected_text(s.filter.label())
-            .show_ui(ui, |ui| {
-                for f in Filter::ALL {
-                    if f != Filter::Transcoded || transcoded {
-                        ui.selectable_value(&mut s.filter, f, f.label());
-                    }
-                }
+        let open = self
+            .panel
+            .title_and_open(ui, &self.name, self.error.as_deref());
+        if let Some(path) = open {
+            self.open(if cfg!(target_arch = "wasm32") {
+                Source::Url(path)
+            } else {
+                Source::Path(PathBuf::from(path))
             });
-        if !transcoded && !cfg!(target_arch = "wasm32") {
-            ui.small("start with --bc high (or medium) for a transcoded BC filter");
         }
-        let channels: Vec<String> = self
-            .loaded
-            .as_ref()
-            .map(|l| {
-                l.material
-                    .texture_set
-                    .channels
-                    .iter()
-                    .map(|c| c.name.clone())
-                    .collect()
-            })
-            .unwrap_or_default();
-        let view_label = |v: View| match v {
-            View::Lit => "lit".to_string(),
-            View::Mip => "mip level".to_string(),
-            View::Semantic(s) => format!("{s:?}").to_lowercase(),
-            View::Channel(c) => format!(
-                "channel {c}: {}",
-                channels.get(c as usize).map_or("?", String::as_str)
-            ),
+        let status = Status {
+            busy: self.loading.is_some() || self.starting.is_some(),
+            loaded: self.loaded.as_ref(),
+            frames: self.renderer.as_ref().map_or(0, |r| r.frames),
+            gpu_ms: self.renderer.as_ref().and_then(Renderer::gpu_frame_ms),
+            frame_ms: self.frame_ms,
+            adapter: &self.adapter,
         };
-        egui::ComboBox::from_label("view")
-            .selected_text(view_label(s.view))
-            .show_ui(ui, |ui| {
-                let mut views = vec![View::Lit, View::Mip];
-                views.extend(
-                    [
-                        Semantic::Albedo,
-                        Semantic::Normal,
-                        Semantic::Roughness,
-                        Semantic::Ao,
-                        Semantic::Metalness,
-                        Semantic::Height,
-                    ]
-                    .map(View::Semantic),
-                );
-                views.extend((0..channels.len() as u32).map(View::Channel));
-                for v in views {
-                    ui.selectable_value(&mut s.view, v, view_label(v));
-                }
-            });
-        ui.checkbox(
-            &mut self.accumulate,
-            "accumulate frames (off: raw single-frame noise)",
-        );
-        ui.separator();
-        ui.label("light");
-        ui.add(egui::Slider::new(&mut s.light.azimuth, 0.0..=360.0).text("azimuth"));
-        ui.add(egui::Slider::new(&mut s.light.elevation, 0.0..=90.0).text("elevation"));
-        ui.add(egui::Slider::new(&mut s.light.intensity, 0.0..=10.0).text("intensity"));
-        ui.separator();
-        ui.label("camera: drag to orbit, right-drag to pan, scroll to zoom");
-        ui.add(
-            egui::Slider::new(&mut s.camera.distance, 0.02..=60.0)
-                .logarithmic(true)
-                .text("distance"),
-        );
-        if ui.button("reset camera").clicked() {
-            s.camera = Camera::default();
-        }
-        let has_reference = self.loaded.as_ref().is_some_and(|l| l.reference.is_some());
-        if has_reference {
-            let mut on = s.split.is_some();
-            ui.checkbox(&mut on, "split view: reference on the left");
-            s.split = on.then(|| s.split.unwrap_or(0.5));
-            if let Some(x) = &mut s.split {
-                ui.add(egui::Slider::new(x, 0.0..=1.0).text("split"));
-            }
-        } else {
-            s.split = None;
-            ui.small("start with --reference DIR for a split view against the originals");
-        }
-        ui.separator();
-        if let Some(l) = &self.loaded {
-            let t = &l.material.texture_set;
-            egui::Grid::new("stats").num_columns(2).show(ui, |ui| {
-                let mut row = |k: &str, v: String| {
-                    ui.label(k);
-                    ui.label(v);
-                    ui.end_row();
-                };
-                row(
-                    "size",
-                    format!("{}x{}, {} mips", t.width, t.height, t.mip_count),
-                );
-                row("channels", format!("{}", t.channels.len()));
-                row("file", format!("{:.1} KiB", l.file_bytes as f64 / 1024.0));
-                row(
-                    "BPPC",
-                    l.material.bppc().map_or("?".into(), |b| format!("{b:.3}")),
-                );
-                row(
-                    "GPU memory",
-                    format!(
-                        "{:.1} KiB compressed ({:?}); decoded {:.1} KiB",
-                        l.gpu.memory_bytes() as f64 / 1024.0,
-                        l.gpu.precision(),
-                        l.decoded.memory_bytes() as f64 / 1024.0
-                    ),
-                );
-                if let Some(bc) = &l.bc {
-                    row(
-                        "transcoded",
-                        format!(
-                            "{:.1} KiB of BC textures ({}: {})",
-                            bc.memory_bytes() as f64 / 1024.0,
-                            bc.profile,
-                            bc.textures
-                                .iter()
-                                .map(|t| format!("{:?}", t.format))
-                                .collect::<Vec<_>>()
-                                .join(" ")
-                        ),
-                    );
-                }
-                row(
-                    "frames",
-                    format!("{}", self.renderer.as_ref().map_or(0, |r| r.frames)),
-                );
-                row(
-                    "frame time",
-                    format!("{:.1} ms (CPU, whole window)", self.frame_ms),
-                );
-                row(
-                    "GPU time",
-                    self.renderer
-                        .as_ref()
-                        .and_then(Renderer::gpu_frame_ms)
-                        .map_or("(no timestamp queries on this adapter)".into(), |ms| {
-                            format!("{ms:.2} ms per frame pass")
-                        }),
-                );
-                row("adapter", self.adapter.clone());
-            });
-        }
+        self.panel.settings(ui, &mut self.scene, &status);
     }
 
     fn handle_input(&mut self, response: &egui::Response, ui: &egui::Ui) {
@@ -624,7 +437,7 @@ impl ViewerApp {
             renderer.frames
         } else {
             let mut encoder = device.create_command_encoder(&Default::default());
-            let frames = renderer.render(&mut encoder, loaded, &self.scene, size, self.accumulate);
+            let frames = renderer.render(&mut encoder, loaded, &self.scene, size, self.panel.accumulate);
             self.state.queue.submit([encoder.finish()]);
             renderer.after_submit();
             frames
@@ -682,10 +495,10 @@ impl ViewerApp {
     }
 }
 
-/// Tells the page what the app is doing (`crate::web`'s status element); nothing on native.
+/// Tells the page what the app is doing (`crate::page`'s status element); nothing on native.
 fn report_status(status: &str) {
     #[cfg(target_arch = "wasm32")]
-    crate::web::set_status(status);
+    crate::page::set_status(status);
     #[cfg(not(target_arch = "wasm32"))]
     let _ = status;
 }
@@ -693,7 +506,7 @@ fn report_status(status: &str) {
 /// Hands the test hook's picture to the page; nothing on native (which never captures).
 fn deliver_capture(w: u32, h: u32, rgba: &[u8], frame_ms: f64) {
     #[cfg(target_arch = "wasm32")]
-    crate::web::set_capture(w, h, rgba, frame_ms);
+    crate::page::set_capture(w, h, rgba, frame_ms);
     #[cfg(not(target_arch = "wasm32"))]
     let _ = (w, h, rgba, frame_ms);
 }

@@ -4,6 +4,8 @@
 //! page on WebGPU (`web`, built by `crates/ntc-viewer/web/build.sh`).
 
 pub mod app;
+#[cfg(target_arch = "wasm32")]
+mod page;
 pub mod reference;
 pub mod render;
 pub mod scene;

@@ -2,10 +2,12 @@
 //! over frames while nothing changes, resolved (tone mapped) into an RGBA8 image. Used by the
 //! window and by the headless `--screenshot` mode alike.
 //!
-//! `pipelines` assembles the shader and makes the pipelines, `targets` holds the
-//! accumulation and output textures, `textures` binds the material's ordinary textures,
-//! `timer` measures the frame pass; this file loads materials and records the frames.
+//! `loaded` uploads, decodes and binds a material, `pipelines` assembles the shader and makes
+//! the pipelines, `targets` holds the accumulation and output textures, `textures` binds the
+//! material's ordinary textures, `timer` measures the frame pass; this file records the
+//! frames.
 
+mod loaded;
 mod pipelines;
 mod targets;
 pub(crate) mod textures;
@@ -16,6 +18,7 @@ use ntc_wgpu::format::Material;
 use ntc_wgpu::format::bc::BcProfile;
 use ntc_wgpu::{BcMaterial, DecodedMaterial, GpuMaterial, Runtime, wgpu};
 
+pub use loaded::{LoadedMaterial, Prepared, prepare};
 pub use pipelines::{SCENE_WGSL, shader_source};
 pub use targets::OUTPUT;
 
@@ -25,79 +28,6 @@ use self::textures::TextureGroup;
 use self::timer::GpuTimer;
 use crate::reference::Reference;
 use crate::scene::{ChannelMap, SCENE_UNIFORM_SIZE, Scene, SceneUniform, View};
-
-/// A material ready to draw: compressed on the GPU, decoded into textures (for the
-/// hardware-filtered comparison), transcoded to BC if asked, and the reference textures if
-/// any.
-#[derive(Debug)]
-pub struct LoadedMaterial {
-    /// The material as read.
-    pub material: Material,
-    /// The compressed GPU copy.
-    pub gpu: GpuMaterial,
-    /// Decode on load's textures.
-    pub decoded: DecodedMaterial,
-    /// The material transcoded to BC textures on the GPU, if loaded with a BC profile.
-    pub bc: Option<BcMaterial>,
-    /// The original textures, laid out like `decoded`, if a reference folder was given.
-    pub reference: Option<Reference>,
-    /// Which channel is what.
-    pub map: ChannelMap,
-    /// Size of the file in bytes (0 if not from a file).
-    pub file_bytes: u64,
-    textures: TextureGroup,
-}
-
-/// A material uploaded and decoded on the GPU by [`prepare`], not yet bound for drawing.
-#[derive(Debug)]
-pub struct Prepared {
-    material: Material,
-    gpu: GpuMaterial,
-    decoded: DecodedMaterial,
-    bc: Option<BcMaterial>,
-}
-
-impl Prepared {
-    /// The material as read.
-    pub fn material(&self) -> &Material {
-        &self.material
-    }
-
-    /// Its decode on load's textures.
-    pub fn decoded(&self) -> &DecodedMaterial {
-        &self.decoded
-    }
-}
-
-/// Uploads and decodes `material` on `runtime`, and transcodes it to BC textures with
-/// `bc`'s formats if given (the async half of loading, which a web page awaits;
-/// [`Renderer::finish_load`] does the rest).
-///
-/// # Errors
-/// What the runtime refuses (limits, missing features such as BC textures, GPU errors).
-pub async fn prepare(
-    runtime: Runtime,
-    material: Material,
-    bc: Option<BcProfile>,
-) -> Result<Prepared> {
-    let gpu = runtime.upload(&material).await?;
-    let decoded = runtime.decode_to_textures(&gpu).await?;
-    let bc = match bc {
-        Some(profile) => Some(
-            runtime
-                .transcode_to_bc(&gpu, profile)
-                .await
-                .with_context(|| format!("transcoding to {profile}"))?,
-        ),
-        None => None,
-    };
-    Ok(Prepared {
-        material,
-        gpu,
-        decoded,
-        bc,
-    })
-}
 
 /// Renders one material at one size.
 #[derive(Debug)]
@@ -198,38 +128,10 @@ impl Renderer {
         file_bytes: u64,
         reference: Option<Reference>,
     ) -> LoadedMaterial {
-        let Prepared {
-            material,
-            gpu,
-            decoded,
-            bc,
-        } = prepared;
-        let textures = TextureGroup::new(
-            self.runtime.device(),
-            &decoded,
-            reference.as_ref().map(|r| r.views.as_slice()),
-            bc.as_ref(),
-            material.texture_set.addressing,
-        );
-        let t = &material.texture_set;
-        let map = ChannelMap::new(
-            &t.channels
-                .iter()
-                .map(|c| (c.semantic, c.color_space))
-                .collect::<Vec<_>>(),
-        );
+        let loaded = LoadedMaterial::new(self.runtime.device(), prepared, file_bytes, reference);
         self.pipelines.clear();
         self.last_scene = None;
-        LoadedMaterial {
-            material,
-            gpu,
-            decoded,
-            bc,
-            reference,
-            map,
-            file_bytes,
-            textures,
-        }
+        loaded
     }
 
     fn ensure_size(&mut self, size: (u32, u32)) {
@@ -289,52 +191,76 @@ impl Renderer {
         let targets = self.targets.as_ref().expect("sized");
         let accumulation = targets.accumulation.create_view(&Default::default());
         let output = targets.output.create_view(&Default::default());
-        let weight = 1.0 / f64::from(self.frames + 1);
         if let Some(t) = &mut self.timer {
             t.collect(&device);
         }
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("viewer frame"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &accumulation,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: if self.frames == 0 {
-                            wgpu::LoadOp::Clear(wgpu::Color {
-                                r: 0.02,
-                                g: 0.025,
-                                b: 0.03,
-                                a: 1.0,
-                            })
-                        } else {
-                            wgpu::LoadOp::Load
-                        },
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: self.timer.as_ref().and_then(GpuTimer::pass_writes),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&pipeline);
-            pass.set_blend_constant(wgpu::Color {
-                r: weight,
-                g: weight,
-                b: weight,
-                a: weight,
-            });
-            pass.set_bind_group(0, &scene_group, &[]);
-            pass.set_bind_group(1, loaded.gpu.bind_group(), &[]);
-            pass.set_bind_group(2, &loaded.textures.group, &[]);
-            pass.draw(0..6, 0..1);
-        }
+        self.frame_pass(encoder, &pipeline, &scene_group, &accumulation, loaded);
         self.frames += 1;
         if let Some(t) = &mut self.timer {
             t.resolve(encoder);
         }
+        self.resolve_pass(encoder, &device, &resolve, &accumulation, &output);
+        self.frames
+    }
+
+    /// Blends one more frame into `accumulation` (cleared at the first frame) with weight
+    /// 1 / (frames + 1), timed where the adapter has timestamps.
+    fn frame_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        pipeline: &wgpu::RenderPipeline,
+        scene_group: &wgpu::BindGroup,
+        accumulation: &wgpu::TextureView,
+        loaded: &LoadedMaterial,
+    ) {
+        let weight = 1.0 / f64::from(self.frames + 1);
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("viewer frame"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: accumulation,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: if self.frames == 0 {
+                        wgpu::LoadOp::Clear(wgpu::Color {
+                            r: 0.02,
+                            g: 0.025,
+                            b: 0.03,
+                            a: 1.0,
+                        })
+                    } else {
+                        wgpu::LoadOp::Load
+                    },
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: self.timer.as_ref().and_then(GpuTimer::pass_writes),
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(pipeline);
+        pass.set_blend_constant(wgpu::Color {
+            r: weight,
+            g: weight,
+            b: weight,
+            a: weight,
+        });
+        pass.set_bind_group(0, scene_group, &[]);
+        pass.set_bind_group(1, loaded.gpu.bind_group(), &[]);
+        pass.set_bind_group(2, &loaded.textures.group, &[]);
+        pass.draw(0..6, 0..1);
+    }
+
+    /// Resolves (tone maps) `accumulation` into `output`.
+    fn resolve_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        device: &wgpu::Device,
+        resolve: &wgpu::RenderPipeline,
+        accumulation: &wgpu::TextureView,
+        output: &wgpu::TextureView,
+    ) {
         let resolve_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("viewer resolve"),
             layout: &self.pipelines.resolve_layout,
@@ -345,32 +271,29 @@ impl Renderer {
                 },
                 wgpu::BindGroupEntry {
                     binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&accumulation),
+                    resource: wgpu::BindingResource::TextureView(accumulation),
                 },
             ],
         });
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("viewer resolve"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &output,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&resolve);
-            pass.set_bind_group(0, &resolve_group, &[]);
-            pass.draw(0..3, 0..1);
-        }
-        self.frames
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("viewer resolve"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: output,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(resolve);
+        pass.set_bind_group(0, &resolve_group, &[]);
+        pass.draw(0..3, 0..1);
     }
 
     /// Copies the output image back (blocking).

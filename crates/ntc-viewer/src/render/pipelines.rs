@@ -7,7 +7,7 @@ use std::collections::HashMap;
 
 use ntc_wgpu::{BcMaterial, DecodedMaterial, GpuMaterial, wgpu};
 
-use super::LoadedMaterial;
+use super::loaded::LoadedMaterial;
 use super::targets::{ACCUMULATION, OUTPUT};
 use super::textures::textures_wgsl;
 use crate::scene::{Filter, SCENE_UNIFORM_SIZE};
