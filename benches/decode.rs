@@ -38,8 +38,8 @@ fn reference_decoder(c: &mut Criterion) {
 /// threads, with each kernel this CPU has; GFLOP/s and the fraction of the FMA peak measured
 /// just before are printed beside the result.
 fn fast_decoder(c: &mut Criterion) {
-    use ntc_train::bench::peak_for;
     use ntc_train::model::{Kernel, Model};
+    use ntc_train::tools::bench::peak_for;
     let float = ntc_benches::synthetic_material(256, 256, 9, 12, 20);
     let mut int8 = float.clone();
     int8.network = ntc_benches::int8_network(&float.network);

@@ -25,7 +25,7 @@ use pollster::block_on;
 
 const TARGET: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
-/// The profiles measured: name, G0 and G1 channels (`ntc_train::profile`).
+/// The profiles measured: name, G0 and G1 channels (`ntc_train::pipeline::profile`).
 const PROFILES: [(&str, u32, u32); 3] = [("0.2", 8, 12), ("0.5", 12, 20), ("1.0", 12, 10)];
 
 /// The full-screen pass's size: `NTC_BENCH_SCREEN=WxH`, else 3840x2160 (960x540 on a CPU

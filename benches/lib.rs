@@ -110,4 +110,4 @@ pub fn multiply_adds_per_texel(m: &Material) -> u64 {
         .sum()
 }
 
-pub use ntc_train::bench::cpu_name;
+pub use ntc_train::kernels::cpu_name;

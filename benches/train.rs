@@ -9,9 +9,10 @@
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use ntc_train::bench::{peak_for, peak_unit, synthetic_set, training_flops_per_sample};
+use ntc_train::io::load::synthetic_set;
 use ntc_train::model::Kernel;
-use ntc_train::profile::Shape;
+use ntc_train::model::Shape;
+use ntc_train::tools::bench::{peak_for, peak_unit, training_flops_per_sample};
 use ntc_train::train::{TrainConfig, init_model, train};
 
 const BATCH: usize = 8192;

@@ -9,9 +9,9 @@ use ntc_format::{
 };
 use ntc_tests::{GOLDEN_CLAMP_PATH, GOLDEN_DERIVED_PATH, GOLDEN_PATH};
 use ntc_train::Kernel;
-use ntc_train::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
+use ntc_train::io::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
 use ntc_train::model::Model;
-use ntc_train::profile::Shape;
+use ntc_train::model::Shape;
 use ntc_train::train::{TrainConfig, init_model, train};
 
 const DEMO_PATH: &str = concat!(
@@ -125,9 +125,9 @@ fn check(name: &str, material: &Material) {
         }
     }
     assert!(kernels >= 2, "Scalar and Portable run everywhere");
-    let all = ntc_train::decode_all(material);
+    let all = ntc_train::decode(material, ntc_train::Mips::All).mips;
     for (m, (got, want)) in all.iter().zip(&want).enumerate() {
-        assert!(bits(got) == *want, "{name}: decode_all, mip {m}");
+        assert!(bits(got) == *want, "{name}: ntc_train::decode, mip {m}");
     }
 }
 

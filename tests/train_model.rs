@@ -5,10 +5,10 @@
 use std::time::Duration;
 
 use ntc_format::{Limits, Material, ReferenceDecoder};
-use ntc_train::bench::synthetic_set;
-use ntc_train::load::TextureSetData;
-use ntc_train::model::{Kernel, LossWeights, Model};
-use ntc_train::profile::Shape;
+use ntc_train::io::load::TextureSetData;
+use ntc_train::io::load::synthetic_set;
+use ntc_train::model::Shape;
+use ntc_train::model::{Kernel, LossWeights, Model, TrainPass};
 use ntc_train::rng::Rng;
 use ntc_train::train::{TrainConfig, init_model, train};
 
@@ -52,16 +52,15 @@ fn sse_and_grads_noisy(
         .collect();
     let mut work = model.tile_work();
     let mut grads = model.grads();
-    let sse = model.train_pass(
+    let pass = TrainPass {
         mip,
         texels,
-        &target,
+        target: &target,
         noise,
-        true,
-        LossWeights::uniform(1.0),
-        &mut work,
-        &mut grads,
-    );
+        train_latents: true,
+        loss: LossWeights::uniform(1.0),
+    };
+    let sse = model.train_pass(&pass, &mut work, &mut grads);
     (sse, grads)
 }
 
@@ -299,7 +298,10 @@ fn a_short_run_learns_a_smooth_set() {
     assert_eq!(report.steps, 400);
     assert_eq!(losses.len(), 400);
     let material = ntc_train::material_from_model(&model, &data, vec![]);
-    let q = ntc_train::eval::quality(&data, &ntc_train::decode_all(&material));
+    let q = ntc_train::eval::quality(
+        &data,
+        &ntc_train::decode(&material, ntc_train::Mips::All).mips,
+    );
     eprintln!(
         "short run: loss {:.3e} -> {:.3e}, PSNR {:.2} dB",
         losses[10], losses[399], q.psnr
@@ -483,16 +485,15 @@ fn per_texel_loss_weights_scale_each_texels_gradient() {
         .collect();
     let pass = |m: &Model, texels: &[(u32, u32)], target: &[f32], loss: LossWeights<'_>| {
         let mut grads = m.grads();
-        let sse = m.train_pass(
-            0,
+        let pass = TrainPass {
+            mip: 0,
             texels,
             target,
-            None,
-            true,
+            noise: None,
+            train_latents: true,
             loss,
-            &mut m.tile_work(),
-            &mut grads,
-        );
+        };
+        let sse = m.train_pass(&pass, &mut m.tile_work(), &mut grads);
         (sse, grads)
     };
     // The first 50 texels count, the other 40 do not (spanning a tile boundary).
@@ -560,7 +561,11 @@ fn error_driven_sampling_trains_and_is_deterministic() {
         };
         train(&mut model, &data, &config, |_| {}).unwrap();
         let material = ntc_train::material_from_model(&model, &data, vec![]);
-        ntc_train::eval::quality(&data, &ntc_train::decode_all(&material)).psnr
+        ntc_train::eval::quality(
+            &data,
+            &ntc_train::decode(&material, ntc_train::Mips::All).mips,
+        )
+        .psnr
     };
     let (uniform, driven) = (psnr(0.0), psnr(0.5));
     eprintln!("uniform {uniform:.3} dB, error-driven {driven:.3} dB");
@@ -662,7 +667,11 @@ fn bf16_training_is_within_a_tenth_of_a_db_of_fp32() {
             };
             train(&mut model, &data, &config, |_| {}).unwrap();
             let material = ntc_train::material_from_model(&model, &data, vec![]);
-            ntc_train::eval::quality(&data, &ntc_train::decode_all(&material)).psnr
+            ntc_train::eval::quality(
+                &data,
+                &ntc_train::decode(&material, ntc_train::Mips::All).mips,
+            )
+            .psnr
         };
         let (exact, rounded) = (psnr(bf16.exact()), psnr(bf16));
         eprintln!("profile {profile}: FP32 {exact:.3} dB, {bf16:?} {rounded:.3} dB");
@@ -766,7 +775,11 @@ fn sparse_latent_update_trains_like_the_dense_pass() {
         };
         train(&mut model, &data, &config, |_| {}).unwrap();
         let material = ntc_train::material_from_model(&model, &data, vec![]);
-        ntc_train::eval::quality(&data, &ntc_train::decode_all(&material)).psnr
+        ntc_train::eval::quality(
+            &data,
+            &ntc_train::decode(&material, ntc_train::Mips::All).mips,
+        )
+        .psnr
     };
     let (dense, sparse) = (psnr(false), psnr(true));
     eprintln!("dense {dense:.3} dB, sparse {sparse:.3} dB");
@@ -795,7 +808,9 @@ fn int8_training_stays_close_to_f16() {
         train(&mut model, &data, &config, |_| {}).unwrap();
         let material = ntc_train::material_from_model(&model, &data, vec![]);
         let back = Material::from_bytes(&material.to_bytes().unwrap(), &Limits::default()).unwrap();
-        let psnr = ntc_train::eval::quality(&data, &ntc_train::decode_all(&back)).psnr;
+        let psnr =
+            ntc_train::eval::quality(&data, &ntc_train::decode(&back, ntc_train::Mips::All).mips)
+                .psnr;
         (back, psnr)
     };
     let (_, f16_psnr) = run(false);

@@ -1,5 +1,5 @@
 //! Hostile image bytes (PNG, JPEG, TGA, EXR: the format is guessed from the bytes, as
-//! `ntc compress` does) through the trainer's loading path, `ntc_train::load::load`: it must
+//! `ntc compress` does) through the trainer's loading path, `ntc_train::io::load::load`: it must
 //! return, never panic, and stay within its decoding limit (lowered under `cfg(fuzzing)`).
 //! Whatever it accepts must be a texture set of stored values in `[0, 1]` with its full
 //! mip chain.
@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use libfuzzer_sys::fuzz_target;
 use ntc_format::ColorSpace;
-use ntc_train::load::{LoadOptions, MapKind, MapSpec, NormalZ, load};
+use ntc_train::io::load::{LoadOptions, MapKind, MapSpec, NormalZ, load};
 
 fuzz_target!(|data: &[u8]| {
     // The first byte picks how the map is read; the rest is the file. Bits 0-1: channels

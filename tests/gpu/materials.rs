@@ -2,8 +2,8 @@
 //! and the golden file's hand-made one (every bit depth).
 
 use ntc_format::{Addressing, ColorSpace, Material, SampleFormat, Semantic, SourceMap};
-use ntc_train::bench::synthetic_set;
-use ntc_train::profile::Shape;
+use ntc_train::io::load::synthetic_set;
+use ntc_train::model::Shape;
 use ntc_train::train::{TrainConfig, init_model, train};
 
 /// A material trained for `steps` on a `w x h` synthetic set of `c` channels.

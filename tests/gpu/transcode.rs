@@ -1,5 +1,5 @@
 //! Transcode on load (`Runtime::transcode_to_bc`): every mip decoded and BC-encoded on the
-//! GPU, against the CPU encoder (`ntc_train::baseline`, the same ISPC-derived algorithm)
+//! GPU, against the CPU encoder (`ntc_train::tools::baseline`, the same ISPC-derived algorithm)
 //! run on the same decoded texels.
 //!
 //! Building the encoder's pipelines (BC7's above all) takes minutes on llvmpipe, so every
@@ -9,8 +9,8 @@ use std::sync::OnceLock;
 
 use block_compression::decode::decompress_blocks_as_rgba8;
 use libtest_mimic::Failed;
-use ntc_format::bc::{BcFormat, BcProfile};
-use ntc_train::baseline::encoder_variant;
+use ntc_format::bc::{BcEncoderPreset, BcFormat, BcProfile};
+use ntc_train::tools::baseline::encoder_variant;
 use ntc_wgpu::{Error, Runtime, RuntimeOptions};
 use pollster::block_on;
 
@@ -60,7 +60,7 @@ fn decode_blocks(format: BcFormat, components: usize, blocks: &[u8], w: u32, h: 
     let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
     let mut rgba = vec![0u8; (pw * ph * 4) as usize];
     decompress_blocks_as_rgba8(
-        encoder_variant(format, components),
+        encoder_variant(BcEncoderPreset::of(format, components)),
         pw,
         ph,
         blocks,
@@ -125,7 +125,7 @@ fn adaptive_chooses_as_the_cpu_does() -> Result<(), Failed> {
     let decoded: Vec<Vec<f32>> = (0..t.mip_count)
         .map(|mip| block_on(rt.read_mip(&gpu_m, mip)).map(|i| i.data))
         .collect::<Result<_, _>>()?;
-    let cpu = ntc_train::baseline::encode_mips(t, &decoded, BcProfile::HighAdaptive);
+    let cpu = ntc_train::tools::baseline::encode_mips(t, &decoded, BcProfile::HighAdaptive);
     let formats: Vec<BcFormat> = cpu.textures.iter().map(|t| t.format).collect();
     eprintln!(
         "bc-high-adaptive: the CPU rule stores the normal map as {}",
@@ -183,7 +183,7 @@ fn check_against_cpu(
     let bc = block_on(rt.transcode_to_bc(&gpu_m, profile))?;
     let got: Vec<BcFormat> = bc.textures.iter().map(|t| t.format).collect();
     assert_eq!(got, formats, "{profile}");
-    let cpu = ntc_train::baseline::encode_mips(t, &decoded, profile);
+    let cpu = ntc_train::tools::baseline::encode_mips(t, &decoded, profile);
     assert_eq!(bc.textures.len(), cpu.textures.len());
     assert_eq!(bc.memory_bytes(), cpu.bytes(), "{profile}");
     let mut worst = (f64::INFINITY, String::new());

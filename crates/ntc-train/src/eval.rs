@@ -1,4 +1,4 @@
-//! Quality figures by the project's definitions (`docs/MODEL.md`, "How we measure"): PSNR =
+//! Quality figures by the project's definitions (`docs/MODEL.md`): PSNR =
 //! 10 log10(1 / MSE), MSE pooled over all channels and all mips down to 4x4 (both sides at
 //! least 4 texels), values in [0, 1] as stored; per channel and per mip too. And the one
 //! record of a measurement ([`Measurement`]) that `ntc eval --json`, `ntc report`'s
@@ -8,10 +8,10 @@ use std::fmt;
 use std::path::Path;
 
 use anyhow::Result;
-use ntc_format::Material;
+use ntc_format::{Derivation, Material};
 use serde::{Serialize, Serializer};
 
-use crate::load::{self, Mip, TextureSetData};
+use crate::io::load::{self, Mip, TextureSetData};
 
 /// PSNR figures of a decoded material against its reference.
 #[derive(Clone, Debug, PartialEq)]
@@ -39,6 +39,30 @@ pub fn psnr(mse: f64) -> f64 {
 /// so a texture smaller than 4x4 is still measured).
 pub fn counts_for_psnr(index: usize, mip: &Mip) -> bool {
     index == 0 || (mip.width >= 4 && mip.height >= 4)
+}
+
+/// The PSNR of z derived from x and y against z itself, for channels `x`, `y`, `z` of
+/// `data` (stored values `n * 0.5 + 0.5`), pooled over the mips `eval` scores: what a
+/// derived z costs at best (with x and y exact), that is how far from unit length the
+/// set's normals and their mips are.
+pub fn derived_z_psnr(data: &TextureSetData, x: usize, y: usize, z: usize) -> f64 {
+    let c = data.channel_count();
+    let d = Derivation::NormalZ {
+        x: x as u8,
+        y: y as u8,
+    };
+    let (mut sum, mut n) = (0.0f64, 0u64);
+    for (m, mip) in data.mips.iter().enumerate() {
+        if !counts_for_psnr(m, mip) {
+            continue;
+        }
+        for t in mip.data.chunks_exact(c) {
+            let v = (d.value(t) * 0.5 + 0.5).clamp(0.0, 1.0);
+            sum += f64::from(v - t[z]).powi(2);
+            n += 1;
+        }
+    }
+    psnr(sum / n.max(1) as f64)
 }
 
 /// Compares `decoded` (one vector per mip, channel-interleaved) with `reference`.
@@ -296,7 +320,7 @@ pub fn measure_material(
     input: &Path,
 ) -> Result<Measurement> {
     let reference = load::load_reference(material, input)?;
-    let decoded = crate::decode_all(material);
+    let decoded = crate::decode(material, crate::Mips::All).mips;
     Ok(Measurement::new(
         name,
         Codec::Ntc {

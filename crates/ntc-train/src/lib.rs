@@ -1,14 +1,31 @@
 //! The pure-Rust CPU trainer for neural texture compression (and, with the `cli` feature,
 //! the `ntc` command-line tool).
 //!
-//! [`compress`] is the one pipeline that `ntc compress`, `ntc report` and any asset
-//! pipeline call: [`load`] reads a material folder or manifest into stored values and their
-//! mip chain; [`train::init_model`] lays out the feature levels of a [`profile::Shape`];
-//! [`train::train`] optimises latents and network (simulated quantization, Adam, cosine
-//! annealing, a straight-through tail on rounded latents); [`material_from_model`] packs the
-//! result as an `ntc_format::Material`; [`eval`] measures it ([`eval::Measurement`] is the
-//! one record of a measurement) and [`decompress`] writes the maps back as images.
-//! [`batch`] runs a whole library of materials, sharded, resumable and cached (`ntc batch`).
+//! The crate by role:
+//!
+//! - [`pipeline`]: [`compress`], the one pipeline that `ntc compress`, `ntc report`,
+//!   `ntc batch` and any asset pipeline call, with its [`Options`], the reference
+//!   [`profile`](pipeline::profile)s, every rate fit ([`pipeline::Rates`]) and the rate
+//!   search for a quality target ([`pipeline::search`]);
+//! - [`io`]: the maps a material is made from ([`io::load`]: folders, manifests, the mip
+//!   chain), the images a material is written back as ([`io::decompress`]), a file's
+//!   description ([`io::info`]);
+//! - [`train`]: the training loop ([`train::train`]: LOD sampling, simulated quantization,
+//!   Adam, cosine annealing, a straight-through tail on rounded latents) and how a model
+//!   starts ([`train::init_model`]);
+//! - [`model`]: the trainable model ([`model::Model`]: latent grids and the MLP), its
+//!   forward and backward passes, its [`model::Shape`], the packing as an
+//!   `ntc_format::Material` ([`material_from_model`]) and the one CPU decode entry point
+//!   ([`decode`]);
+//! - [`kernels`]: the products, per instruction set ([`Kernel`]);
+//! - [`eval`]: the quality definitions and the one record of a measurement
+//!   ([`eval::Measurement`]);
+//! - [`tools`]: the tooling, each behind its feature: `baseline` (the BC1/BC3/BC4/BC5/BC7
+//!   baseline, and the KTX2/DDS files it writes), `report` (the rate-distortion report and its
+//!   plot), `batch` (a whole library of materials, sharded, resumable and cached), `bench`
+//!   (training throughput against the peak of the unit); `cli` (the `ntc` binary, all of
+//!   them; on by default). With `default-features = false` the library compiles none of
+//!   their dependencies.
 //!
 //! ```no_run
 //! # fn main() -> anyhow::Result<()> {
@@ -23,23 +40,19 @@
 //! computes, with the same summation order, on the [`Kernel`] chosen at run time; tests
 //! check it, and check every gradient against finite differences.
 //!
-//! Features: `baseline` (the BC1/BC3/BC4/BC5/BC7 baseline, [`baseline`], and KTX2/DDS files,
-//! [`bcfile`]), `report` (the
-//! rate-distortion report and its plot), `cli` (the `ntc` binary; on by default). With
-//! `default-features = false` the library compiles none of their dependencies.
-//!
 //! The steps one by one, on a set made in memory:
 //!
 //! ```
-//! use ntc_train::{load::{Mip, mip_chain}, profile::Shape, train};
+//! use ntc_train::io::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
+//! use ntc_train::{model::Shape, train};
 //! # fn main() -> anyhow::Result<()> {
 //! // A tiny 16x16 two-channel gradient, trained for a few steps.
 //! let data: Vec<f32> = (0..16 * 16).flat_map(|i| [(i % 16) as f32 / 15.0, 0.5]).collect();
-//! let channel = |i: u8| ntc_train::load::ChannelInfo {
+//! let channel = |i: u8| ChannelInfo {
 //!     name: format!("c{i}"), semantic: ntc_format::Semantic::Other,
 //!     color_space: ntc_format::ColorSpace::Linear, source: 0, component: i, derived: None,
 //! };
-//! let set = ntc_train::load::TextureSetData {
+//! let set = TextureSetData {
 //!     width: 16, height: 16, channels: vec![channel(0), channel(1)], sources: vec![],
 //!     mips: mip_chain(Mip { width: 16, height: 16, data }, 2),
 //! };
@@ -52,39 +65,20 @@
 
 #![warn(missing_docs)]
 
-#[cfg(feature = "baseline")]
-pub mod baseline;
-pub mod batch;
-#[cfg(feature = "baseline")]
-pub mod bcfile;
-pub mod bench;
-pub mod compress;
-pub mod decompress;
-pub mod eval;
-pub mod info;
 #[macro_use]
 pub mod kernels;
-pub mod load;
+pub mod eval;
+pub mod io;
 pub mod model;
-pub mod profile;
-#[cfg(feature = "report")]
-pub mod report;
+pub mod pipeline;
 pub mod rng;
-pub mod target;
+pub mod tools;
 pub mod train;
 
-pub use compress::{
-    ChosenShape, Compressed, Event, Options, PROFILE_RATE_TOLERANCE, RATE_TOLERANCE, compress,
-    compress_set, compress_to_path,
-};
 pub use kernels::Kernel;
+pub use model::decode::{Decoded, Mips, decode};
 pub use model::material_from_model;
-
-use ntc_format::Material;
-
-/// Decodes every mip of `material` with the fast batched path on all threads of the
-/// current rayon pool.
-pub fn decode_all(material: &Material) -> Vec<Vec<f32>> {
-    let model = model::Model::from_material(material);
-    (0..model.mip_count).map(|m| model.decode_mip(m)).collect()
-}
+pub use pipeline::{
+    ChosenShape, Compressed, Event, Options, QualityTarget, Trial, compress, compress_set,
+    compress_to_path,
+};

@@ -13,6 +13,18 @@ fn ntc(args: &[&str]) -> Output {
         .expect("run ntc")
 }
 
+/// `ntc compress INPUT -o OUT --steps STEPS --batch BATCH EXTRA...`: the short, reproducible
+/// run the tests make their files with.
+fn compress(input: &Path, out: &str, steps: u32, batch: u32, extra: &[&str]) -> Output {
+    let (steps, batch) = (steps.to_string(), batch.to_string());
+    let input = input.to_str().expect("a UTF-8 temporary path");
+    let mut args = vec![
+        "compress", input, "-o", out, "--steps", &steps, "--batch", &batch,
+    ];
+    args.extend_from_slice(extra);
+    ntc(&args)
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -97,21 +109,13 @@ fn compress_info_decompress_eval_end_to_end() {
     std::fs::create_dir_all(&mat).unwrap();
     write_material(&mat, 32);
     let out = t.s("mat.ntc");
-    let o = ntc(&[
-        "compress",
-        mat.to_str().unwrap(),
-        "-o",
+    let o = compress(
+        &mat,
         &out,
-        "--profile",
-        "2.25",
-        "--steps",
-        "150",
-        "--batch",
-        "512",
-        "--normal-y-down",
-        "--threads",
-        "2",
-    ]);
+        150,
+        512,
+        &["--profile", "2.25", "--normal-y-down", "--threads", "2"],
+    );
     assert!(o.status.success(), "compress failed: {}", stderr(&o));
     assert!(
         stdout(&o).contains("PSNR") && stdout(&o).contains("BPPC"),
@@ -229,23 +233,16 @@ fn a_derived_normal_z_is_reported_scored_and_written_back() {
     std::fs::create_dir_all(&mat).unwrap();
     write_material(&mat, 32);
     let out = t.s("mat.ntc");
-    let args = |mode: &'static str| {
-        vec![
-            "compress".to_string(),
-            mat.display().to_string(),
-            "-o".into(),
-            out.clone(),
-            "--steps".into(),
-            "30".into(),
-            "--batch".into(),
-            "256".into(),
-            "--normal-y-down".into(),
-            "--normal-z".into(),
-            mode.into(),
-        ]
+    let run = |mode: &str| {
+        compress(
+            &mat,
+            &out,
+            30,
+            256,
+            &["--normal-y-down", "--normal-z", mode],
+        )
     };
-    let run = |a: Vec<String>| ntc(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    let o = run(args("derived"));
+    let o = run("derived");
     assert!(o.status.success(), "compress failed: {}", stderr(&o));
     assert!(
         stderr(&o).contains("normal.z: derived from normal.x and normal.y")
@@ -274,38 +271,29 @@ fn a_derived_normal_z_is_reported_scored_and_written_back() {
         "derived z written back as blue {mean_blue}"
     );
     // The default stores z as a trained channel (format 1.0).
-    let o = run(args("stored"));
+    let o = run("stored");
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&ntc(&["info", &out])).contains(".ntc 1.0"));
     // A set without a normal map cannot derive one.
     std::fs::remove_file(mat.join("Test_normal.png")).unwrap();
-    assert_fails(&run(args("derived")), "normal map");
+    assert_fails(&run("derived"), "normal map");
 }
 
 /// `decompress --format ktx2|dds`: one block-compressed file per source map with its whole
 /// mip chain, in the format the BC table gives it, holding the blocks of the in-memory encode.
 #[test]
 fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
-    use ntc_train::baseline::BcProfile;
-    use ntc_train::decompress::OutputFormat;
+    use ntc_train::io::decompress::OutputFormat;
+    use ntc_train::tools::baseline::BcProfile;
     let t = TempDir::new("bcfiles");
     let mat = t.path("mat");
     std::fs::create_dir_all(&mat).unwrap();
     write_material(&mat, 32);
     let out = t.s("mat.ntc");
-    let o = ntc(&[
-        "compress",
-        mat.to_str().unwrap(),
-        "-o",
-        &out,
-        "--steps",
-        "30",
-        "--batch",
-        "256",
-    ]);
+    let o = compress(&mat, &out, 30, 256, &[]);
     assert!(o.status.success(), "compress failed: {}", stderr(&o));
     let material = ntc_format::Material::read_from_path(&out, &Default::default()).unwrap();
-    let decoded = ntc_train::decode_all(&material);
+    let decoded = ntc_train::decode(&material, ntc_train::Mips::All).mips;
     let dir = t.path("bc");
     for (format, bc, color) in [("ktx2", "medium", 132), ("dds", "high", 99)] {
         let o = ntc(&[
@@ -321,7 +309,7 @@ fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
         assert!(o.status.success(), "{}", stderr(&o));
         assert!(stdout(&o).contains(&format!("bc-{bc}: ")), "{}", stdout(&o));
         let profile: BcProfile = bc.parse().unwrap();
-        let (files, encoded) = ntc_train::decompress::bc_files(
+        let (files, encoded) = ntc_train::tools::baseline::bcfile::bc_files(
             &material,
             &decoded,
             &dir,
@@ -412,16 +400,7 @@ fn manifests_declare_maps_explicitly() {
     )
     .unwrap();
     let out = t.s("m.ntc");
-    let o = ntc(&[
-        "compress",
-        &t.s("m.toml"),
-        "-o",
-        &out,
-        "--steps",
-        "5",
-        "--batch",
-        "64",
-    ]);
+    let o = compress(&t.path("m.toml"), &out, 5, 64, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let info = stdout(&ntc(&["info", &out]));
     assert!(info.contains("4 channels"), "{info}");
@@ -499,24 +478,10 @@ fn bad_input_fails_with_a_message_naming_the_problem() {
         &ntc(&["compress", m, "-o", &out, "--steps", "2"]),
         "Test_ao.png is 8x8",
     );
-    let o = ntc(&[
-        "compress", m, "-o", &out, "--steps", "2", "--batch", "64", "--resize",
-    ]);
+    let o = compress(Path::new(m), &out, 2, 64, &["--resize"]);
     assert!(o.status.success(), "{}", stderr(&o));
     // --max-size downsamples the whole set (aspect kept); 0 is refused.
-    let o = ntc(&[
-        "compress",
-        m,
-        "-o",
-        &out,
-        "--steps",
-        "2",
-        "--batch",
-        "64",
-        "--resize",
-        "--max-size",
-        "16",
-    ]);
+    let o = compress(Path::new(m), &out, 2, 64, &["--resize", "--max-size", "16"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let info = stdout(&ntc(&["info", &out]));
     assert!(info.contains("16 x 16"), "{info}");
@@ -565,16 +530,7 @@ fn tga_and_exr_maps_load() {
         .save(mat.join("T_displacement.exr"))
         .unwrap();
     let out = t.s("t.ntc");
-    let o = ntc(&[
-        "compress",
-        mat.to_str().unwrap(),
-        "-o",
-        &out,
-        "--steps",
-        "60",
-        "--batch",
-        "256",
-    ]);
+    let o = compress(&mat, &out, 60, 256, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let info = stdout(&ntc(&["info", &out]));
     assert!(
@@ -853,18 +809,7 @@ fn a_closed_stdout_does_not_stop_the_work() {
     std::fs::create_dir_all(&mat).unwrap();
     write_material(&mat, 16);
     let file = t.s("m.ntc");
-    let o = ntc(&[
-        "compress",
-        mat.to_str().unwrap(),
-        "-o",
-        &file,
-        "--profile",
-        "0.2",
-        "--steps",
-        "5",
-        "--batch",
-        "64",
-    ]);
+    let o = compress(&mat, &file, 5, 64, &["--profile", "0.2"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let mut child = Command::new(env!("CARGO_BIN_EXE_ntc"))
         .args(["decompress", &file, "-o", &t.s("dec"), "--all-mips"])
@@ -925,7 +870,7 @@ fn decompress_writes_an_unmapped_component_as_one_whatever_its_inverted_bit() {
         .into_rgb8();
     assert!(normal.pixels().all(|p| p[2] == 255), "z is written as 1.0");
     // The mapped, inverted green is 1 - v: the decode of the unmodified file agrees.
-    let decoded = ntc_train::decode_all(&golden());
+    let decoded = ntc_train::decode(&golden(), ntc_train::Mips::All).mips;
     let y = decoded[0][4]; // texel (0, 0), channel normal.y
     assert_eq!(normal.get_pixel(0, 0)[1], ((1.0 - y) * 255.0).round() as u8);
 }
@@ -950,7 +895,7 @@ fn decompress_refuses_two_sources_that_would_write_one_file() {
 /// stored values in `[0, 1]`.
 #[test]
 fn image_regressions_load_cleanly() {
-    use ntc_train::load::{LoadOptions, MapKind, MapSpec, load};
+    use ntc_train::io::load::{LoadOptions, MapKind, MapSpec, load};
     let dir = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../tests/data/regressions/images"

@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 
 use ntc_train::eval::Codec;
-use ntc_train::{Event, Options, profile::Profile};
+use ntc_train::pipeline::profile::Profile;
+use ntc_train::{Event, Options};
 
 fn set() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/PavingStones113_256")
@@ -73,8 +74,8 @@ fn compress_loads_trains_packs_and_measures_the_in_repo_material() {
     );
     // The measurement record: the same figures, and bppc by the one definition.
     let options = quick().load;
-    let data = ntc_train::load::load(
-        &ntc_train::load::discover(&set(), &options).unwrap(),
+    let data = ntc_train::io::load::load(
+        &ntc_train::io::load::discover(&set(), &options).unwrap(),
         &options,
     )
     .unwrap();
@@ -127,8 +128,8 @@ fn the_pipeline_refuses_bad_settings_and_overwriting_its_inputs() {
 
 /// A set of `w x h` and `c` channels with its full mip count, for sizing shapes only (every
 /// mip is a stand-in: `Options::shape_bppc` reads the sizes, channels and mip count).
-fn shape_only_set(w: u32, h: u32, c: usize) -> ntc_train::load::TextureSetData {
-    let mut data = ntc_train::bench::synthetic_set(4, 4, c);
+fn shape_only_set(w: u32, h: u32, c: usize) -> ntc_train::io::load::TextureSetData {
+    let mut data = ntc_train::io::load::synthetic_set(4, 4, c);
     data.width = w;
     data.height = h;
     data.mips = vec![data.mips[0].clone(); ntc_format::full_mip_count(w, h) as usize];
@@ -156,7 +157,7 @@ fn fitted_shapes_land_on_the_rate_for_any_channel_count() {
                 match o.choose_shape(&data) {
                     Ok(chosen) => {
                         assert!(
-                            (chosen.bppc / x - 1.0).abs() <= ntc_train::RATE_TOLERANCE,
+                            (chosen.bppc / x - 1.0).abs() <= ntc_train::pipeline::RATE_TOLERANCE,
                             "{w}x{h}, {c} channels, {x} BPPC: {:.4}",
                             chosen.bppc
                         );
@@ -217,7 +218,7 @@ fn profile_1_s_fit_follows_the_set_size_and_the_others_keep_the_table_s_ratio() 
                 s.c0, s.c1
             );
             assert!((ratio / wanted).ln().abs() < 0.4, "{at}");
-            let large = texels > ntc_train::profile::LARGE_SET_TEXELS;
+            let large = texels > ntc_train::pipeline::profile::LARGE_SET_TEXELS;
             if large {
                 // More G1 than the table at both rates.
                 assert!(ratio > table * 1.4, "{at}");
@@ -246,7 +247,7 @@ fn long_runs_near_profile_1_0_train_a_third_hidden_layer() {
         o.train.steps = steps;
         let chosen = o.choose_shape(&data).unwrap();
         assert!(
-            (chosen.bppc / bppc - 1.0).abs() <= ntc_train::RATE_TOLERANCE,
+            (chosen.bppc / bppc - 1.0).abs() <= ntc_train::pipeline::RATE_TOLERANCE,
             "{w}x{h} at {bppc}: {:.4}",
             chosen.bppc
         );
@@ -277,7 +278,7 @@ fn long_runs_near_profile_1_0_train_a_third_hidden_layer() {
 /// asked for give more bits: rates between the profiles, int8 weights, a small set.
 #[test]
 fn the_chosen_rate_is_the_written_file_s_rate() {
-    let data = ntc_train::bench::synthetic_set(192, 160, 4);
+    let data = ntc_train::io::load::synthetic_set(192, 160, 4);
     for (x, int8) in [(1.2, false), (2.0, false), (3.5, false), (2.0, true)] {
         let mut o = Options {
             bppc: Some(x),
@@ -298,7 +299,7 @@ fn the_chosen_rate_is_the_written_file_s_rate() {
             chosen.bppc
         );
         assert!(
-            (file / x - 1.0).abs() <= ntc_train::RATE_TOLERANCE,
+            (file / x - 1.0).abs() <= ntc_train::pipeline::RATE_TOLERANCE,
             "{x}: {file:.4}"
         );
         assert_eq!(
@@ -318,7 +319,7 @@ fn the_chosen_rate_is_the_written_file_s_rate() {
 /// `--bppc` does not mix with the manual grid options.
 #[test]
 fn rates_out_of_reach_are_refused_and_small_sets_keep_the_profile_shape() {
-    let data = ntc_train::bench::synthetic_set(64, 64, 3);
+    let data = ntc_train::io::load::synthetic_set(64, 64, 3);
     let o = Options {
         bppc: Some(0.5),
         ..Options::default()
@@ -351,8 +352,9 @@ fn rates_out_of_reach_are_refused_and_small_sets_keep_the_profile_shape() {
 /// add up to at most two runs; an unknown channel is refused by name.
 #[test]
 fn a_quality_target_searches_the_rate_in_trials() {
-    use ntc_train::target::{FIRST, QualityTarget};
-    let data = ntc_train::bench::synthetic_set(192, 160, 4);
+    use ntc_train::QualityTarget;
+    use ntc_train::pipeline::search::FIRST;
+    let data = ntc_train::io::load::synthetic_set(192, 160, 4);
     let run = |target: QualityTarget| {
         let mut o = Options {
             bppc: Some(2.0),
@@ -381,7 +383,7 @@ fn a_quality_target_searches_the_rate_in_trials() {
         let unmarked: Vec<_> = c
             .trials
             .iter()
-            .map(|t| ntc_train::target::Trial {
+            .map(|t| ntc_train::Trial {
                 chosen: false,
                 ..t.clone()
             })
@@ -451,8 +453,8 @@ fn a_quality_target_searches_the_rate_in_trials() {
 /// trial's, with its level 0 grids smaller than the layout a fresh model gets.
 #[test]
 fn with_no_channel_to_take_out_a_move_resizes_a_grid() {
-    use ntc_train::target::QualityTarget;
-    let data = ntc_train::bench::synthetic_set(192, 160, 4);
+    use ntc_train::QualityTarget;
+    let data = ntc_train::io::load::synthetic_set(192, 160, 4);
     let mut o = Options {
         target: Some(QualityTarget {
             psnr: Some(10.0),
@@ -461,7 +463,7 @@ fn with_no_channel_to_take_out_a_move_resizes_a_grid() {
         ..Options::default()
     };
     // The lowest rate a fitted shape has: one channel per grid.
-    let (lowest, _) = ntc_train::profile::rate_range(&o.hidden(&data), o.rate_of(&data));
+    let (lowest, _) = o.rates(&data).range(&o.hidden(&data));
     o.bppc = Some(lowest);
     o.train.steps = Some(64);
     o.train.batch = 256;
@@ -482,7 +484,7 @@ fn with_no_channel_to_take_out_a_move_resizes_a_grid() {
             c.trials
         );
         for i in 0..2 {
-            let cells = |t: &ntc_train::target::Trial| f64::from(t.level0[i].0 * t.level0[i].1);
+            let cells = |t: &ntc_train::Trial| f64::from(t.level0[i].0 * t.level0[i].1);
             assert!(cells(b) >= 0.5 * cells(a) - 1e-9, "{:?}", c.trials);
         }
     }
@@ -533,7 +535,7 @@ fn normal_set(name: &str, unit: bool, normal: bool) -> PathBuf {
 
 #[test]
 fn a_derived_normal_z_comes_last_is_not_trained_and_is_still_scored() {
-    use ntc_train::load::{self, LoadOptions, NormalZ};
+    use ntc_train::io::load::{self, LoadOptions, NormalZ};
     let loaded = |dir: &PathBuf, normal_z| {
         let options = LoadOptions {
             normal_z,
@@ -594,8 +596,9 @@ fn a_derived_normal_z_comes_last_is_not_trained_and_is_still_scored() {
     }
     assert_eq!(data.network_view().channel_count(), 6);
     // What a derived z costs at best: small for unit normals, large for short ones.
-    let unit_psnr = load::derived_z_psnr(&data, 3, 4, 6);
-    let short_psnr = load::derived_z_psnr(&loaded(&short, NormalZ::Derived).unwrap(), 3, 4, 6);
+    let unit_psnr = ntc_train::eval::derived_z_psnr(&data, 3, 4, 6);
+    let short_psnr =
+        ntc_train::eval::derived_z_psnr(&loaded(&short, NormalZ::Derived).unwrap(), 3, 4, 6);
     assert!(
         unit_psnr > 45.0 && short_psnr < 30.0,
         "{unit_psnr} {short_psnr}"

@@ -1,5 +1,5 @@
 //! `ntc batch --shard auto` on a real Slurm cluster: munged, slurmctld and slurmd started on
-//! this machine by the test, with their configuration, key, state and logs in a temporary
+//! the machine that runs the test, with their configuration, key, state and logs in a temporary
 //! folder (the daemons it started are stopped at the end). An array job of 4 shards
 //! compresses 8 small generated materials; then a second submission is cancelled while its
 //! slow material trains, and a rerun finishes only what was unfinished.

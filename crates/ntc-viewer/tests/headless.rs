@@ -213,7 +213,7 @@ fn bad_input_is_a_clear_error() -> Result<(), Failed> {
 
 /// A material trained from PNG files in a folder, and the split view against those files.
 fn split_view_shows_the_reference() -> Result<(), Failed> {
-    use ntc_train::load::{LoadOptions, discover, load};
+    use ntc_train::io::load::{LoadOptions, discover, load};
     let dir = std::env::temp_dir().join(format!("ntc-viewer-split-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let (w, h) = (48, 48);
@@ -227,7 +227,7 @@ fn split_view_shows_the_reference() -> Result<(), Failed> {
     let options = LoadOptions::default();
     let data = load(&discover(&dir, &options)?, &options)?;
     let mut model =
-        ntc_train::train::init_model(&data, &ntc_train::profile::Shape::profile("1.0")?, 1);
+        ntc_train::train::init_model(&data, &ntc_train::model::Shape::profile("1.0")?, 1);
     let config = ntc_train::train::TrainConfig {
         steps: Some(300),
         batch: 2048,

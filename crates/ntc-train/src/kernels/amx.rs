@@ -1,9 +1,9 @@
 //! Intel AMX from stable Rust: detection with the Linux permission request, the tile
 //! configuration, and the `asm!` blocks the bf16 products and the peak loop run.
 //!
-//! Facts this relies on (measured on this project's machines): `tdpbf16ps` and the tile
-//! loads assemble in stable `asm!` without target features; the tile registers can only be
-//! clobbers, so each block loads, multiplies and stores within one `asm!`; without the
+//! Facts this relies on (found on the Sapphire Rapids guest that `docs/results/README.md`
+//! names): `tdpbf16ps` and the tile loads assemble in stable `asm!` without target
+//! features; the tile registers can only be clobbers, so each block loads, multiplies and stores within one `asm!`; without the
 //! `ARCH_REQ_XCOMP_PERM` permission the first tile-data instruction raises SIGILL; a tile
 //! load's memory operand must name its stride register (`[base + stride*1]`).
 
@@ -412,7 +412,7 @@ unsafe fn tile_mm_2x2(
 ///
 /// # Safety
 /// [`usable`] returned true.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", feature = "bench"))]
 pub(crate) unsafe fn peak_loop(iterations: u64) {
     // SAFETY: AMX is usable; the loop reads and writes only tile registers.
     unsafe {
@@ -445,4 +445,5 @@ pub(crate) unsafe fn peak_loop(iterations: u64) {
 }
 
 /// FLOPs of one `tdpbf16ps` on full tiles (a multiply-add counted as 2).
+#[cfg(feature = "bench")]
 pub(crate) const TILE_FLOPS: f64 = (16 * 16 * 32 * 2) as f64;

@@ -17,6 +17,7 @@ mod fp32;
 pub use bf16::PackedW;
 #[cfg(test)]
 pub(crate) use bf16::{bf16 as bf16_bits, round_bf16};
+#[cfg(feature = "bench")]
 pub(crate) use fp32::{Simd, x86};
 use fp32::{product_avx2, product_avx512, product_portable};
 
@@ -328,6 +329,19 @@ impl Kernel {
             .flatten()
             .unwrap_or_else(Kernel::fastest)
     }
+}
+
+/// The CPU model, from `/proc/cpuinfo` where there is one, else the architecture.
+pub fn cpu_name() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
 }
 
 /// The fastest FP32 kernel this CPU runs (for decoding).

@@ -5,9 +5,8 @@
 use ntc_format::Activation;
 
 use super::gather::prefetch;
-use super::{Grads, LossWeights, Model, TILE, TexelTaps, TileWork};
+use super::{Grads, Model, TILE, TexelTaps, TileWork, TrainPass};
 use crate::kernels::{Init, Product, padded, product};
-use crate::rng::Rng;
 
 #[inline(always)]
 fn activation_grad(act: Activation, z: f32) -> f32 {
@@ -173,19 +172,21 @@ impl Model {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub(super) fn train_pass_impl(
         &self,
-        mip: u32,
-        texels: &[(u32, u32)],
-        target: &[f32],
-        noise: Option<&[Rng]>,
-        train_latents: bool,
-        loss: LossWeights<'_>,
+        pass: &TrainPass<'_>,
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64 {
+        let TrainPass {
+            mip,
+            texels,
+            target,
+            noise,
+            train_latents,
+            loss,
+        } = *pass;
         let c = self.channels();
         let last = self.layers.len();
         let level = train_latents.then(|| self.level_of(mip));

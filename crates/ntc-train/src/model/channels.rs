@@ -1,4 +1,4 @@
-//! Latent channels taken out of a trained model, for rate control (`crate::target`): the
+//! Latent channels taken out of a trained model, for rate control (`pipeline::search`): the
 //! model keeps what it learned and a short continued run adapts it to its new rate.
 //!
 //! The network's input row is the four G0 cells' channels side by side (`4 c0`), then the
@@ -225,7 +225,7 @@ fn box_weights(from: u32, to: u32) -> Vec<Vec<(usize, f32)>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::profile::Profile;
+    use crate::pipeline::profile::Profile;
     use crate::rng::Rng;
 
     fn decoded(model: &Model) -> Vec<f32> {
@@ -242,8 +242,8 @@ mod tests {
     }
 
     fn model() -> Model {
-        let data = crate::bench::synthetic_set(64, 64, 5);
-        let shape = crate::profile::Shape {
+        let data = crate::io::load::synthetic_set(64, 64, 5);
+        let shape = crate::model::Shape {
             hidden: vec![16, 16],
             ..Profile::P1_0.shape()
         };

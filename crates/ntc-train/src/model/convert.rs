@@ -7,7 +7,7 @@ use ntc_format::{
 };
 
 use super::{Dense, Kernel, LatentGrid, Model, ModelLevel, Quant};
-use crate::load::TextureSetData;
+use crate::io::load::TextureSetData;
 
 impl Model {
     /// Rounds all latents to their quantization levels.

@@ -313,11 +313,11 @@ mod tests {
     /// runs; and it differs from a pass over the unrounded latents, so the reads do round.
     #[test]
     fn rounded_reads_train_as_the_rounded_model() {
-        let data = crate::bench::synthetic_set(40, 24, 5);
+        let data = crate::io::load::synthetic_set(40, 24, 5);
         let mut rng = Rng::new(9);
         for profile in [
-            crate::profile::Profile::ALL[0],
-            crate::profile::Profile::ALL[2],
+            crate::pipeline::profile::Profile::ALL[0],
+            crate::pipeline::profile::Profile::ALL[2],
         ] {
             let mut model = crate::train::init_model(&data, &profile.shape(), 7);
             for level in &mut model.levels {
@@ -347,16 +347,15 @@ mod tests {
                     let target = vec![0.5f32; texels.len() * m.channels()];
                     let mut work = m.tile_work();
                     let mut grads = m.grads();
-                    let sse = m.train_pass(
+                    let pass = crate::model::TrainPass {
                         mip,
-                        &texels,
-                        &target,
-                        noisy.then_some(&noise[..]),
-                        true,
-                        crate::model::LossWeights::uniform(1.0),
-                        &mut work,
-                        &mut grads,
-                    );
+                        texels: &texels,
+                        target: &target,
+                        noise: noisy.then_some(&noise[..]),
+                        train_latents: true,
+                        loss: crate::model::LossWeights::uniform(1.0),
+                    };
+                    let sse = m.train_pass(&pass, &mut work, &mut grads);
                     (sse, grads)
                 };
                 for mip in [0u32, 3] {

@@ -10,7 +10,9 @@
 //! - `forward`: the layers over a tile, and the batched decode of a whole mip;
 //! - `backward`: the loss gradient through the layers into the weights and the latents;
 //! - `convert`: to and from a `.ntc` material;
-//! - `channels`: latent channels taken out of a trained model (rate control).
+//! - [`decode`]: the one CPU decode entry point, the batched forward pass on an FP32 kernel;
+//! - `channels`: latent channels taken out of a trained model (rate control);
+//! - `shape`: a model's [`Shape`] and where its feature levels sit in the mip chain.
 //!
 //! The products run in [`crate::kernels`] with the model's [`Kernel`]; the loops around
 //! them are compiled once per instruction set (`instantiate!`) and picked by the same
@@ -19,16 +21,19 @@
 mod backward;
 mod channels;
 mod convert;
+pub mod decode;
 mod forward;
 #[cfg(target_arch = "x86_64")]
 mod fused;
 mod gather;
 pub mod params;
+mod shape;
 
 pub use crate::kernels::Kernel;
 pub use channels::Grid;
 pub use convert::{material_from_model, texture_set_of};
 pub use params::{Dense, LatentGrid, Model, ModelLevel, Quant};
+pub use shape::{LevelLayout, Shape, level_layout};
 
 /// Asks for the cache lines of `values` ahead of use (a hint: no effect on results).
 #[inline(always)]
@@ -134,6 +139,26 @@ impl<'a> LossWeights<'a> {
     }
 }
 
+/// One training pass's inputs: `texels` of `mip`, their targets (`texels.len() x
+/// channels`, channel-interleaved) and how each counts in the loss. `noise` holds one
+/// generator per texel when the latents train with simulated quantization;
+/// `train_latents` scatters into the level's latent gradients.
+#[derive(Clone, Copy, Debug)]
+pub struct TrainPass<'a> {
+    /// The mip trained on.
+    pub mip: u32,
+    /// Its texels, `(x, y)`.
+    pub texels: &'a [(u32, u32)],
+    /// Their target values.
+    pub target: &'a [f32],
+    /// Per texel, the quantization noise's stream (`None`: rounded or frozen reads).
+    pub noise: Option<&'a [Rng]>,
+    /// Whether the latents' gradients are computed.
+    pub train_latents: bool,
+    /// Every texel's factor in the loss.
+    pub loss: LossWeights<'a>,
+}
+
 /// Gradient accumulators for the MLP and one level's grids.
 #[derive(Clone, Debug)]
 pub struct Grads {
@@ -158,12 +183,7 @@ impl Model {
     ));
     instantiate!(method train_pass_impl => train_pass_avx512, train_pass_avx2 (
         &self,
-        mip: u32,
-        texels: &[(u32, u32)],
-        target: &[f32],
-        noise: Option<&[Rng]>,
-        train_latents: bool,
-        loss: LossWeights<'_>,
+        pass: &TrainPass<'_>,
         work: &mut TileWork,
         grads: &mut Grads,
     ) -> f64);
@@ -346,43 +366,30 @@ impl Model {
         )
     }
 
-    /// One training pass over `texels` of `mip` with targets `target`
-    /// (`texels.len() x channels`): accumulates the gradient of
+    /// One training pass (see [`TrainPass`]): accumulates the gradient of
     /// `sum over texels t of (y - target)^2 * loss.of(t)` into `grads` and returns the
-    /// (unweighted) sum of squared errors; per-texel weights are one per texel (panics
-    /// otherwise). `noise` holds one generator per texel when latents are trained with
-    /// simulated quantization; `train_latents` scatters into the level's latent gradients.
-    #[allow(clippy::too_many_arguments)]
-    pub fn train_pass(
-        &self,
-        mip: u32,
-        texels: &[(u32, u32)],
-        target: &[f32],
-        noise: Option<&[Rng]>,
-        train_latents: bool,
-        loss: LossWeights<'_>,
-        work: &mut TileWork,
-        grads: &mut Grads,
-    ) -> f64 {
+    /// (unweighted) sum of squared errors. `work` must come from [`Model::tile_work`].
+    ///
+    /// # Panics
+    /// Per-texel loss weights that are not one per texel.
+    pub fn train_pass(&self, pass: &TrainPass<'_>, work: &mut TileWork, grads: &mut Grads) -> f64 {
         assert!(
-            loss.per_texel.is_none_or(|w| w.len() == texels.len()),
+            pass.loss
+                .per_texel
+                .is_none_or(|w| w.len() == pass.texels.len()),
             "one loss weight per texel"
         );
         #[cfg(target_arch = "x86_64")]
         if self.kernel == Kernel::Amx {
             // SAFETY: a model's kernel is one this CPU supports.
-            let fused = unsafe {
-                self.train_pass_fused(mip, texels, target, noise, train_latents, loss, work, grads)
-            };
+            let fused = unsafe { self.train_pass_fused(pass, work, grads) };
             if let Some(sse) = fused {
                 return sse;
             }
         }
         dispatch!(
             self.kernel,
-            self.train_pass_impl
-                / train_pass_avx512
-                / train_pass_avx2(mip, texels, target, noise, train_latents, loss, work, grads)
+            self.train_pass_impl / train_pass_avx512 / train_pass_avx2(pass, work, grads)
         )
     }
 }

@@ -13,7 +13,7 @@
 
 use rayon::prelude::*;
 
-use crate::load::TextureSetData;
+use crate::io::load::TextureSetData;
 use crate::model::{Model, TileWork};
 use crate::rng::Rng;
 

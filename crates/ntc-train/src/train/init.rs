@@ -1,19 +1,76 @@
-//! Latents initialised from the data (`--latent-init pca`): each grid cell starts at the
-//! principal components of the texels it covers, so the network starts from features that
-//! already separate the material's texels instead of from uniform noise.
+//! How a model starts: [`init_model`] lays out the feature levels of a shape with latents
+//! of small uniform noise and PyTorch-style weights; [`latents_from_data`]
+//! (`--latent-init pca`) starts each grid cell at the principal components of the texels
+//! it covers instead, so the network starts from features that already separate the
+//! material's texels.
 
-use crate::load::TextureSetData;
-use crate::model::{LatentGrid, Model};
+use crate::io::load::TextureSetData;
+use crate::model::{LatentGrid, Model, ModelLevel, Shape, level_layout};
+use crate::rng::Rng;
+
+/// A fresh model of `shape` for `data`, initialised from `seed`: latents uniform in
+/// `±1/4 Q`-ish small values, PyTorch-style network weights, and output biases at each
+/// channel's mean so training starts from the average material. Its outputs are the set's
+/// network channels (derived channels are not trained).
+pub fn init_model(data: &TextureSetData, shape: &Shape, seed: u64) -> Model {
+    let data = &*data.network_view();
+    let mip_count = data.mips.len() as u32;
+    let mut rng = Rng::stream(seed, 0x1417, 0);
+    let init = 0.1f32;
+    let levels = level_layout(data.width, data.height, mip_count, shape.g0_shift)
+        .into_iter()
+        .map(|l| {
+            let mut grid = |(w, h): (u32, u32), channels: u32, bits: u8| {
+                let mut g = LatentGrid {
+                    width: w,
+                    height: h,
+                    channels,
+                    bits,
+                    values: Vec::new(),
+                };
+                let (lo, hi) = g.range();
+                g.values = (0..w as usize * h as usize * channels as usize)
+                    .map(|_| rng.uniform(-init, init).clamp(lo, hi))
+                    .collect();
+                g
+            };
+            ModelLevel {
+                first_mip: l.first_mip,
+                last_mip: l.last_mip,
+                g0: grid(l.g0, shape.c0, shape.b0),
+                g1: grid(l.g1, shape.c1, shape.b1),
+            }
+        })
+        .collect();
+    let c = data.channel_count();
+    let mut model = Model::new(
+        data.width,
+        data.height,
+        mip_count,
+        levels,
+        &shape.hidden,
+        c,
+        &mut rng,
+    );
+    let mip0 = &data.mips[0].data;
+    let texels = (mip0.len() / c) as f64;
+    let last = model.layers.last_mut().expect("at least one layer");
+    for ch in 0..c {
+        let mean: f64 = mip0.iter().skip(ch).step_by(c).map(|&v| f64::from(v)).sum();
+        last.b[ch] = (mean / texels) as f32;
+    }
+    model.sync_transposed();
+    model
+}
 
 /// The size of one principal component in latent units: its standard deviation maps to
 /// this, so that +-1.25 sigma fills the training range `[-(N-1)/2N, 1/2]` and the tails
-/// clamp. Chosen at 1500 steps on Rock029 (0.08, 0.18, 0.3, 0.5, 1.0: +0.18, +0.32, +0.44,
-/// +0.50, +0.36 dB over uniform) and Bricks075B (0.18, 0.4: +0.36, +0.43 dB).
+/// clamp (chosen at 1500 steps: `docs/results/experiments/2026-12-16-latent-init-pca.md`).
 const SIGMA_SCALE: f32 = 0.4;
 
 /// Sets the first `min(channels, C)` features of every cell of every grid to the projection
 /// of the mean of the texels the cell covers (in the level's first mip) on the data's
-/// principal components, largest first, scaled by [`SIGMA_SCALE`] and clamped to the
+/// principal components, largest first, scaled by `SIGMA_SCALE` and clamped to the
 /// grid's range. Features past the set's channel count keep their values.
 pub fn latents_from_data(model: &mut Model, data: &TextureSetData) {
     let c = data.channel_count();
@@ -172,7 +229,7 @@ fn project(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
+    use crate::io::load::{ChannelInfo, Mip, TextureSetData, mip_chain};
 
     #[test]
     fn the_first_features_follow_the_data_s_main_directions() {
@@ -207,8 +264,8 @@ mod tests {
                 3,
             ),
         };
-        let shape = crate::profile::Shape::profile("1.0").unwrap();
-        let before = crate::train::init_model(&set, &shape, 3);
+        let shape = Shape::profile("1.0").unwrap();
+        let before = init_model(&set, &shape, 3);
         let mut model = before.clone();
         latents_from_data(&mut model, &set);
         let g = &model.levels[0].g0;

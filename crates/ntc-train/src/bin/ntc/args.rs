@@ -6,9 +6,9 @@ use std::time::Duration;
 use clap::{Args, Parser, Subcommand};
 use ntc_format::Addressing;
 use ntc_train::Kernel;
-use ntc_train::baseline::BcProfile;
-use ntc_train::decompress::OutputFormat;
-use ntc_train::profile::{Bits, G0Divisor, Profile, ShapeOverrides};
+use ntc_train::io::decompress::OutputFormat;
+use ntc_train::pipeline::profile::{Bits, G0Divisor, Profile, ShapeOverrides};
+use ntc_train::tools::baseline::BcProfile;
 use ntc_train::train::TrainConfig;
 
 #[derive(Parser, Debug)]
@@ -58,7 +58,7 @@ pub enum Command {
     )]
     Eval(EvalArgs),
     /// Compress a library: every material folder in a folder, or a TOML list with
-    /// per-material settings, into OUTDIR/<name>.ntc and <name>.json (its record). Safe to
+    /// per-material settings, into OUTDIR/NAME.ntc and NAME.json (its record). Safe to
     /// rerun (up-to-date materials are skipped, unfinished ones redone) and to split over a
     /// scheduler's tasks (--shard auto for Slurm arrays and Kubernetes Indexed Jobs).
     #[command(
@@ -70,7 +70,7 @@ pub enum Command {
 /// `--shard I/N` or `auto`.
 #[derive(Clone, Copy, Debug)]
 pub enum ShardArg {
-    Fixed(ntc_train::batch::Shard),
+    Fixed(ntc_train::tools::batch::Shard),
     Auto,
 }
 
@@ -135,7 +135,7 @@ where
 /// `--time-budget SECS`: a positive number of seconds.
 fn time_budget(s: &str) -> Result<Duration, String> {
     let secs: f64 = s.parse().map_err(|e| format!("{e}"))?;
-    ntc_train::compress::time_budget(secs).map_err(|e| e.to_string())
+    ntc_train::pipeline::time_budget(secs).map_err(|e| e.to_string())
 }
 
 /// `--bppc X`: a positive rate.
@@ -201,8 +201,7 @@ pub struct Settings {
     /// Find the smallest file whose pooled PSNR reaches this many dB, in at most twice one
     /// run's time: a run at the first rate (--bppc or the profile's), then latent channels
     /// taken out of the trained model (or, where a channel is too coarse a step, its finest
-    /// grid resampled smaller), each step trained on and measured (docs/TRAINING.md "Rate
-    /// control").
+    /// grid resampled smaller), each step trained on and measured (docs/TRAINING.md).
     #[arg(long, value_name = "DB", help_heading = "Rate control")]
     pub target_psnr: Option<f64>,
     /// A channel (normal.x) or a map (normal: each of its channels) that must reach DB too;
@@ -243,8 +242,8 @@ pub struct Settings {
     #[arg(long, default_value_t = TrainConfig::default().latent_lr_level_ratio)]
     pub latent_lr_level_ratio: f32,
     /// Share (0 to 0.9) of each step's texels drawn where the error is, importance-weighted
-    /// so the loss stays the plain mean (0: uniform; measured +0.07 dB at 0.5, not the
-    /// default: docs/TRAINING.md)
+    /// so the loss stays the plain mean (0: uniform; not the default:
+    /// docs/results/experiments/2026-12-21-error-driven-sampling.md)
     #[arg(long, default_value_t = TrainConfig::default().error_sampling)]
     pub error_sampling: f32,
     /// Share of the run, at its end, whose latent reads are rounded to the codes the file
@@ -254,8 +253,8 @@ pub struct Settings {
           default_value_t = TrainConfig::default().straight_through_fraction)]
     pub straight_through: f32,
     /// Share of the run, at its very end, that trains the network alone on the rounded,
-    /// frozen latents (0 to 0.9; the paper's last phase; measured no better than ending on
-    /// the straight-through tail: docs/TRAINING.md)
+    /// frozen latents (0 to 0.9; the paper's last phase; not the default:
+    /// docs/results/experiments/2026-12-22-rounded-reads-at-the-end.md)
     #[arg(long, value_name = "SHARE", default_value_t = TrainConfig::default().finetune_fraction)]
     pub finetune: f32,
     /// Steps between a level's latent updates (Adam on the gradients summed over them), at
@@ -336,7 +335,7 @@ impl Settings {
                 b1: self.b1,
                 hidden: self.hidden.clone(),
             },
-            load: ntc_train::load::LoadOptions {
+            load: ntc_train::io::load::LoadOptions {
                 normal_y_down: self.normal_y_down,
                 resize: self.resize,
                 max_size: self.max_size,
@@ -368,7 +367,7 @@ impl Settings {
             },
             addressing: self.addressing.into(),
             target: (self.target_psnr.is_some() || !self.target_psnr_channel.is_empty()).then(
-                || ntc_train::target::QualityTarget {
+                || ntc_train::QualityTarget {
                     psnr: self.target_psnr,
                     channels: self.target_psnr_channel.clone(),
                 },
@@ -404,7 +403,7 @@ pub enum NormalZArg {
     Derived,
 }
 
-impl From<NormalZArg> for ntc_train::load::NormalZ {
+impl From<NormalZArg> for ntc_train::io::load::NormalZ {
     fn from(a: NormalZArg) -> Self {
         match a {
             NormalZArg::Stored => Self::Stored,

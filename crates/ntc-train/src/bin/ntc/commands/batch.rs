@@ -1,4 +1,4 @@
-//! `ntc batch`: `ntc_train::batch` with a line per event (logs of scheduler tasks are files,
+//! `ntc batch`: `ntc_train::tools::batch` with a line per event (logs of scheduler tasks are files,
 //! so plain lines, a training line every few seconds per material).
 
 use std::collections::HashMap;
@@ -6,7 +6,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
-use ntc_train::batch::{self, BatchEvent, BatchOptions, Library, Shard, Status};
+use ntc_train::tools::batch::{self, BatchEvent, BatchOptions, Library, Shard, Status};
 
 use crate::args::{BatchArgs, ShardArg, all_cores};
 

@@ -1,13 +1,14 @@
 //! `ntc bench-train`: training throughput against the FMA peak measured beside it.
 
 use anyhow::{Result, ensure};
-use ntc_train::{Kernel, bench, train};
+use ntc_train::tools::bench;
+use ntc_train::{Kernel, train};
 
 use crate::args::{BenchTrainArgs, all_cores};
 
 pub fn run(args: &BenchTrainArgs) -> Result<()> {
     ensure!(args.batch >= 1, "--batch must be at least 1");
-    let set = bench::synthetic_set(args.size, args.size, usize::from(args.channels));
+    let set = ntc_train::io::load::synthetic_set(args.size, args.size, usize::from(args.channels));
     for profile in &args.profiles {
         profile_table(args, &set, *profile)?;
     }
@@ -17,8 +18,8 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
 
 fn profile_table(
     args: &BenchTrainArgs,
-    set: &ntc_train::load::TextureSetData,
-    profile: ntc_train::profile::Profile,
+    set: &ntc_train::io::load::TextureSetData,
+    profile: ntc_train::pipeline::profile::Profile,
 ) -> Result<()> {
     let shape = profile.shape();
     let model = train::init_model(set, &shape, 1);

@@ -40,7 +40,7 @@ pub fn run(args: &CompressArgs) -> Result<()> {
                             ch.name,
                             data.channels[x].name,
                             data.channels[y].name,
-                            ntc_train::load::derived_z_psnr(data, x, y, c)
+                            ntc_train::eval::derived_z_psnr(data, x, y, c)
                         );
                     }
                 }

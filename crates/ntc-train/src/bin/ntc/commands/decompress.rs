@@ -1,8 +1,9 @@
 //! `ntc decompress`: decode on all cores, rebuild the source maps, write them.
 
 use anyhow::{Context as _, Result, bail};
-use ntc_train::baseline::BcProfile;
-use ntc_train::decompress;
+use ntc_train::io::decompress;
+use ntc_train::tools::baseline::{BcProfile, bcfile};
+use ntc_train::{Decoded, Mips};
 
 use super::{read_material, with_threads};
 use crate::args::DecompressArgs;
@@ -21,9 +22,15 @@ pub fn run(args: &DecompressArgs) -> Result<()> {
     let (material, file_bytes) = read_material(&args.file)?;
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("cannot create output folder {}", args.output.display()))?;
-    let (decoded, s) = with_threads(args.threads, || {
-        decompress::decode(&material, args.all_mips || block_compressed)
-    })?;
+    let mips = if args.all_mips || block_compressed {
+        Mips::All
+    } else {
+        Mips::Base
+    };
+    let Decoded {
+        mips: decoded,
+        stats: s,
+    } = with_threads(args.threads, || ntc_train::decode(&material, mips))?;
     println!(
         "decoded {} texels ({} mips) in {:.2} s: {:.2} M texels/s, {:?} kernel, {} threads",
         s.texels,
@@ -49,13 +56,12 @@ fn write_bc(
     args: &DecompressArgs,
     material: &ntc_format::Material,
     file_bytes: u64,
-    decoded: Vec<Option<Vec<f32>>>,
+    decoded: Vec<Vec<f32>>,
 ) -> Result<()> {
     let profile = args.bc.unwrap_or(BcProfile::High);
-    let decoded: Vec<Vec<f32>> = decoded.into_iter().flatten().collect();
     let start = std::time::Instant::now();
     let (files, encoded) = with_threads(args.threads, || {
-        decompress::bc_files(material, &decoded, &args.output, args.format, profile)
+        bcfile::bc_files(material, &decoded, &args.output, args.format, profile)
     })??;
     let seconds = start.elapsed().as_secs_f64();
     decompress::write_images(&files, &args.file, args.force)?;

@@ -1,8 +1,9 @@
 //! `ntc eval`: a .ntc file against its maps, or a BC baseline of the maps.
 
 use anyhow::{Result, bail};
-use ntc_train::load::{self, LoadOptions};
-use ntc_train::{baseline, eval};
+use ntc_train::eval;
+use ntc_train::io::load::{self, LoadOptions};
+use ntc_train::tools::baseline;
 
 use super::{read_material, with_threads};
 use crate::args::EvalArgs;

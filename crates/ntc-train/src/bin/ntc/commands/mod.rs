@@ -24,7 +24,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::BenchTrain(args) => bench_train::run(&args),
         Command::Info { file } => {
             let (material, bytes) = read_material(&file)?;
-            print!("{}", ntc_train::info::describe(&material, bytes)?);
+            print!("{}", ntc_train::io::info::describe(&material, bytes)?);
             Ok(())
         }
         Command::Decompress(args) => decompress::run(&args),

@@ -1,7 +1,7 @@
 //! `ntc report`: NTC profiles and BC baselines over many sets.
 
 use anyhow::Result;
-use ntc_train::report::{ReportConfig, ReportRun};
+use ntc_train::tools::report::{ReportConfig, ReportRun};
 use ntc_train::train::TrainConfig;
 
 use super::with_threads;
@@ -35,7 +35,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         command: std::env::args().collect(),
     };
     let files = with_threads(Some(threads), || {
-        ntc_train::report::run(&run, |line| eprintln!("{line}"))
+        ntc_train::tools::report::run(&run, |line| eprintln!("{line}"))
     })??;
     for f in &files {
         println!("wrote {}", f.display());
