@@ -193,7 +193,7 @@ impl DecodedTexture {
 /// A material decoded into ordinary textures (decode on load).
 #[derive(Debug)]
 pub struct DecodedMaterial {
-    /// The textures, as [`TexturePlan`] groups them.
+    /// The textures, as decode on load groups the channels into them (`TexturePlan`).
     pub textures: Vec<DecodedTexture>,
     /// For each channel, its texture and component.
     pub locations: Vec<ChannelLocation>,

@@ -37,6 +37,7 @@
 
 #![warn(missing_docs)]
 
+mod bc_encoder;
 mod decode;
 mod error;
 mod material;
@@ -59,9 +60,11 @@ pub use shape::NetworkShape;
 pub use transcode::{BcMaterial, BcTexture, wgpu_format as bc_wgpu_format};
 
 /// What tools, tests and benchmarks use beyond what an engine needs: the material uniform's
-/// layout (the contract between the uploader and `shaders/ntc_decode.wgsl`) and reading
-/// buffers back. Engines should not need it; it changes with the shaders.
+/// layout (the contract between the uploader and `shaders/ntc_decode.wgsl`), reading
+/// buffers back, and the BC encoder's settings per preset. Engines should not need it; it
+/// changes with the shaders.
 pub mod low_level {
+    pub use crate::bc_encoder::encoder_variant;
     pub use crate::readback::read_buffer;
     pub use crate::uniform::{LevelUniform, MATERIAL_UNIFORM_SIZE, MaterialUniform};
 }

@@ -34,7 +34,7 @@ pub struct Runtime {
     pub(crate) precision: Precision,
     pub(crate) layout: wgpu::BindGroupLayout,
     pub(crate) pipelines: PipelineCache,
-    pub(crate) bc_encoder: crate::transcode::encoder::BcEncoder,
+    pub(crate) bc_encoder: crate::bc_encoder::BcEncoder,
 }
 
 /// The device limits the runtime itself needs (a material may need more storage).

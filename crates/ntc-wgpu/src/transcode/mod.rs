@@ -9,12 +9,12 @@
 //! (`shaders/ntc_decode_to_bc.wgsl`), then encoded into a buffer and copied into the mip of
 //! the BC texture.
 //!
-//! `textures` holds what it returns, `encoder` the runtime's BC encoder, `record` records a
-//! transcode into an encoder, and `adaptive` makes [`BcProfile::HighAdaptive`]'s choice for
-//! normal maps; this file checks the device and the material and puts the steps together.
+//! `textures` holds what it returns, `record` records a transcode into a command encoder
+//! (with the runtime's BC encoder, `crate::bc_encoder`), and `adaptive` makes
+//! [`BcProfile::HighAdaptive`]'s choice for normal maps; this file checks the device and the
+//! material and puts the steps together.
 
 pub(crate) mod adaptive;
-pub(crate) mod encoder;
 mod record;
 mod textures;
 

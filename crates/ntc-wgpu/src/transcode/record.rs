@@ -6,8 +6,8 @@
 use block_compression::GpuBlockCompressor;
 use ntc_format::bc::{BcFormat, BcTexturePlan};
 
-use super::encoder::variant;
 use super::textures::{BcTexture, wgpu_format};
+use crate::bc_encoder::encoder_variant;
 use crate::error::{Result, scoped};
 use crate::material::GpuMaterial;
 use crate::pass::{PassUniform, PassUniforms, StorageDecode, StorageLabels, StorageOutput};
@@ -130,7 +130,7 @@ impl BcTargets {
     /// Step 2: encodes every mip of every texture into its buffer.
     fn record_encode(&self, bc: &mut GpuBlockCompressor, encoder: &mut wgpu::CommandEncoder) {
         for (t, texture) in self.textures.iter().enumerate() {
-            let variant = variant(texture.format, texture.channels.len());
+            let variant = encoder_variant(texture.preset);
             for (m, &size) in self.sizes.iter().enumerate() {
                 let (pw, ph) = padded(size);
                 bc.add_compression_task(
@@ -224,6 +224,7 @@ fn bc_texture(device: &wgpu::Device, t: &BcTexturePlan, size: (u32, u32), mips: 
         texture,
         view,
         format: t.format,
+        preset: t.preset,
         srgb: t.srgb,
         channels: t.channels.clone(),
         name: t.name.clone(),

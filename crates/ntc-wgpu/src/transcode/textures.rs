@@ -2,7 +2,7 @@
 //! `wgpu::TextureFormat` of each BC format.
 
 use ntc_format::Channel;
-use ntc_format::bc::{BcFormat, BcProfile};
+use ntc_format::bc::{BcEncoderPreset, BcFormat, BcProfile};
 
 use crate::decode::ChannelLocation;
 
@@ -15,6 +15,8 @@ pub struct BcTexture {
     pub view: wgpu::TextureView,
     /// Its block format.
     pub format: BcFormat,
+    /// The encoder preset it was encoded with (`ntc_format::bc::BcTexturePlan::preset`).
+    pub preset: BcEncoderPreset,
     /// Whether it is the format's sRGB form (samplers return linear colour).
     pub srgb: bool,
     /// The material's channels in its R, G, B, A (as many as it stores).

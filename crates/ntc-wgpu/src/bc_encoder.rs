@@ -1,10 +1,10 @@
 //! The runtime's BC encoder: `block_compression`'s GPU compressor, made on first use and
-//! shared by clones of the runtime, and the compressor's variant for each BC format.
+//! shared by clones of the runtime, and the compressor's variant for each encoder preset.
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use block_compression::{BC7Settings, CompressionVariant, GpuBlockCompressor};
-use ntc_format::bc::BcFormat;
+use ntc_format::bc::BcEncoderPreset;
 
 /// The runtime's BC encoder, made on first use and shared by clones of the runtime.
 #[derive(Clone, Default)]
@@ -30,14 +30,16 @@ impl BcEncoder {
     }
 }
 
-/// The encoder's variant for `format` storing `components` channels.
-pub(crate) fn variant(format: BcFormat, components: usize) -> CompressionVariant {
-    match format {
-        BcFormat::Bc1 => CompressionVariant::BC1,
-        BcFormat::Bc3 => CompressionVariant::BC3,
-        BcFormat::Bc4 => CompressionVariant::BC4,
-        BcFormat::Bc5 => CompressionVariant::BC5,
-        BcFormat::Bc7 if components == 4 => CompressionVariant::BC7(BC7Settings::alpha_basic()),
-        BcFormat::Bc7 => CompressionVariant::BC7(BC7Settings::opaque_basic()),
+/// The `block_compression` variant transcode on load encodes `preset` with (the BC table's
+/// choice, [`ntc_format::bc::BcTexturePlan::preset`]). The trainer's CPU baseline maps it the
+/// same way; a test in `tests/` holds the two to each other.
+pub fn encoder_variant(preset: BcEncoderPreset) -> CompressionVariant {
+    match preset {
+        BcEncoderPreset::Bc1 => CompressionVariant::BC1,
+        BcEncoderPreset::Bc3 => CompressionVariant::BC3,
+        BcEncoderPreset::Bc4 => CompressionVariant::BC4,
+        BcEncoderPreset::Bc5 => CompressionVariant::BC5,
+        BcEncoderPreset::Bc7OpaqueBasic => CompressionVariant::BC7(BC7Settings::opaque_basic()),
+        BcEncoderPreset::Bc7AlphaBasic => CompressionVariant::BC7(BC7Settings::alpha_basic()),
     }
 }
