@@ -1,6 +1,6 @@
 //! The viewer app: an egui side panel of controls and stats beside the rendered quad. The
 //! same app runs in a native window ([`run`]) and in a web page (`crate::web`); what waits on
-//! the GPU or the network is awaited (a [`Later`]), blocking only on native.
+//! the GPU or the network is awaited (a `Later`), blocking only on native.
 
 mod later;
 mod panel;
@@ -437,7 +437,13 @@ impl ViewerApp {
             renderer.frames
         } else {
             let mut encoder = device.create_command_encoder(&Default::default());
-            let frames = renderer.render(&mut encoder, loaded, &self.scene, size, self.panel.accumulate);
+            let frames = renderer.render(
+                &mut encoder,
+                loaded,
+                &self.scene,
+                size,
+                self.panel.accumulate,
+            );
             self.state.queue.submit([encoder.finish()]);
             renderer.after_submit();
             frames

@@ -12,6 +12,8 @@ use ntc_wgpu::format::Material;
 use ntc_wgpu::wgpu;
 #[cfg(not(target_arch = "wasm32"))]
 use ntc_wgpu::{DecodedMaterial, Runtime, TextureEncoding};
+#[cfg(not(target_arch = "wasm32"))]
+use wgpu::util::DeviceExt as _;
 
 /// Reference textures, one per decoded texture.
 #[derive(Debug)]
@@ -139,13 +141,8 @@ impl Reference {
                 };
                 mips.push(bytes);
             }
-            let texture = crate::render::textures::texture_with_mips(
-                device,
-                queue,
-                tex.encoding,
-                (t.width, t.height),
-                &mips,
-            );
+            let texture =
+                texture_with_mips(device, queue, tex.encoding, (t.width, t.height), &mips);
             views.push(texture.create_view(&wgpu::TextureViewDescriptor {
                 format: Some(tex.encoding.view_format()),
                 ..Default::default()
@@ -153,4 +150,40 @@ impl Reference {
         }
         Ok(Reference { views })
     }
+}
+
+/// A sampled texture of `encoding` with every mip of `mips` (mip-major bytes).
+#[cfg(not(target_arch = "wasm32"))]
+fn texture_with_mips(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    encoding: TextureEncoding,
+    size: (u32, u32),
+    mips: &[Vec<u8>],
+) -> wgpu::Texture {
+    let format = encoding.storage_format();
+    let view_formats = [encoding.view_format()];
+    device.create_texture_with_data(
+        queue,
+        &wgpu::TextureDescriptor {
+            label: Some("viewer reference"),
+            size: wgpu::Extent3d {
+                width: size.0,
+                height: size.1,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: mips.len() as u32,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: if view_formats[0] == format {
+                &[]
+            } else {
+                &view_formats
+            },
+        },
+        wgpu::util::TextureDataOrder::MipMajor,
+        &mips.concat(),
+    )
 }

@@ -16,7 +16,7 @@ mod timer;
 use anyhow::{Context as _, Result};
 use ntc_wgpu::format::Material;
 use ntc_wgpu::format::bc::BcProfile;
-use ntc_wgpu::{BcMaterial, DecodedMaterial, GpuMaterial, Runtime, wgpu};
+use ntc_wgpu::{Runtime, wgpu};
 
 pub use loaded::{LoadedMaterial, Prepared, prepare};
 pub use pipelines::{SCENE_WGSL, shader_source};
@@ -24,10 +24,9 @@ pub use targets::OUTPUT;
 
 use self::pipelines::Pipelines;
 use self::targets::Targets;
-use self::textures::TextureGroup;
 use self::timer::GpuTimer;
 use crate::reference::Reference;
-use crate::scene::{ChannelMap, SCENE_UNIFORM_SIZE, Scene, SceneUniform, View};
+use crate::scene::{SCENE_UNIFORM_SIZE, Scene, SceneUniform, View};
 
 /// Renders one material at one size.
 #[derive(Debug)]
@@ -112,7 +111,7 @@ impl Renderer {
         let prepared = pollster::block_on(prepare(self.runtime.clone(), material, bc))?;
         let reference = match reference {
             Some(dir) => Some(
-                Reference::load(&self.runtime, &prepared.material, &prepared.decoded, dir)
+                Reference::load(&self.runtime, prepared.material(), prepared.decoded(), dir)
                     .with_context(|| format!("reference textures in {}", dir.display()))?,
             ),
             None => None,

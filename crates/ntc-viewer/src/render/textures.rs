@@ -1,14 +1,11 @@
 //! The material's ordinary textures in the viewer: decode on load's textures, the
 //! reference's and the transcoded BC ones, bound at group 2 with one trilinear sampler, the
-//! WGSL prelude that declares them (see `shaders/viewer.wgsl`), and uploading textures with
-//! all their mips.
+//! WGSL prelude that declares them (see `shaders/viewer.wgsl`).
 
 use std::fmt::Write as _;
 
 use ntc_wgpu::format::Addressing;
 use ntc_wgpu::{BcMaterial, DecodedMaterial, TextureEncoding, wgpu};
-#[cfg(not(target_arch = "wasm32"))]
-use wgpu::util::DeviceExt as _;
 
 /// The bind group of a material's decoded, reference and BC textures, and its layout.
 #[derive(Debug)]
@@ -171,41 +168,4 @@ pub(super) fn textures_wgsl(decoded: &DecodedMaterial, bc: Option<&BcMaterial>) 
         });
     }
     s
-}
-
-/// A sampled texture of `encoding` with every mip of `mips` (mip-major bytes), for the
-/// reference loader.
-#[cfg(not(target_arch = "wasm32"))]
-pub(crate) fn texture_with_mips(
-    device: &wgpu::Device,
-    queue: &wgpu::Queue,
-    encoding: TextureEncoding,
-    size: (u32, u32),
-    mips: &[Vec<u8>],
-) -> wgpu::Texture {
-    let format = encoding.storage_format();
-    let view_formats = [encoding.view_format()];
-    device.create_texture_with_data(
-        queue,
-        &wgpu::TextureDescriptor {
-            label: Some("viewer reference"),
-            size: wgpu::Extent3d {
-                width: size.0,
-                height: size.1,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: mips.len() as u32,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: if view_formats[0] == format {
-                &[]
-            } else {
-                &view_formats
-            },
-        },
-        wgpu::util::TextureDataOrder::MipMajor,
-        &mips.concat(),
-    )
 }
