@@ -1,6 +1,6 @@
 //! The scalar reference decoder: the executable specification of what a texel decodes to.
 //!
-//! Every step follows `docs/FORMAT.md`, section "Decoding", in the same order and with the
+//! Every step follows `docs/FORMAT.md` §6, in the same order and with the
 //! same integer arithmetic for addresses. The trainer's forward pass, the SIMD decoders and
 //! the WGSL decoder are tested against this code. It favours being obviously right over
 //! being fast.

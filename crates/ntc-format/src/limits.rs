@@ -6,7 +6,7 @@ use crate::model::Material;
 /// The largest width or height (of the texture set or of a latent grid) the format allows.
 ///
 /// It keeps every coordinate computation of the decoder inside 32-bit unsigned integers on
-/// the GPU (see `docs/FORMAT.md`, "Sampling").
+/// the GPU (see `docs/FORMAT.md` §6.2).
 pub const MAX_DIMENSION: u32 = 32768;
 
 /// Most network layers the GPU decoder (`ntc-wgpu`) runs. The format allows as many

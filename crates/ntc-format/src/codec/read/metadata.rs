@@ -5,7 +5,10 @@ use crate::error::{Error, Result};
 use crate::limits::Budget;
 
 /// `META`: the key/value pairs, in the file's order.
-pub(super) fn read_metadata(c: &mut Cursor<'_>, budget: &mut Budget) -> Result<Vec<(String, String)>> {
+pub(super) fn read_metadata(
+    c: &mut Cursor<'_>,
+    budget: &mut Budget,
+) -> Result<Vec<(String, String)>> {
     let count = c.u32("metadata entry count")?;
     // Each entry takes at least 4 bytes (two string lengths): bound the count by the data.
     let remaining = c.remaining();

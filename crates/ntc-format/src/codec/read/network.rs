@@ -156,7 +156,12 @@ fn read_float_layer(
     } else {
         read_f32s
     };
-    let weights = read(c, budget, h.inputs * h.outputs, &format!("weights of layer {i}"))?;
+    let weights = read(
+        c,
+        budget,
+        h.inputs * h.outputs,
+        &format!("weights of layer {i}"),
+    )?;
     let biases = read(c, budget, h.outputs, &format!("biases of layer {i}"))?;
     Ok(Layer {
         inputs: h.inputs,
