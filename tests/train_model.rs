@@ -12,6 +12,20 @@ use ntc_train::model::{Kernel, LossWeights, Model, TrainPass};
 use ntc_train::rng::Rng;
 use ntc_train::train::{TrainConfig, init_model, train};
 
+/// The pooled quality of `material` decoded (every mip) against `data`.
+fn material_quality(material: &Material, data: &TextureSetData) -> ntc_train::eval::Quality {
+    ntc_train::eval::quality(
+        data,
+        &ntc_train::decode(material, ntc_train::Mips::All).mips,
+    )
+}
+
+/// The pooled PSNR of `model` packed as a material, decoded, against `data`.
+fn packed_psnr(model: &Model, data: &TextureSetData) -> f64 {
+    let material = ntc_train::material_from_model(model, data, vec![]);
+    material_quality(&material, data).psnr
+}
+
 fn small_shape() -> Shape {
     Shape {
         g0_shift: 2,
@@ -298,10 +312,7 @@ fn a_short_run_learns_a_smooth_set() {
     assert_eq!(report.steps, 400);
     assert_eq!(losses.len(), 400);
     let material = ntc_train::material_from_model(&model, &data, vec![]);
-    let q = ntc_train::eval::quality(
-        &data,
-        &ntc_train::decode(&material, ntc_train::Mips::All).mips,
-    );
+    let q = material_quality(&material, &data);
     eprintln!(
         "short run: loss {:.3e} -> {:.3e}, PSNR {:.2} dB",
         losses[10], losses[399], q.psnr
@@ -560,12 +571,7 @@ fn error_driven_sampling_trains_and_is_deterministic() {
             ..Default::default()
         };
         train(&mut model, &data, &config, |_| {}).unwrap();
-        let material = ntc_train::material_from_model(&model, &data, vec![]);
-        ntc_train::eval::quality(
-            &data,
-            &ntc_train::decode(&material, ntc_train::Mips::All).mips,
-        )
-        .psnr
+        packed_psnr(&model, &data)
     };
     let (uniform, driven) = (psnr(0.0), psnr(0.5));
     eprintln!("uniform {uniform:.3} dB, error-driven {driven:.3} dB");
@@ -666,12 +672,7 @@ fn bf16_training_is_within_a_tenth_of_a_db_of_fp32() {
                 ..Default::default()
             };
             train(&mut model, &data, &config, |_| {}).unwrap();
-            let material = ntc_train::material_from_model(&model, &data, vec![]);
-            ntc_train::eval::quality(
-                &data,
-                &ntc_train::decode(&material, ntc_train::Mips::All).mips,
-            )
-            .psnr
+            packed_psnr(&model, &data)
         };
         let (exact, rounded) = (psnr(bf16.exact()), psnr(bf16));
         eprintln!("profile {profile}: FP32 {exact:.3} dB, {bf16:?} {rounded:.3} dB");
@@ -774,12 +775,7 @@ fn sparse_latent_update_trains_like_the_dense_pass() {
             ..Default::default()
         };
         train(&mut model, &data, &config, |_| {}).unwrap();
-        let material = ntc_train::material_from_model(&model, &data, vec![]);
-        ntc_train::eval::quality(
-            &data,
-            &ntc_train::decode(&material, ntc_train::Mips::All).mips,
-        )
-        .psnr
+        packed_psnr(&model, &data)
     };
     let (dense, sparse) = (psnr(false), psnr(true));
     eprintln!("dense {dense:.3} dB, sparse {sparse:.3} dB");
@@ -808,9 +804,7 @@ fn int8_training_stays_close_to_f16() {
         train(&mut model, &data, &config, |_| {}).unwrap();
         let material = ntc_train::material_from_model(&model, &data, vec![]);
         let back = Material::from_bytes(&material.to_bytes().unwrap(), &Limits::default()).unwrap();
-        let psnr =
-            ntc_train::eval::quality(&data, &ntc_train::decode(&back, ntc_train::Mips::All).mips)
-                .psnr;
+        let psnr = material_quality(&back, &data).psnr;
         (back, psnr)
     };
     let (_, f16_psnr) = run(false);
