@@ -15,7 +15,6 @@
 use anyhow::{Context as _, Result, anyhow};
 use ntc_wgpu::format::bc::BcProfile;
 use wasm_bindgen::JsCast as _;
-use wasm_bindgen::prelude::*;
 
 use crate::app::{Options, Source, ViewerApp};
 use crate::page::{js_error, set_status};

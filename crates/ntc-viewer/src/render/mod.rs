@@ -14,8 +14,8 @@ pub(crate) mod textures;
 mod timer;
 
 use anyhow::{Context as _, Result};
-use ntc_wgpu::format::Material;
-use ntc_wgpu::format::bc::BcProfile;
+#[cfg(not(target_arch = "wasm32"))]
+use ntc_wgpu::format::{Material, bc::BcProfile};
 use ntc_wgpu::{Runtime, wgpu};
 
 pub use loaded::{LoadedMaterial, Prepared, prepare};
