@@ -382,8 +382,8 @@ fn rgba8_textures(runtime: &Runtime, gm: &GpuMaterial) -> Vec<wgpu::TextureView>
     decoded.textures.iter().map(|t| t.view.clone()).collect()
 }
 
-/// Three BC7 textures of `size`^2 with full mip chains, as an engine ships the same maps
-/// today (the paper's baseline). Their blocks are random mode-6 blocks: a GPU decodes BC7 at
+/// Three BC7 textures of `size`^2 with full mip chains, as engines ship the same maps
+/// in BCn (the paper's baseline). Their blocks are random mode-6 blocks: a GPU decodes BC7 at
 /// a fixed rate, so what they hold does not change the cost.
 fn bc7_textures(gpu: &Gpu, size: u32) -> Vec<wgpu::TextureView> {
     use wgpu::util::DeviceExt;

@@ -1,4 +1,4 @@
-//! The block-compression baseline: a texture set encoded the way games ship it today, one
+//! The block-compression baseline: a texture set encoded the way games ship textures in BCn, one
 //! BCn texture per source map and per mip, so that NTC figures have a peer measured by the
 //! same definitions (`docs/MODEL.md`).
 //!
