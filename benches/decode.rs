@@ -49,11 +49,12 @@ fn fast_decoder(c: &mut Criterion) {
     let mut group = c.benchmark_group("fast_decoder");
     group.throughput(Throughput::Elements(texels));
     group.sample_size(10);
-    // Decoding runs FP32 kernels only (the bf16 ones are for training); int8 networks run
-    // their exact integer sums on the same FP32 products.
+    // Decoding runs the exact kernels only (the bf16 ones, and the portable one where it is
+    // unfused, are for training); int8 networks run their exact integer sums on the same
+    // FP32 products.
     let kernels = Kernel::ALL
         .into_iter()
-        .filter(|k| k.is_supported() && !k.is_bf16());
+        .filter(|k| k.is_supported() && k.is_exact());
     for (kernel, material) in kernels.flat_map(|k| [(k, &float), (k, &int8)]) {
         let weights = material.network.precision;
         let mut model = Model::from_material(material);

@@ -103,9 +103,10 @@ fn bits(values: &[f32]) -> Vec<u32> {
 fn check(name: &str, material: &Material) {
     let want = reference_bits(material);
     let mut kernels = 0;
-    // Every FP32 kernel: the bf16 ones round the operands of their products and are for
-    // training only (a decoder never runs them: `Model::from_material` picks an FP32 one).
-    for &kernel in Kernel::ALL.iter().filter(|k| !k.is_bf16()) {
+    // Every exact kernel: the bf16 ones round the operands of their products, and the
+    // portable one is unfused on a target without a fused multiply-add; they are for
+    // training only (a decoder never runs them: `Model::from_material` picks an exact one).
+    for &kernel in Kernel::ALL.iter().filter(|k| k.is_exact()) {
         let mut model = Model::from_material(material);
         if !model.set_kernel(kernel) {
             continue; // not supported by this CPU
@@ -124,7 +125,14 @@ fn check(name: &str, material: &Material) {
             );
         }
     }
-    assert!(kernels >= 2, "Scalar and Portable run everywhere");
+    let runs = Kernel::ALL
+        .iter()
+        .filter(|k| k.is_exact() && k.is_supported());
+    assert_eq!(
+        kernels,
+        runs.count(),
+        "every exact kernel this CPU runs was checked"
+    );
     let all = ntc_train::decode(material, ntc_train::Mips::All).mips;
     for (m, (got, want)) in all.iter().zip(&want).enumerate() {
         assert!(bits(got) == *want, "{name}: ntc_train::decode, mip {m}");

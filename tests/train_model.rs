@@ -96,7 +96,7 @@ fn check(kind: &str, analytic: f32, numeric: f64, scale: f64, tolerance: f64) {
     );
 }
 
-/// On the default kernel (the one training runs: AMX where the CPU has it) and on its FP32
+/// On the default kernel (the one training runs: AMX where the CPU has it) and on its exact
 /// counterpart.
 #[test]
 fn gradients_match_finite_differences_for_every_parameter_kind() {
@@ -104,7 +104,7 @@ fn gradients_match_finite_differences_for_every_parameter_kind() {
     for kernel in [default, default.exact()] {
         eprintln!("{kernel:?} gradients against finite differences");
         gradients_match_finite_differences(kernel);
-        if !kernel.is_bf16() {
+        if kernel.is_exact() {
             break;
         }
     }

@@ -1,7 +1,8 @@
 //! The FP32 register-blocked products: a block of `R` rows by `V` vectors of output stays in
 //! registers for the whole reduction; each step loads `V` vectors of `w`, broadcasts `R`
 //! values of `a` and issues `R * V` fused multiply-adds. Portable, AVX2 and AVX-512
-//! instantiations of one generic body.
+//! instantiations of one generic body (the portable one unfused where the target has no
+//! fused instruction: [`PORTABLE_FUSES`]).
 
 use super::{Init, Product};
 
@@ -25,6 +26,11 @@ pub(crate) trait Simd {
     /// As `zero`.
     unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
 }
+
+/// Whether the portable kernel's multiply-adds are fused: where the build's target has a
+/// fused multiply-add instruction (aarch64; x86-64 built with the `fma` target feature), so
+/// that `f32::mul_add` is one instruction rather than a library call.
+pub(crate) const PORTABLE_FUSES: bool = cfg!(any(target_arch = "aarch64", target_feature = "fma"));
 
 /// Plain Rust: eight-float arrays, which the compiler vectorises for the target it has.
 pub(crate) struct Portable;
@@ -52,11 +58,17 @@ impl Simd for Portable {
     }
     #[inline(always)]
     unsafe fn fma(a: [f32; 8], b: [f32; 8], c: [f32; 8]) -> [f32; 8] {
-        // Fused, as `docs/FORMAT.md` §6.4 decodes: the FMA instruction where the target has
-        // one (aarch64, x86 with FMA), a correctly rounded library call elsewhere.
         let mut out = c;
         for i in 0..8 {
-            out[i] = a[i].mul_add(b[i], out[i]);
+            out[i] = if PORTABLE_FUSES {
+                // One instruction where the build's target has it, and the rounding of
+                // `docs/FORMAT.md` §6.4, so decoding may run this kernel.
+                a[i].mul_add(b[i], out[i])
+            } else {
+                // Elsewhere `mul_add` is a library call per product: training multiplies
+                // and adds, and decoding runs `Kernel::Scalar` (`Kernel::exact`).
+                a[i] * b[i] + out[i]
+            };
         }
         out
     }
@@ -238,11 +250,16 @@ product_for!(
 #[cfg(target_arch = "x86_64")]
 product_for!(product_avx2, x86::Avx2, "avx2,fma", 2, 4, 8);
 
+/// Rows per block of the portable product: x86-64's baseline has 16 vector registers of 4
+/// floats, which 2 rows of 16 outputs (8) plus the loaded weights (4) fit; aarch64's 32
+/// fit 4 rows.
+const PORTABLE_ROWS: usize = if cfg!(target_arch = "x86_64") { 2 } else { 4 };
+
 pub(super) fn product_portable(p: &mut Product<'_>) {
     let mut c0 = 0;
     while c0 < p.cols {
         // SAFETY: `check` passed; portable code has no CPU requirement.
-        unsafe { column::<Portable, 4, 2>(p, c0) };
+        unsafe { column::<Portable, PORTABLE_ROWS, 2>(p, c0) };
         c0 += 16;
     }
 }

@@ -17,6 +17,7 @@ mod fp32;
 pub use bf16::PackedW;
 #[cfg(test)]
 pub(crate) use bf16::{bf16 as bf16_bits, round_bf16};
+pub(crate) use fp32::PORTABLE_FUSES;
 #[cfg(feature = "bench")]
 pub(crate) use fp32::{Simd, x86};
 use fp32::{product_avx2, product_avx512, product_portable};
@@ -170,7 +171,9 @@ impl Product<'_> {
 /// in the same order, fused multiply-adds from the bias, inputs ascending): it is the
 /// executable check of the others. `Portable`, `Avx2` and `Avx512` run FP32
 /// register-blocked products in the same order, fused, so bit-exact with `Scalar`, and
-/// the loops around them compiled for their instruction set. `Avx512Bf16` and `Amx` round
+/// the loops around them compiled for their instruction set; `Portable` multiplies and adds
+/// unfused where the target has no fused instruction (x86-64 without the `fma` target
+/// feature), for training only, like the bf16 kernels. `Avx512Bf16` and `Amx` round
 /// each product's operands to bf16 and accumulate in f32 (on the vector units, or on the
 /// matrix units), with the AVX-512 loops around them: for training only; a decoder runs
 /// the [`Kernel::exact`] counterpart. Tests bound every kernel's distance to `Scalar`.
@@ -254,10 +257,23 @@ impl Kernel {
         matches!(self, Kernel::Avx512Bf16 | Kernel::Amx)
     }
 
-    /// The FP32 kernel of the same instruction set (itself for the FP32 ones): what a
-    /// decoder runs, since decoded values must match the reference decoder.
+    /// The kernel of the same instruction set whose results are the reference decoder's
+    /// bit for bit (itself for `Scalar`, `Avx2`, `Avx512`): what a decoder runs. The bf16
+    /// kernels map to `Avx512`; `Portable` to itself where its multiply-adds are fused
+    /// (aarch64, x86-64 built with `fma`), else to `Scalar`, whose speed it has there
+    /// (`f32::mul_add` is a library call either way).
     pub fn exact(self) -> Kernel {
-        if self.is_bf16() { Kernel::Avx512 } else { self }
+        match self {
+            Kernel::Avx512Bf16 | Kernel::Amx => Kernel::Avx512,
+            Kernel::Portable if !PORTABLE_FUSES => Kernel::Scalar,
+            k => k,
+        }
+    }
+
+    /// Whether it computes the reference decoder's values bit for bit (it is its own
+    /// [`Kernel::exact`]).
+    pub fn is_exact(self) -> bool {
+        self.exact() == self
     }
 
     /// Whether this CPU runs it.
@@ -434,8 +450,43 @@ mod tests {
             "{e}"
         );
         assert!(Kernel::fastest().is_supported());
-        assert!(!fastest_exact().is_bf16());
+        assert!(fastest_exact().is_exact());
         assert_eq!(Kernel::Amx.exact(), Kernel::Avx512);
+    }
+
+    /// `Scalar` fuses its multiply-adds; `Portable` fuses exactly where the target has the
+    /// instruction, and is its own exact kernel only there. (1 + 2^-12)^2 = 1 + 2^-11 +
+    /// 2^-24 rounds to 1 + 2^-11 in f32: less that, the fused result is 2^-24, the unfused 0.
+    #[test]
+    fn portable_fuses_where_the_target_has_the_instruction() {
+        let x = 1.0 + 2f32.powi(-12);
+        let bias = [-(1.0 + 2f32.powi(-11)); 16];
+        let run = |kernel| {
+            let (a, w, mut out) = ([x], [x; 16], [0.0f32; 16]);
+            product(
+                kernel,
+                &mut Product {
+                    a: &a,
+                    a_row: 1,
+                    a_k: 1,
+                    w: &w,
+                    w_row: 16,
+                    out: &mut out,
+                    out_row: 16,
+                    rows: 1,
+                    cols: 16,
+                    depth: 1,
+                    init: Init::Bias(&bias),
+                    packed_w: None,
+                },
+            );
+            out[0]
+        };
+        assert_eq!(run(Kernel::Scalar), 2f32.powi(-24));
+        let want = if PORTABLE_FUSES { 2f32.powi(-24) } else { 0.0 };
+        assert_eq!(run(Kernel::Portable), want);
+        assert_eq!(Kernel::Portable.is_exact(), PORTABLE_FUSES);
+        assert!(Kernel::Scalar.is_exact() && Kernel::Portable.exact().is_exact());
     }
 
     /// Every kernel this CPU runs against the f64 product: the FP32 ones within f32
