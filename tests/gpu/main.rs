@@ -5,6 +5,7 @@
 mod decode;
 mod example;
 mod filtering;
+mod langs;
 mod runtime;
 mod transcode;
 
@@ -59,8 +60,12 @@ static GPU: OnceLock<Gpu> = OnceLock::new();
 /// The shared device with every feature the runtime can use.
 pub fn gpu() -> &'static Gpu {
     GPU.get_or_init(|| {
-        open(wgpu::Features::SHADER_F16 | wgpu::Features::TEXTURE_COMPRESSION_BC)
-            .expect("adapter vanished")
+        open(
+            wgpu::Features::SHADER_F16
+                | wgpu::Features::TEXTURE_COMPRESSION_BC
+                | wgpu::Features::PASSTHROUGH_SHADERS,
+        )
+        .expect("adapter vanished")
     })
 }
 
@@ -123,6 +128,7 @@ fn main() {
         runtime::TESTS,
         example::TESTS,
         transcode::TESTS,
+        langs::TESTS,
     ]
     .concat();
     let required = std::env::var("NTC_REQUIRE_GPU").is_ok_and(|v| v == "1");
@@ -139,6 +145,8 @@ fn main() {
         .as_ref()
         .is_ok_and(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)
         && !std::env::var("NTC_GPU_BC7").is_ok_and(|v| v == "1");
+    // Tests of generated HLSL and GLSL need their compilers (`langs.rs`).
+    let tools_required = std::env::var("NTC_REQUIRE_SHADER_TOOLS").is_ok_and(|v| v == "1");
     let trials = tests
         .into_iter()
         .map(|(name, f)| match &available {
@@ -146,7 +154,17 @@ fn main() {
                 eprintln!("{name}: ignored on a CPU adapter (minutes a BC7 dispatch); NTC_GPU_BC7=1 runs it");
                 Trial::test(name, f).with_ignored_flag(true)
             }
-            Ok(_) => Trial::test(name, f),
+            Ok(_) => match langs::missing_tool(name) {
+                Err(e) if tools_required => {
+                    Trial::test(name, move || Err(format!("NTC_REQUIRE_SHADER_TOOLS=1: {e}").into()))
+                }
+                Err(e) => {
+                    eprintln!("{name}: ignored: {e}");
+                    Trial::test(name, move || Err(format!("skipped: {e}").into()))
+                        .with_ignored_flag(true)
+                }
+                Ok(()) => Trial::test(name, f),
+            },
             Err(e) if required => {
                 let e = e.clone();
                 Trial::test(name, move || Err(format!("NTC_REQUIRE_GPU=1: {e}").into()))

@@ -227,7 +227,7 @@ impl DecodedMaterial {
     }
 }
 
-const BUFFER_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_buffer.wgsl");
+pub(crate) const BUFFER_WGSL: &str = include_str!("../../../shaders/ntc_decode_to_buffer.wgsl");
 
 /// Source of the decode-to-buffer kernel: the library, the pass uniform and
 /// `shaders/ntc_decode_to_buffer.wgsl`.

@@ -39,6 +39,15 @@ pub enum Error {
         /// wgpu's message.
         message: String,
     },
+    /// naga could not write the decode library in another shading language (a bug in the
+    /// library or in naga, not in the caller's data).
+    #[error("writing the decode library in {lang}: {message}")]
+    Shader {
+        /// The language asked for (its name, `Lang::name`).
+        lang: &'static str,
+        /// naga's message.
+        message: String,
+    },
     /// The material could not be read or is invalid.
     #[error(transparent)]
     Format(#[from] ntc_format::Error),

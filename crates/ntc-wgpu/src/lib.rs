@@ -40,6 +40,8 @@
 mod bc_encoder;
 mod decode;
 mod error;
+#[cfg(feature = "shader-langs")]
+mod langs;
 mod material;
 mod pass;
 mod readback;
@@ -53,7 +55,11 @@ mod uniform;
 
 pub use decode::{ChannelLocation, DecodedMaterial, DecodedTexture, TextureEncoding};
 pub use error::{Error, Result};
-pub use material::GpuMaterial;
+#[cfg(feature = "shader-langs")]
+pub use langs::{
+    Bindings, DECODE_KERNEL_ENTRY, Lang, ShaderCode, decode_kernel_for, shader_library_for,
+};
+pub use material::{GpuMaterial, UploadData};
 pub use runtime::{Runtime, RuntimeOptions};
 pub use shader::Precision;
 pub use shape::NetworkShape;

@@ -5,6 +5,60 @@ use ntc_format::{Channel, Material};
 use crate::error::{Error, Result};
 use crate::shader::Precision;
 use crate::shape::NetworkShape;
+use crate::uniform::MaterialUniform;
+
+/// What [`crate::Runtime::upload`] puts in GPU memory, on the CPU: the three buffers of the
+/// decode library's bindings, for engines that upload them with another graphics API (the C
+/// API, an engine's own Vulkan, Direct3D or Metal code). Layout: docs/RUNTIME.md.
+#[derive(Clone, Debug)]
+pub struct UploadData {
+    /// The network shape the decode library must be generated for.
+    pub shape: NetworkShape,
+    /// The precision of the weights below (and of the library to generate).
+    pub precision: Precision,
+    /// The material uniform (`NtcMaterial`): sizes, feature levels, output mappings.
+    pub uniform: MaterialUniform,
+    /// The latent buffer (`ntc_latents`): every grid's codes at their stored bit depth.
+    pub latents: Vec<u32>,
+    /// The weight buffer (`ntc_weights`), little-endian, laid out for `precision`.
+    pub weights: Vec<u8>,
+}
+
+impl UploadData {
+    /// Lays `material` out for decoding at `preferred` precision ([`Precision::of`]).
+    ///
+    /// # Errors
+    /// [`Error::Format`] if the material is invalid, [`Error::Unsupported`] for a network
+    /// the GPU decoder does not run (see [`NetworkShape::of`]) or grids over 2^32 values.
+    pub fn new(material: &Material, preferred: Precision) -> Result<Self> {
+        // Materials built in memory have not been through the reader's validation.
+        ntc_format::validate(material, &ntc_format::Limits::none())?;
+        let shape = NetworkShape::of(material)?;
+        let (latents, starts) = pack_latents(material)?;
+        let precision = Precision::of(material, preferred);
+        let weights = match precision {
+            Precision::Int8 => int8_weight_bytes(material, &shape),
+            p => weight_bytes(&weight_values(material, &shape), p),
+        };
+        Ok(UploadData {
+            shape,
+            precision,
+            uniform: MaterialUniform::new(material, &starts),
+            latents,
+            weights,
+        })
+    }
+
+    /// The material uniform's bytes (binding 0 of the library: `NtcMaterial`).
+    pub fn uniform_bytes(&self) -> &[u8] {
+        bytemuck::bytes_of(&self.uniform)
+    }
+
+    /// The latent buffer's bytes (binding 1: `ntc_latents`), little-endian words.
+    pub fn latent_bytes(&self) -> &[u8] {
+        bytemuck::cast_slice(&self.latents)
+    }
+}
 
 /// Packs every grid at its stored bit depth, each starting on a u32 word: the latent
 /// buffer's words and the first word of each grid.

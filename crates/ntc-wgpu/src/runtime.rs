@@ -7,10 +7,9 @@ use ntc_format::Material;
 use wgpu::util::DeviceExt as _;
 
 use crate::error::{Error, Result, scoped};
-use crate::material::{GpuMaterial, int8_weight_bytes, pack_latents, weight_bytes, weight_values};
+use crate::material::{GpuMaterial, UploadData};
 use crate::shader::{Precision, bind_group_layout_entries, binding};
-use crate::shape::NetworkShape;
-use crate::uniform::{MATERIAL_UNIFORM_SIZE, MaterialUniform};
+use crate::uniform::MATERIAL_UNIFORM_SIZE;
 
 type Pipelines = HashMap<String, (wgpu::ComputePipeline, wgpu::BindGroupLayout)>;
 type PipelineCache = Arc<Mutex<Pipelines>>;
@@ -155,25 +154,13 @@ impl Runtime {
     /// [`NetworkShape::of`]), [`Error::Limit`] if the latents exceed the device's storage
     /// buffer binding size, [`Error::Format`] if the material is invalid.
     pub async fn upload(&self, material: &Material) -> Result<GpuMaterial> {
-        // Materials built in memory have not been through the reader's validation.
-        ntc_format::validate(material, &ntc_format::Limits::none())?;
-        let shape = NetworkShape::of(material)?;
-        let (latents, starts) = pack_latents(material)?;
-        let precision = match material.network.precision {
-            ntc_format::WeightPrecision::Int8 => Precision::Int8,
-            _ => self.precision,
-        };
-        let weights = match precision {
-            Precision::Int8 => int8_weight_bytes(material, &shape),
-            p => weight_bytes(&weight_values(material, &shape), p),
-        };
+        let data = UploadData::new(material, self.precision)?;
         for (what, bytes) in [
-            ("the latent grids", latents.len() as u64 * 4),
-            ("the network weights", weights.len() as u64),
+            ("the latent grids", data.latents.len() as u64 * 4),
+            ("the network weights", data.weights.len() as u64),
         ] {
             self.check_storage_size(bytes, || format!("{what} of this material"))?;
         }
-        let uniform = MaterialUniform::new(material, &starts);
         let t = &material.texture_set;
         let device = &self.device;
         let (buffers, bind_group) = scoped(device, "uploading a material", || {
@@ -187,15 +174,15 @@ impl Runtime {
             let buffers = [
                 make(
                     "ntc material uniform",
-                    bytemuck::bytes_of(&uniform),
+                    data.uniform_bytes(),
                     wgpu::BufferUsages::UNIFORM,
                 ),
                 make(
                     "ntc latents",
-                    bytemuck::cast_slice(&latents),
+                    data.latent_bytes(),
                     wgpu::BufferUsages::STORAGE,
                 ),
-                make("ntc weights", &weights, wgpu::BufferUsages::STORAGE),
+                make("ntc weights", &data.weights, wgpu::BufferUsages::STORAGE),
             ];
             let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("ntc material"),
@@ -219,8 +206,8 @@ impl Runtime {
         })
         .await?;
         Ok(GpuMaterial {
-            shape,
-            precision,
+            shape: data.shape,
+            precision: data.precision,
             bind_group,
             buffers,
             width: t.width,

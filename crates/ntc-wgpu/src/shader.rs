@@ -28,6 +28,17 @@ pub enum Precision {
 }
 
 impl Precision {
+    /// The precision a material decodes at when the runtime's is `preferred`: an int8
+    /// material's is [`Precision::Int8`], whatever `preferred` is; `preferred` otherwise
+    /// ([`Precision::F32`] for a float material if `preferred` is `Int8`).
+    pub fn of(material: &ntc_format::Material, preferred: Precision) -> Precision {
+        match material.network.precision {
+            ntc_format::WeightPrecision::Int8 => Precision::Int8,
+            _ if preferred == Precision::Int8 => Precision::F32,
+            _ => preferred,
+        }
+    }
+
     /// Bytes of one stored weight.
     pub fn weight_size(self) -> u64 {
         match self {
@@ -54,6 +65,19 @@ pub(crate) mod binding {
 /// generated prelude followed by `shaders/ntc_decode.wgsl`. Engines get it from
 /// [`crate::GpuMaterial::shader_library`], which takes both from the material.
 pub(crate) fn library_source(shape: &NetworkShape, group: u32, precision: Precision) -> String {
+    let numbers = [binding::MATERIAL, binding::LATENTS, binding::WEIGHTS];
+    library_source_at(shape, precision, group, numbers)
+}
+
+/// [`library_source`] with the material uniform, latents and weights at the binding numbers
+/// `numbers` of `@group(group)` (engines outside wgpu choose their own; see
+/// [`crate::Bindings`]).
+pub(crate) fn library_source_at(
+    shape: &NetworkShape,
+    precision: Precision,
+    group: u32,
+    numbers: [u32; 3],
+) -> String {
     let mut s = String::with_capacity(LIBRARY_WGSL.len() + 2048);
     let float = match precision {
         Precision::F32 | Precision::Int8 => "f32",
@@ -122,17 +146,17 @@ pub(crate) fn library_source(shape: &NetworkShape, group: u32, precision: Precis
     let _ = writeln!(
         s,
         "@group({group}) @binding({}) var<uniform> ntc_material: NtcMaterial;",
-        binding::MATERIAL
+        numbers[0]
     );
     let _ = writeln!(
         s,
         "@group({group}) @binding({}) var<storage, read> ntc_latents: array<u32>;",
-        binding::LATENTS
+        numbers[1]
     );
     let _ = writeln!(
         s,
         "@group({group}) @binding({}) var<storage, read> ntc_weights: array<{weights_type}>;\n",
-        binding::WEIGHTS
+        numbers[2]
     );
     s.push_str(LIBRARY_WGSL);
     s.push('\n');

@@ -11,6 +11,9 @@ use ntc_train::pipeline::profile::{Bits, G0Divisor, Profile, ShapeOverrides};
 use ntc_train::tools::baseline::BcProfile;
 use ntc_train::train::TrainConfig;
 
+mod shader;
+pub use shader::{ShaderArgs, ShaderPrecision};
+
 #[derive(Parser, Debug)]
 #[command(
     name = "ntc",
@@ -65,6 +68,12 @@ pub enum Command {
         after_help = "Examples (docs/BATCH.md):\n  ntc batch materials/ -o out --time-budget 120 --jobs 2\n  ntc batch library.toml -o out --shard auto      # in each array task\n  ntc batch --summarize -o out                    # after them all"
     )]
     Batch(BatchArgs),
+    /// Write the decode library for a material's network in WGSL, HLSL, GLSL, MSL or SPIR-V,
+    /// for an engine's own shaders (docs/RUNTIME.md, "In another engine").
+    #[command(
+        after_help = "Example:\n  ntc shader --lang hlsl --for rock.ntc --precision f16 -o ntc_decode.hlsl"
+    )]
+    Shader(ShaderArgs),
 }
 
 /// `--shard I/N` or `auto`.

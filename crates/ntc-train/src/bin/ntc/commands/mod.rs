@@ -6,6 +6,7 @@ mod compress;
 mod decompress;
 mod eval;
 mod report;
+mod shader;
 
 use std::path::Path;
 
@@ -30,6 +31,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Decompress(args) => decompress::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::Batch(args) => batch::run(&args),
+        Command::Shader(args) => shader::run(&args),
     }
 }
 
