@@ -123,13 +123,71 @@ fn hlsl() -> Result<(), Failed> {
                 "-fvk-use-entrypoint-name",
                 "-O0",
             ])
-            .args(["-warnings-disable", "41012,30056", "-o"])
+            .args(["-fvk-b-shift", "0", "all", "-fvk-t-shift", "0", "all"])
+            .args([
+                "-fvk-u-shift",
+                "0",
+                "all",
+                "-warnings-disable",
+                "41012,30056",
+                "-o",
+            ])
             .arg(&spv))?;
         strip_op_source(&spv)?;
         check_on_gpu(name, &m, precision, &spv, ntc_wgpu::DECODE_KERNEL_ENTRY)?;
+        material_shader_compiles(&slangc, &m, precision, &dir)?;
         std::fs::remove_dir_all(&dir)?;
     }
     Ok(())
+}
+
+/// docs/RUNTIME.md's worked material shader (`crates/ntc-capi/examples/material.hlsl`,
+/// quoted there verbatim) after the library at space 1 compiles as a fragment shader.
+fn material_shader_compiles(
+    slangc: &Path,
+    m: &Material,
+    precision: Precision,
+    dir: &Path,
+) -> Result<(), Failed> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let example = std::fs::read_to_string(root.join("crates/ntc-capi/examples/material.hlsl"))?;
+    let guide = std::fs::read_to_string(root.join("docs/RUNTIME.md"))?;
+    if !guide.contains(&example) {
+        return Err("docs/RUNTIME.md does not quote crates/ntc-capi/examples/material.hlsl".into());
+    }
+    let bindings = Bindings {
+        group: 1,
+        ..Bindings::default()
+    };
+    let shape = ntc_wgpu::NetworkShape::of(m)?;
+    let library = ntc_wgpu::shader_library_for(&shape, precision, Lang::Hlsl, &bindings)?;
+    let source = dir.join("material.hlsl");
+    std::fs::write(&source, [library.to_bytes(), example.into_bytes()].concat())?;
+    let spv = dir.join("material.spv");
+    run(Command::new(slangc)
+        .arg(&source)
+        .args([
+            "-target",
+            "spirv",
+            "-profile",
+            "spirv_1_3",
+            "-stage",
+            "fragment",
+        ])
+        .args(["-entry", "ps_main", "-O0", "-fvk-b-shift", "0", "all"])
+        .args([
+            "-fvk-t-shift",
+            "0",
+            "all",
+            "-warnings-disable",
+            "41012,30056",
+            "-o",
+        ])
+        .arg(&spv))?;
+    strip_op_source(&spv)?;
+    run(Command::new("spirv-val")
+        .args(["--target-env", "vulkan1.1"])
+        .arg(&spv))
 }
 
 fn kernel(m: &Material, precision: Precision, lang: Lang) -> Result<ntc_wgpu::ShaderCode, Failed> {
