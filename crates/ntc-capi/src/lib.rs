@@ -24,3 +24,6 @@ pub use material::{
     ntc_material_decode_mip, ntc_material_free, ntc_material_info, ntc_material_mip_size,
     ntc_material_open, ntc_semantic_name, ntc_version,
 };
+
+#[cfg(test)]
+mod tests;
