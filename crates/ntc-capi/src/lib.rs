@@ -10,14 +10,16 @@
 //! are checked for null and lengths before use. A material handle may be used from one
 //! thread at a time; different handles from different threads.
 
+mod codes;
 mod error;
 mod gpu;
 mod material;
 
+pub use codes::{NtcLang, NtcPrecision};
 pub use error::{NtcStatus, ntc_last_error};
 pub use gpu::{
-    NtcBindings, NtcBytes, NtcLang, NtcPrecision, NtcUpload, ntc_bindings_default,
-    ntc_material_shader, ntc_material_upload,
+    NtcBindings, NtcBytes, NtcUpload, ntc_bindings_default, ntc_material_shader,
+    ntc_material_upload,
 };
 pub use material::{
     NtcChannelInfo, NtcInfo, NtcLimits, NtcMaterial, ntc_limits_default, ntc_material_channel,

@@ -208,7 +208,7 @@ pub unsafe extern "C" fn ntc_material_info(
             g1_channels: level0.map_or(0, |l| l.g1.channels),
             network_inputs: m.network.layers.first().map_or(0, |l| l.inputs),
             layer_count: m.network.layers.len() as u32,
-            weight_precision: crate::gpu::NtcPrecision::of_weights(m.network.precision) as u32,
+            weight_precision: crate::codes::NtcPrecision::of_weights(m.network.precision) as u32,
             gpu_decodable: u32::from(ntc_wgpu::NetworkShape::of(m).is_ok()),
             file_bytes: h.file_bytes,
             ..NtcInfo::default()

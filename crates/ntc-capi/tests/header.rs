@@ -7,7 +7,7 @@ fn the_checked_in_header_is_cbindgens_output() {
     let config =
         cbindgen::Config::from_file(format!("{dir}/cbindgen.toml")).expect("cbindgen.toml");
     let mut builder = cbindgen::Builder::new().with_config(config);
-    for file in ["lib.rs", "error.rs", "material.rs", "gpu.rs"] {
+    for file in ["lib.rs", "codes.rs", "error.rs", "material.rs", "gpu.rs"] {
         builder = builder.with_src(format!("{dir}/src/{file}"));
     }
     let bindings = builder.generate().expect("cbindgen parses the crate");
