@@ -106,34 +106,13 @@ fn hlsl() -> Result<(), Failed> {
         let source = dir.join("ntc.hlsl");
         std::fs::write(&source, kernel(&m, precision, Lang::Hlsl)?.to_bytes())?;
         let spv = dir.join("ntc.spv");
-        // -O0: the wheel's slangc lacks the glslang library its optimiser loads.
-        run(Command::new(&slangc)
-            .arg(&source)
-            .args([
-                "-target",
-                "spirv",
-                "-profile",
-                "spirv_1_3",
-                "-stage",
-                "compute",
-            ])
-            .args([
-                "-entry",
-                ntc_wgpu::DECODE_KERNEL_ENTRY,
-                "-fvk-use-entrypoint-name",
-                "-O0",
-            ])
-            .args(["-fvk-b-shift", "0", "all", "-fvk-t-shift", "0", "all"])
-            .args([
-                "-fvk-u-shift",
-                "0",
-                "all",
-                "-warnings-disable",
-                "41012,30056",
-                "-o",
-            ])
-            .arg(&spv))?;
-        strip_op_source(&spv)?;
+        slang(
+            &slangc,
+            &source,
+            "compute",
+            ntc_wgpu::DECODE_KERNEL_ENTRY,
+            &spv,
+        )?;
         check_on_gpu(name, &m, precision, &spv, ntc_wgpu::DECODE_KERNEL_ENTRY)?;
         material_shader_compiles(&slangc, &m, precision, &dir)?;
         std::fs::remove_dir_all(&dir)?;
@@ -164,30 +143,42 @@ fn material_shader_compiles(
     let source = dir.join("material.hlsl");
     std::fs::write(&source, [library.to_bytes(), example.into_bytes()].concat())?;
     let spv = dir.join("material.spv");
+    slang(slangc, &source, "fragment", "ps_main", &spv)?;
+    run(Command::new("spirv-val")
+        .args(["--target-env", "vulkan1.1"])
+        .arg(&spv))
+}
+
+/// Compiles HLSL `source`'s `entry` for `stage` to Vulkan SPIR-V with Slang, registers
+/// mapped to bindings unshifted (the default numbers differ across register classes),
+/// without `OpSource` (see [`strip_op_source`]).
+fn slang(slangc: &Path, source: &Path, stage: &str, entry: &str, spv: &Path) -> Result<(), Failed> {
+    let shifts = ["-fvk-b-shift", "-fvk-t-shift", "-fvk-u-shift"]
+        .into_iter()
+        .flat_map(|s| [s, "0", "all"]);
+    // -O0: the wheel's slangc lacks the glslang library its optimiser loads.
     run(Command::new(slangc)
-        .arg(&source)
+        .arg(source)
         .args([
             "-target",
             "spirv",
             "-profile",
             "spirv_1_3",
             "-stage",
-            "fragment",
+            stage,
+            "-entry",
+            entry,
         ])
-        .args(["-entry", "ps_main", "-O0", "-fvk-b-shift", "0", "all"])
         .args([
-            "-fvk-t-shift",
-            "0",
-            "all",
+            "-fvk-use-entrypoint-name",
+            "-O0",
             "-warnings-disable",
             "41012,30056",
-            "-o",
         ])
-        .arg(&spv))?;
-    strip_op_source(&spv)?;
-    run(Command::new("spirv-val")
-        .args(["--target-env", "vulkan1.1"])
-        .arg(&spv))
+        .args(shifts)
+        .arg("-o")
+        .arg(spv))?;
+    strip_op_source(spv)
 }
 
 fn kernel(m: &Material, precision: Precision, lang: Lang) -> Result<ntc_wgpu::ShaderCode, Failed> {

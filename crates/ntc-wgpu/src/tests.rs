@@ -10,7 +10,8 @@ use crate::shader::{Precision, bind_group_layout_entries, library_source as shad
 use crate::shape::{LayerShape, NetworkShape};
 use crate::uniform::{LevelUniform, MATERIAL_UNIFORM_SIZE, MaterialUniform};
 
-fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
+/// A network of `hidden` layers (hard GELU) and `channels` outputs over `c0 + c1` latents.
+pub(crate) fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
     let mut layers = Vec::new();
     let mut inputs = ntc_format::input_len(c0, c1);
     for &h in hidden {

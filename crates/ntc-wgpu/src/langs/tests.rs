@@ -2,33 +2,7 @@
 //! public WGSL names, the chosen bindings and nothing left of GLSL's stub.
 
 use super::*;
-use crate::shape::LayerShape;
-
-fn shape(c0: u32, c1: u32, channels: u32, hidden: &[u32]) -> NetworkShape {
-    let mut layers = Vec::new();
-    let mut inputs = ntc_format::input_len(c0, c1);
-    for &h in hidden {
-        layers.push(LayerShape {
-            inputs,
-            outputs: h,
-            hard_gelu: true,
-            float_inputs: u32::from(layers.is_empty()),
-        });
-        inputs = h;
-    }
-    layers.push(LayerShape {
-        inputs,
-        outputs: channels,
-        hard_gelu: false,
-        float_inputs: u32::from(layers.is_empty()),
-    });
-    NetworkShape {
-        g0_channels: c0,
-        g1_channels: c1,
-        channels,
-        layers,
-    }
-}
+use crate::tests::shape;
 
 /// The public functions of the WGSL library (names without a trailing digit, which naga
 /// keeps in every language).
