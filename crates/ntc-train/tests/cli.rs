@@ -285,6 +285,7 @@ fn a_derived_normal_z_is_reported_scored_and_written_back() {
 fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
     use ntc_train::io::decompress::OutputFormat;
     use ntc_train::tools::baseline::BcProfile;
+    use ntc_train::tools::baseline::bcfile::Supercompression;
     let t = TempDir::new("bcfiles");
     let mat = t.path("mat");
     std::fs::create_dir_all(&mat).unwrap();
@@ -315,6 +316,7 @@ fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
             &dir,
             format.parse::<OutputFormat>().unwrap(),
             profile,
+            Supercompression::DEFAULT,
         )
         .unwrap();
         let names: Vec<String> = files
@@ -330,10 +332,16 @@ fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
             let bytes = std::fs::read(&file.path).unwrap();
             assert_eq!(bytes, file.bytes, "{}", file.path.display());
             let (value, levels, blocks) = if format == "ktx2" {
+                // Zstandard-supercompressed by default: each level inflates to its blocks.
                 let r = ktx2::Reader::new(&bytes[..]).unwrap();
                 let h = r.header();
                 assert_eq!((h.pixel_width, h.pixel_height), (32, 32));
-                let blocks: Vec<u8> = r.levels().flat_map(|l| l.data.to_vec()).collect();
+                let zstd = Some(ktx2::SupercompressionScheme::Zstandard);
+                assert_eq!(h.supercompression_scheme, zstd);
+                let blocks: Vec<u8> = r
+                    .levels()
+                    .flat_map(|l| zstd::decode_all(l.data).unwrap())
+                    .collect();
                 (h.format.unwrap().value(), h.level_count, blocks)
             } else {
                 let d = ddsfile::Dds::read(&bytes[..]).unwrap();
@@ -386,6 +394,31 @@ fn block_compressed_files_hold_every_mip_in_the_tables_formats() {
         ]),
         "bc-medium, bc-high, bc-high-normals or bc-high-adaptive",
     );
+    // --zstd: a level or none, for ktx2 only.
+    let bad = [
+        (vec!["--format", "dds", "--zstd", "3"], "add --format ktx2"),
+        (vec!["--format", "ktx2", "--zstd", "99"], "not a zstd level"),
+    ];
+    for (extra, needle) in bad {
+        let mut args = vec!["decompress", &out, "-o", dir.to_str().unwrap(), "--force"];
+        args.extend(extra);
+        assert_fails(&ntc(&args), needle);
+    }
+    let plain = t.path("plain");
+    let o = ntc(&[
+        "decompress",
+        &out,
+        "-o",
+        plain.to_str().unwrap(),
+        "--format",
+        "ktx2",
+        "--zstd",
+        "none",
+    ]);
+    assert!(stdout(&o).contains(", none: "), "{}", stdout(&o));
+    let bytes = std::fs::read(plain.join("Test_color.ktx2")).unwrap();
+    let r = ktx2::Reader::new(&bytes[..]).unwrap();
+    assert!(r.header().supercompression_scheme.is_none());
 }
 
 #[test]

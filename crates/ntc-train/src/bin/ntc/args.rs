@@ -9,6 +9,7 @@ use ntc_train::Kernel;
 use ntc_train::io::decompress::OutputFormat;
 use ntc_train::pipeline::profile::{Bits, G0Divisor, Profile, ShapeOverrides};
 use ntc_train::tools::baseline::BcProfile;
+use ntc_train::tools::baseline::bcfile::Supercompression;
 use ntc_train::train::TrainConfig;
 
 mod shader;
@@ -458,6 +459,10 @@ pub struct DecompressArgs {
     /// channel and BC5 for two (a normal map whose z is derived is written as BC5 x, y).
     #[arg(long, value_parser = parse_bc)]
     pub bc: Option<BcProfile>,
+    /// With --format ktx2: each level Zstandard-supercompressed at this level (1 to 22, 0
+    /// for zstd's default; default 19), or `none` for the blocks as they are.
+    #[arg(long, value_name = "LEVEL|none")]
+    pub zstd: Option<Supercompression>,
     /// Replace files that already exist in the output folder.
     #[arg(long)]
     pub force: bool,

@@ -5,11 +5,16 @@
 //!   ([`BcFormat::dxgi_format`]), mips largest first.
 //! - **KTX2** after the Khronos KTX 2.0 specification, with the `ktx2` crate's header,
 //!   level index and data format descriptor (its DFD tables know every BC format): one
-//!   2D image, no supercompression, the `VkFormat` of [`BcFormat::vk_format`], a `KTXwriter`
-//!   key, and the mips stored smallest first at offsets aligned to the block size, as the
-//!   specification orders them.
+//!   2D image, the `VkFormat` of [`BcFormat::vk_format`], a `KTXwriter` key, and the mips
+//!   stored smallest first, as the specification orders them. Each level is Zstandard
+//!   supercompressed ([`Supercompression`]: `supercompressionScheme` 2, the level's
+//!   `byteLength` compressed and `uncompressedByteLength` its blocks, the DFD's
+//!   `bytesPlane0` 0 as the specification asks of supercompressed data, levels unpadded),
+//!   or stored as they are at offsets aligned to the block size.
 
+use std::fmt;
 use std::path::Path;
+use std::str::FromStr;
 
 use anyhow::{Context as _, Result, bail, ensure};
 use ntc_format::Material;
@@ -26,6 +31,8 @@ use crate::io::decompress::{OutputFormat, OutputImage};
 /// written (a normal map whose z is derived becomes a BC5 file of x and y). Returns the
 /// files and the encoded textures.
 ///
+/// KTX2 files are supercompressed as `supercompression` says (DDS has no such thing).
+///
 /// # Errors
 /// A `format` that is not KTX2 or DDS, mips missing from `decoded`.
 pub fn bc_files(
@@ -34,9 +41,10 @@ pub fn bc_files(
     dir: &Path,
     format: OutputFormat,
     profile: BcProfile,
+    supercompression: Supercompression,
 ) -> Result<(Vec<OutputImage>, BcEncoded)> {
     let container = match format {
-        OutputFormat::Ktx2 => Container::Ktx2,
+        OutputFormat::Ktx2 => Container::Ktx2(supercompression),
         OutputFormat::Dds => Container::Dds,
         _ => bail!("{format} is not a block-compressed container: choose ktx2 or dds"),
     };
@@ -99,11 +107,62 @@ pub fn bc_files(
     Ok((out, encoded))
 }
 
+/// How a KTX2 file stores its levels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Supercompression {
+    /// The blocks as they are.
+    None,
+    /// Each level compressed with Zstandard at this level (zstd's 0 is its own default).
+    Zstd(i32),
+}
+
+impl Supercompression {
+    /// What `ntc decompress --format ktx2` writes unless told otherwise (docs/RESULTS.md has
+    /// what it saves).
+    pub const DEFAULT: Supercompression = Supercompression::Zstd(19);
+}
+
+impl Default for Supercompression {
+    fn default() -> Self {
+        Supercompression::DEFAULT
+    }
+}
+
+impl fmt::Display for Supercompression {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Supercompression::None => f.write_str("none"),
+            Supercompression::Zstd(level) => write!(f, "zstd level {level}"),
+        }
+    }
+}
+
+impl FromStr for Supercompression {
+    type Err = String;
+
+    /// `none`, or a zstd level (`1` to `22`, `0` for zstd's default, negative for its
+    /// fastest modes).
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.eq_ignore_ascii_case("none") {
+            return Ok(Supercompression::None);
+        }
+        let range = zstd::compression_level_range();
+        match s.trim().parse::<i32>() {
+            Ok(level) if range.contains(&level) => Ok(Supercompression::Zstd(level)),
+            _ => Err(format!(
+                "{s:?} is not a zstd level ({} to {}, 0 for zstd's default) or none",
+                range.start(),
+                range.end()
+            )),
+        }
+    }
+}
+
 /// A container for block-compressed textures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Container {
-    /// Khronos KTX 2.0 (`.ktx2`).
-    Ktx2,
+    /// Khronos KTX 2.0 (`.ktx2`), its levels supercompressed or not.
+    Ktx2(Supercompression),
     /// DirectDraw Surface with a `DX10` header (`.dds`).
     Dds,
 }
@@ -112,7 +171,7 @@ impl Container {
     /// The file extension, without the dot.
     pub fn extension(self) -> &'static str {
         match self {
-            Container::Ktx2 => "ktx2",
+            Container::Ktx2(_) => "ktx2",
             Container::Dds => "dds",
         }
     }
@@ -124,7 +183,7 @@ impl Container {
     pub fn bytes(self, texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
         check_mips(texture, width, height)?;
         match self {
-            Container::Ktx2 => ktx2_bytes(texture, width, height),
+            Container::Ktx2(sc) => ktx2_bytes(texture, width, height, sc),
             Container::Dds => dds_bytes(texture, width, height),
         }
     }
@@ -150,12 +209,32 @@ fn check_mips(texture: &BcTexture, width: u32, height: u32) -> Result<()> {
     Ok(())
 }
 
-fn ktx2_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
+fn ktx2_bytes(
+    texture: &BcTexture,
+    width: u32,
+    height: u32,
+    supercompression: Supercompression,
+) -> Result<Vec<u8>> {
     use ktx2::{Header, Index, LevelIndex, dfd};
     let vk = texture.format.vk_format(texture.srgb);
     let format = ktx2::Format::new(vk).context("VkFormat value")?;
-    let (basic, type_size) = dfd::Basic::from_format(format)
+    let (mut basic, type_size) = dfd::Basic::from_format(format)
         .map_err(|e| anyhow::anyhow!("no data format descriptor for VkFormat {vk}: {e:?}"))?;
+    // Each level's bytes as stored: the blocks, or their zstd frame.
+    let (levels_data, scheme): (Vec<std::borrow::Cow<'_, [u8]>>, _) = match supercompression {
+        Supercompression::None => (texture.mips.iter().map(|m| m[..].into()).collect(), None),
+        Supercompression::Zstd(level) => {
+            let frames = texture
+                .mips
+                .iter()
+                .map(|m| zstd::bulk::compress(m, level).map(Into::into))
+                .collect::<std::io::Result<_>>()
+                .with_context(|| format!("{}: zstd level {level}", texture.name))?;
+            // Supercompressed data is unsized: bytesPlane0 is 0 (KTX 2.0, 3.10.2).
+            basic.bytes_planes = [0; 8];
+            (frames, Some(ktx2::SupercompressionScheme::Zstandard))
+        }
+    };
     let block = dfd::Block::Basic(basic).to_vec();
     let mut dfd = Vec::with_capacity(4 + block.len());
     dfd.extend_from_slice(&(4 + block.len() as u32).to_le_bytes());
@@ -171,8 +250,12 @@ fn ktx2_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
     let levels = texture.mips.len();
     let dfd_offset = Header::LENGTH + levels * LevelIndex::LENGTH;
     let kvd_offset = dfd_offset + dfd.len();
-    // Level data: smallest mip first, each at a multiple of lcm(block bytes, 4).
-    let align = texture.format.block_bytes();
+    // Level data: smallest mip first, each at a multiple of lcm(block bytes, 4), or
+    // unpadded when supercompressed.
+    let align = match scheme {
+        None => texture.format.block_bytes(),
+        Some(_) => 1,
+    };
     let mut at = (kvd_offset + kvd.len()).next_multiple_of(align);
     let mut index = vec![
         LevelIndex {
@@ -183,13 +266,13 @@ fn ktx2_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
         levels
     ];
     for m in (0..levels).rev() {
-        let len = texture.mips[m].len();
+        let len = levels_data[m].len();
         index[m] = LevelIndex {
             byte_offset: at as u64,
             byte_length: len as u64,
-            uncompressed_byte_length: len as u64,
+            uncompressed_byte_length: texture.mips[m].len() as u64,
         };
-        at += len;
+        at = (at + len).next_multiple_of(align);
     }
     let header = Header {
         format: Some(format),
@@ -200,7 +283,7 @@ fn ktx2_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
         layer_count: 0,
         face_count: 1,
         level_count: levels as u32,
-        supercompression_scheme: None,
+        supercompression_scheme: scheme,
         index: Index {
             dfd_byte_offset: dfd_offset as u32,
             dfd_byte_length: dfd.len() as u32,
@@ -219,7 +302,7 @@ fn ktx2_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
     out.extend_from_slice(&kvd);
     for m in (0..levels).rev() {
         out.resize(index[m].byte_offset as usize, 0);
-        out.extend_from_slice(&texture.mips[m]);
+        out.extend_from_slice(&levels_data[m]);
     }
     Ok(out)
 }
@@ -272,187 +355,4 @@ fn dds_bytes(texture: &BcTexture, width: u32, height: u32) -> Result<Vec<u8>> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::tools::baseline::encode_mips as encode;
-    use ntc_format::{
-        Addressing, Channel, ColorSpace, Derivation, OutputMapping, SampleFormat, Semantic,
-        SourceMap, TextureSet,
-    };
-
-    /// A 20x12 set (mips 10x6, 5x3, 2x1, 1x1: padding on every mip but the first): sRGB
-    /// colour, a normal map (z derived when `derived`) and a mask.
-    fn set(derived: bool) -> (TextureSet, Vec<Vec<f32>>) {
-        let channel = |name: &str, semantic, srgb: bool, source: u8, component: u8| Channel {
-            name: name.into(),
-            semantic,
-            color_space: if srgb {
-                ColorSpace::Srgb
-            } else {
-                ColorSpace::Linear
-            },
-            source: Some(source),
-            component,
-            mapping: OutputMapping::default(),
-            derived: None,
-        };
-        let mut channels = vec![
-            channel("color.r", Semantic::Albedo, true, 0, 0),
-            channel("color.g", Semantic::Albedo, true, 0, 1),
-            channel("color.b", Semantic::Albedo, true, 0, 2),
-            channel("normal.x", Semantic::Normal, false, 1, 0),
-            channel("normal.y", Semantic::Normal, false, 1, 1),
-            channel("mask", Semantic::Mask, false, 2, 0),
-            channel("normal.z", Semantic::Normal, false, 1, 2),
-        ];
-        if derived {
-            channels[6].derived = Some(Derivation::NormalZ { x: 3, y: 4 });
-            channels[6].mapping = OutputMapping {
-                scale: 0.5,
-                offset: 0.5,
-            };
-        }
-        let source = |name: &str, components| SourceMap {
-            name: name.into(),
-            components,
-            sample_format: SampleFormat::U8,
-            inverted: 0,
-        };
-        let t = TextureSet {
-            width: 20,
-            height: 12,
-            mip_count: 5,
-            addressing: Addressing::Wrap,
-            channels,
-            sources: vec![
-                source("m_color.png", 3),
-                source("m_normal.png", 3),
-                source("m_mask.png", 1),
-            ],
-        };
-        let mips = (0..5)
-            .map(|m| {
-                let (w, h) = t.mip_size(m);
-                let mut data = Vec::new();
-                for y in 0..h {
-                    for x in 0..w {
-                        let f = |k: u32| ((x * 7 + y * 13 + k * 31 + m) % 17) as f32 / 16.0;
-                        let mut texel = [f(0), f(1), f(2), 0.3 + 0.4 * f(3), 0.5, f(5), 0.0];
-                        texel[6] = 0.9;
-                        t.derive(&mut texel);
-                        data.extend(texel);
-                    }
-                }
-                data
-            })
-            .collect();
-        (t, mips)
-    }
-
-    #[test]
-    fn ktx2_files_read_back_with_their_format_size_and_every_mip() {
-        for (profile, derived) in [
-            (BcProfile::Medium, false),
-            (BcProfile::High, true),
-            (BcProfile::HighNormals, false),
-        ] {
-            let (t, mips) = set(derived);
-            let e = encode(&t, &mips, profile);
-            let expect: &[(BcFormat, bool)] = match profile {
-                BcProfile::Medium => &[
-                    (BcFormat::Bc1, true),
-                    (BcFormat::Bc7, false),
-                    (BcFormat::Bc4, false),
-                ],
-                BcProfile::High => &[
-                    (BcFormat::Bc7, true),
-                    (BcFormat::Bc5, false),
-                    (BcFormat::Bc4, false),
-                ],
-                BcProfile::HighNormals => &[
-                    (BcFormat::Bc7, true),
-                    (BcFormat::Bc5, false),
-                    (BcFormat::Bc4, false),
-                    (BcFormat::Bc4, false),
-                ],
-                BcProfile::HighAdaptive => unreachable!("not in the list above"),
-            };
-            assert_eq!(e.textures.len(), expect.len());
-            for (texture, &(format, srgb)) in e.textures.iter().zip(expect) {
-                assert_eq!(
-                    (texture.format, texture.srgb),
-                    (format, srgb),
-                    "{}",
-                    texture.name
-                );
-                let bytes = Container::Ktx2.bytes(texture, 20, 12).unwrap();
-                let r = ktx2::Reader::new(&bytes[..]).expect("a valid KTX2 file");
-                let h = r.header();
-                assert_eq!(h.format.map(|f| f.value()), Some(format.vk_format(srgb)));
-                assert_eq!((h.pixel_width, h.pixel_height, h.level_count), (20, 12, 5));
-                assert_eq!((h.pixel_depth, h.layer_count, h.face_count), (0, 0, 1));
-                assert!(h.supercompression_scheme.is_none());
-                let model = match format {
-                    BcFormat::Bc1 => ktx2::ColorModel::BC1A,
-                    BcFormat::Bc3 => ktx2::ColorModel::BC3,
-                    BcFormat::Bc4 => ktx2::ColorModel::BC4,
-                    BcFormat::Bc5 => ktx2::ColorModel::BC5,
-                    BcFormat::Bc7 => ktx2::ColorModel::BC7,
-                };
-                assert_eq!(r.color_model(), Some(model));
-                let tf = if srgb {
-                    ktx2::TransferFunction::SRGB
-                } else {
-                    ktx2::TransferFunction::Linear
-                };
-                assert_eq!(r.transfer_function(), Some(tf));
-                assert!(r.writer().is_some_and(|w| w.starts_with("ntc-rs")));
-                let levels: Vec<&[u8]> = r.levels().map(|l| l.data).collect();
-                assert_eq!(levels.len(), 5);
-                for (m, level) in levels.iter().enumerate() {
-                    assert_eq!(*level, &texture.mips[m][..], "{} mip {m}", texture.name);
-                    let (w, h) = t.mip_size(m as u32);
-                    assert_eq!(level.len() as u64, format.image_bytes(w, h));
-                }
-                // Smallest mip first in the file, each at a multiple of the block size.
-                let offset = |l: &[u8]| l.as_ptr() as usize - bytes.as_ptr() as usize;
-                for m in 1..5 {
-                    assert!(offset(levels[m]) < offset(levels[m - 1]));
-                }
-                assert!(levels.iter().all(|l| offset(l) % format.block_bytes() == 0));
-                assert_eq!(offset(levels[0]) + levels[0].len(), bytes.len());
-            }
-        }
-    }
-
-    #[test]
-    fn dds_files_read_back_with_their_format_size_and_every_mip() {
-        let (t, mips) = set(false);
-        for profile in BcProfile::ALL {
-            let e = encode(&t, &mips, profile);
-            for texture in &e.textures {
-                let bytes = Container::Dds.bytes(texture, 20, 12).unwrap();
-                let dds = ddsfile::Dds::read(&bytes[..]).expect("a valid DDS file");
-                let format = dds.get_dxgi_format().expect("a DX10 header");
-                assert_eq!(format as u32, texture.format.dxgi_format(texture.srgb));
-                assert_eq!((dds.get_width(), dds.get_height()), (20, 12));
-                assert_eq!(dds.get_num_mipmap_levels(), 5);
-                assert_eq!(dds.get_data(0).unwrap(), &texture.mips.concat()[..]);
-            }
-        }
-    }
-
-    #[test]
-    fn wrong_mip_sizes_are_refused() {
-        let (t, mips) = set(false);
-        let mut e = encode(&t, &mips, BcProfile::High);
-        let texture = &mut e.textures[0];
-        texture.mips[2].pop();
-        for c in [Container::Ktx2, Container::Dds] {
-            let err = c.bytes(texture, 20, 12).unwrap_err().to_string();
-            assert!(err.contains("mip 2 (5x3)"), "{err}");
-        }
-        texture.mips.clear();
-        assert!(Container::Ktx2.bytes(texture, 20, 12).is_err());
-    }
-}
+mod tests;

@@ -1,7 +1,7 @@
 //! `ntc decompress`: decode on all cores, rebuild the source maps, write them.
 
 use anyhow::{Context as _, Result, bail};
-use ntc_train::io::decompress;
+use ntc_train::io::decompress::{self, OutputFormat};
 use ntc_train::tools::baseline::{BcProfile, bcfile};
 use ntc_train::{Decoded, Mips};
 
@@ -12,6 +12,9 @@ pub fn run(args: &DecompressArgs) -> Result<()> {
     let block_compressed = args.format.is_block_compressed();
     if args.bc.is_some() && !block_compressed {
         bail!("--bc chooses the block format of ktx2 and dds files: add --format ktx2 or dds");
+    }
+    if args.zstd.is_some() && args.format != OutputFormat::Ktx2 {
+        bail!("--zstd supercompresses ktx2 files: add --format ktx2");
     }
     if args.all_mips && block_compressed {
         bail!(
@@ -59,30 +62,48 @@ fn write_bc(
     decoded: Vec<Vec<f32>>,
 ) -> Result<()> {
     let profile = args.bc.unwrap_or(BcProfile::High);
+    let supercompression = match args.format {
+        OutputFormat::Ktx2 => args.zstd.unwrap_or_default(),
+        _ => bcfile::Supercompression::None,
+    };
     let start = std::time::Instant::now();
     let (files, encoded) = with_threads(args.threads, || {
-        bcfile::bc_files(material, &decoded, &args.output, args.format, profile)
+        bcfile::bc_files(
+            material,
+            &decoded,
+            &args.output,
+            args.format,
+            profile,
+            supercompression,
+        )
     })??;
     let seconds = start.elapsed().as_secs_f64();
     decompress::write_images(&files, &args.file, args.force)?;
     let t = &material.texture_set;
     for (file, texture) in files.iter().zip(&encoded.textures) {
         println!(
-            "wrote {}: {}{} {}x{}, {} mips, {} bytes of blocks",
+            "wrote {}: {}{} {}x{}, {} mips, {} bytes of blocks, {} in the file",
             file.path.display(),
             texture.format.name(),
             if texture.srgb { " sRGB" } else { "" },
             t.width,
             t.height,
             texture.mips.len(),
-            texture.bytes()
+            texture.bytes(),
+            file.bytes.len()
         );
     }
     let bc_bytes = encoded.bytes();
+    let disk: u64 = files.iter().map(|f| f.bytes.len() as u64).sum();
+    let bppc = |b: u64| ntc_format::bppc(b, t.width, t.height, t.channels.len());
     println!(
-        "{profile}: {bc_bytes} bytes of blocks ({:.2} BPPC) from a {file_bytes}-byte .ntc ({:.2}x), encoded in {seconds:.2} s",
-        ntc_format::bppc(bc_bytes, t.width, t.height, t.channels.len()),
-        bc_bytes as f64 / file_bytes.max(1) as f64
+        "{profile}: {bc_bytes} bytes of blocks ({:.2} BPPC) from a {file_bytes}-byte .ntc ({:.2}x), \
+         encoded in {seconds:.2} s; {disk} bytes in the files ({:.2} BPPC, {supercompression}: \
+         {:.3} of the blocks)",
+        bppc(bc_bytes),
+        bc_bytes as f64 / file_bytes.max(1) as f64,
+        bppc(disk),
+        disk as f64 / bc_bytes.max(1) as f64
     );
     Ok(())
 }
