@@ -2,7 +2,9 @@
 // `ntc_wgpu::shader_library` appends it to the library; see ntc_decode.wgsl's header.
 //
 // Weight buffer (ntc_wgpu's NetworkShape::placements): per layer, 4 * out4 rows of in4
-// vec4s (inputs and rows zero-padded to multiples of 4), then out4 vec4s of biases.
+// vec4s (inputs and rows zero-padded to multiples of 4), then out4 vec4s of biases. The
+// prelude's `ntc_weight4(i)` reads vec4 `i` (`ntc_weights[i]`, or f16 values unpacked to
+// f32 where the language has no 16-bit floats).
 
 // Runs the network in place: `x` holds the input vector (zero-padded to a multiple of 4)
 // and receives the outputs. Each layer is act(bias + sum of 4-wide dot products).
@@ -14,12 +16,12 @@ fn ntc_mlp(x: ptr<function, array<vec4<NtcFloat>, NTC_MAX4>>) {
         let w = NTC_LAYER_WEIGHTS[l];
         let b = NTC_LAYER_BIASES[l];
         for (var o = 0u; o < out4; o++) {
-            var acc = ntc_weights[b + o];
+            var acc = ntc_weight4(b + o);
             for (var r = 0u; r < 4u; r++) {
                 let row = w + (o * 4u + r) * in4;
                 var s = NtcFloat(0.0);
                 for (var i = 0u; i < in4; i++) {
-                    s += dot(ntc_weights[row + i], (*x)[i]);
+                    s += dot(ntc_weight4(row + i), (*x)[i]);
                 }
                 acc[r] += s;
             }

@@ -68,10 +68,6 @@ fn cases() -> Vec<(&'static str, Material, Precision)> {
 
 fn glsl() -> Result<(), Failed> {
     for (name, m, precision) in cases() {
-        // naga's GLSL has no f16 (`Lang::Glsl`).
-        if precision == Precision::F16 {
-            continue;
-        }
         let dir = scratch(&format!("glsl-{precision:?}"));
         let source = dir.join("ntc.comp");
         let code = kernel(&m, precision, Lang::Glsl)?;
@@ -81,7 +77,14 @@ fn glsl() -> Result<(), Failed> {
             .args(["-V", "--target-env", "vulkan1.1", "-o"])
             .arg(&spv)
             .arg(&source))?;
-        check_on_gpu(name, &m, precision, &spv, "main")?;
+        check_on_gpu(
+            name,
+            &m,
+            precision,
+            &spv,
+            "main",
+            glsl_arithmetic(precision),
+        )?;
         std::fs::remove_dir_all(&dir)?;
     }
     Ok(())
@@ -93,10 +96,26 @@ fn spirv() -> Result<(), Failed> {
         let dir = scratch(&format!("spirv-{precision:?}"));
         let spv = dir.join("ntc.spv");
         std::fs::write(&spv, kernel(&m, precision, Lang::SpirV)?.to_bytes())?;
-        check_on_gpu(name, &m, precision, &spv, ntc_wgpu::DECODE_KERNEL_ENTRY)?;
+        check_on_gpu(
+            name,
+            &m,
+            precision,
+            &spv,
+            ntc_wgpu::DECODE_KERNEL_ENTRY,
+            precision,
+        )?;
         std::fs::remove_dir_all(&dir)?;
     }
     Ok(())
+}
+
+/// GLSL at f16 unpacks the f16 weights to f32 arithmetic (`Lang::Glsl`): it is compared
+/// with the WGSL path at f32, within the f16 bounds (the weights' rounding).
+fn glsl_arithmetic(precision: Precision) -> Precision {
+    match precision {
+        Precision::F16 => Precision::F32,
+        other => other,
+    }
 }
 
 fn hlsl() -> Result<(), Failed> {
@@ -113,7 +132,14 @@ fn hlsl() -> Result<(), Failed> {
             ntc_wgpu::DECODE_KERNEL_ENTRY,
             &spv,
         )?;
-        check_on_gpu(name, &m, precision, &spv, ntc_wgpu::DECODE_KERNEL_ENTRY)?;
+        check_on_gpu(
+            name,
+            &m,
+            precision,
+            &spv,
+            ntc_wgpu::DECODE_KERNEL_ENTRY,
+            precision,
+        )?;
         material_shader_compiles(&slangc, &m, precision, &dir)?;
         std::fs::remove_dir_all(&dir)?;
     }
@@ -236,13 +262,15 @@ fn strip_op_source(spv: &Path) -> Result<(), Failed> {
     Ok(())
 }
 
-/// Validates `spv`, runs it on every mip and compares with the WGSL path.
+/// Validates `spv` (made for `precision`'s upload), runs it on every mip and compares with
+/// the WGSL path at `against`, within `precision`'s bounds.
 fn check_on_gpu(
     name: &str,
     m: &Material,
     precision: Precision,
     spv: &Path,
     entry: &str,
+    against: Precision,
 ) -> Result<(), Failed> {
     run(Command::new("spirv-val")
         .args(["--target-env", "vulkan1.1"])
@@ -255,11 +283,11 @@ fn check_on_gpu(
     {
         return Err(format!("{} has no SPIR-V passthrough", g.name).into());
     }
-    if precision == Precision::F16 && !g.device.features().contains(wgpu::Features::SHADER_F16) {
+    if against == Precision::F16 && !g.device.features().contains(wgpu::Features::SHADER_F16) {
         eprintln!("{name}: {} has no SHADER_F16: not run", g.name);
         return Ok(());
     }
-    let preferred = match precision {
+    let float = |p| match p {
         Precision::F16 => Precision::F16,
         _ => Precision::F32,
     };
@@ -267,11 +295,11 @@ fn check_on_gpu(
         &g.device,
         &g.queue,
         &RuntimeOptions {
-            precision: Some(preferred),
+            precision: Some(float(against)),
         },
     ))?;
     let wgsl = block_on(rt.upload(m))?;
-    let upload = UploadData::new(m, preferred)?;
+    let upload = UploadData::new(m, float(precision))?;
     assert_eq!(upload.precision, precision);
     let words = read_words(spv)?;
     let kernel = SpirvKernel::new(&g.device, &words, entry, &upload);

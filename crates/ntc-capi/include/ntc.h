@@ -52,7 +52,7 @@ enum NtcLang
   NTC_LANG_WGSL = 0,
   // HLSL (DXC; Slang).
   NTC_LANG_HLSL = 1,
-  // GLSL 4.50 (f32 and int8 only).
+  // GLSL 4.50 (at f16: f16 weights unpacked to f32 arithmetic).
   NTC_LANG_GLSL = 2,
   // Metal Shading Language 2.1.
   NTC_LANG_MSL = 3,

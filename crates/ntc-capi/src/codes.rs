@@ -56,7 +56,7 @@ pub enum NtcLang {
     Wgsl = 0,
     /// HLSL (DXC; Slang).
     Hlsl = 1,
-    /// GLSL 4.50 (f32 and int8 only).
+    /// GLSL 4.50 (at f16: f16 weights unpacked to f32 arithmetic).
     Glsl = 2,
     /// Metal Shading Language 2.1.
     Msl = 3,

@@ -110,8 +110,10 @@ static void bad_arguments(NtcMaterial *m, const NtcInfo *info) {
               NTC_STATUS_INVALID_ARGUMENT, "mip past the chain");
     CHECK(ntc_material_shader(m, 99, NTC_PRECISION_F32, NULL, 0, &b) ==
               NTC_STATUS_INVALID_ARGUMENT, "language 99");
-    CHECK(ntc_material_shader(m, NTC_LANG_GLSL, NTC_PRECISION_F16, NULL, 0, &b) ==
-              NTC_STATUS_UNSUPPORTED, "glsl f16");
+    CHECK(ntc_material_shader(m, NTC_LANG_GLSL, NTC_PRECISION_F16, NULL, 0, &b) == NTC_STATUS_OK &&
+              strstr((const char *)b.data, "unpackHalf2x16") != NULL, "glsl f16");
+    CHECK(ntc_material_shader(m, NTC_LANG_WGSL, 7, NULL, 0, &b) == NTC_STATUS_INVALID_ARGUMENT,
+          "precision 7");
     NtcBindings clash = ntc_bindings_default();
     clash.latents = clash.material;
     CHECK(ntc_material_shader(m, NTC_LANG_HLSL, NTC_PRECISION_F32, &clash, 0, &b) ==

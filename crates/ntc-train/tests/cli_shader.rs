@@ -50,11 +50,7 @@ fn every_language_and_precision_is_written_for_the_demo_and_an_int8_file() {
                     out.to_str().unwrap(),
                 ]);
                 let err = String::from_utf8_lossy(&o.stderr);
-                // GLSL has no f16 (naga); an int8 file's library is int8 at either.
-                if lang == "glsl" && precision == "f16" && *name == "demo" {
-                    assert!(!o.status.success() && err.contains("16-bit"), "{err}");
-                    continue;
-                }
+                // An int8 file's library is int8 at either precision.
                 assert!(o.status.success(), "{name} {lang} {precision}: {err}");
                 let bytes = std::fs::read(&out).unwrap();
                 if lang == "spirv" {

@@ -12,7 +12,7 @@ use naga::valid::{Capabilities, ValidationFlags, Validator};
 use crate::decode::BUFFER_WGSL;
 use crate::error::{Error, Result};
 use crate::pass::PASS_WGSL;
-use crate::shader::{Precision, library_source_at};
+use crate::shader::{Precision, library_source_with};
 use crate::shape::NetworkShape;
 
 /// A shading language the decode library is written in.
@@ -22,8 +22,8 @@ pub enum Lang {
     Wgsl,
     /// HLSL for DXC: shader model 5.1 (f32), 6.2 (f16, `-enable-16bit-types`), 6.4 (int8).
     Hlsl,
-    /// GLSL 4.50 core (OpenGL; Vulkan through glslang). f32 and int8 only: naga's GLSL
-    /// backend writes no 16-bit floats.
+    /// GLSL 4.50 core (OpenGL; Vulkan through glslang). At f16 the weights stay f16 in
+    /// memory and are unpacked to f32 (naga's GLSL backend writes no 16-bit floats).
     Glsl,
     /// Metal Shading Language 2.1. Metal has no global resources: library functions take
     /// the three buffers as trailing arguments (see docs/RUNTIME.md).
@@ -196,8 +196,8 @@ impl ShaderCode {
 ///
 /// # Errors
 /// [`Error::InvalidArgument`] for clashing or out-of-range bindings;
-/// [`Error::Unsupported`] for SPIR-V (whole shaders only: [`decode_kernel_for`]) and for
-/// GLSL at f16; [`Error::Shader`] if naga cannot write the language.
+/// [`Error::Unsupported`] for SPIR-V (whole shaders only: [`decode_kernel_for`]);
+/// [`Error::Shader`] if naga cannot write the language.
 pub fn shader_library_for(
     shape: &NetworkShape,
     precision: Precision,
@@ -246,14 +246,9 @@ fn translate(
     kernel: bool,
 ) -> Result<ShaderCode> {
     bindings.check(lang, kernel)?;
-    if lang == Lang::Glsl && precision == Precision::F16 {
-        return Err(Error::Unsupported(
-            "GLSL at f16: naga's GLSL backend writes no 16-bit floats; use f32 (or an int8 \
-             material), or SPIR-V or HLSL at f16"
-                .into(),
-        ));
-    }
-    let wgsl = wgsl_source(shape, precision, bindings, kernel);
+    // naga's GLSL has no 16-bit floats: f16 weights are unpacked to f32 there.
+    let f16_as_u32 = lang == Lang::Glsl;
+    let wgsl = wgsl_source(shape, precision, bindings, kernel, f16_as_u32);
     if lang == Lang::Wgsl {
         return Ok(ShaderCode::Text(wgsl));
     }
@@ -266,6 +261,8 @@ fn translate(
     let module =
         naga::front::wgsl::parse_str(&source).map_err(|e| fail(e.emit_to_string(&source)))?;
     let caps = match precision {
+        // `unpack2x16float`, core in GLSL 4.20 (`unpackHalf2x16`).
+        Precision::F16 if f16_as_u32 => Capabilities::SHADER_FLOAT16_IN_FLOAT32,
         Precision::F16 => Capabilities::SHADER_FLOAT16,
         Precision::F32 | Precision::Int8 => Capabilities::empty(),
     };
@@ -291,10 +288,17 @@ fn translate(
 
 /// The WGSL that every language is written from: the library at `bindings`, and with
 /// `kernel` the pass uniform and the decode kernel, whose resources (at group 1, bindings 0
-/// and 1, in `shaders/` as the runtime binds them) move to `bindings`.
-fn wgsl_source(shape: &NetworkShape, precision: Precision, b: &Bindings, kernel: bool) -> String {
+/// and 1, in `shaders/` as the runtime binds them) move to `bindings`; `f16_as_u32` as in
+/// [`library_source_with`].
+fn wgsl_source(
+    shape: &NetworkShape,
+    precision: Precision,
+    b: &Bindings,
+    kernel: bool,
+    f16_as_u32: bool,
+) -> String {
     let numbers = [b.material, b.latents, b.weights];
-    let library = library_source_at(shape, precision, b.group, numbers);
+    let library = library_source_with(shape, precision, b.group, numbers, f16_as_u32);
     if !kernel {
         return library;
     }

@@ -16,13 +16,6 @@ fn public_functions() -> Vec<&'static str> {
         .collect()
 }
 
-fn precisions(lang: Lang) -> Vec<Precision> {
-    match lang {
-        Lang::Glsl => vec![Precision::F32, Precision::Int8],
-        _ => vec![Precision::F32, Precision::F16, Precision::Int8],
-    }
-}
-
 #[test]
 fn every_language_writes_library_and_kernel_with_the_wgsl_names() {
     let names = public_functions();
@@ -42,7 +35,7 @@ fn every_language_writes_library_and_kernel_with_the_wgsl_names() {
         shape(2, 2, 1, &[]),
     ] {
         for lang in Lang::ALL {
-            for precision in precisions(lang) {
+            for precision in [Precision::F32, Precision::F16, Precision::Int8] {
                 let what = format!("{lang} {precision:?} {s:?}");
                 if lang != Lang::SpirV {
                     let lib = shader_library_for(&s, precision, lang, &bindings)
@@ -110,8 +103,13 @@ fn bad_requests_are_clear_errors() {
     assert!(e.to_string().contains("must differ"), "{e}");
     let e = shader_library_for(&s, Precision::F32, Lang::SpirV, &Bindings::default());
     assert!(e.unwrap_err().to_string().contains("whole SPIR-V shaders"));
-    let e = shader_library_for(&s, Precision::F16, Lang::Glsl, &Bindings::default());
-    assert!(e.unwrap_err().to_string().contains("16-bit"));
+    // GLSL at f16 reads the f16 words and unpacks them (no 16-bit types in naga's GLSL).
+    let glsl = shader_library_for(&s, Precision::F16, Lang::Glsl, &Bindings::default());
+    let glsl = glsl.unwrap().text().unwrap().to_string();
+    assert!(
+        glsl.contains("unpackHalf2x16") && !glsl.contains("float16"),
+        "{glsl}"
+    );
     let e = "cuda".parse::<Lang>().unwrap_err();
     assert!(e.to_string().contains("wgsl, hlsl"), "{e}");
     assert_eq!("SPIRV".parse::<Lang>().unwrap(), Lang::SpirV);

@@ -14,7 +14,8 @@ pub struct ShaderArgs {
     /// Materials of an equal shape share one library.
     #[arg(long = "for", value_name = "FILE")]
     pub material: PathBuf,
-    /// Arithmetic of float weights (an int8 material's library is always int8). GLSL: f32.
+    /// Precision of float weights (an int8 material's library is always int8). GLSL at f16:
+    /// f16 weights, f32 arithmetic.
     #[arg(long, value_enum, default_value_t = ShaderPrecision::F32)]
     pub precision: ShaderPrecision,
     /// Bind group (WGSL), register space (HLSL) or descriptor set (SPIR-V) of every resource.
