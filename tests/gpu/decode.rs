@@ -24,12 +24,12 @@ pub const TESTS: &[(&str, crate::Test)] = &[
 /// Stated tolerances, |GPU - reference| over every channel of every texel of every mip.
 /// f32: the same operations in another order (4-wide dot products, fused multiply-adds);
 /// measured on lavapipe: max 6e-7, mean 9e-8.
-const F32_MAX: f32 = 5e-6;
-const F32_MEAN: f64 = 5e-7;
+pub(crate) const F32_MAX: f32 = 5e-6;
+pub(crate) const F32_MEAN: f64 = 5e-7;
 /// f16: activations, weights and dot products in binary16 (11-bit significands); measured
 /// on lavapipe: max 9.6e-4, mean 1.6e-4.
-const F16_MAX: f32 = 4e-3;
-const F16_MEAN: f64 = 5e-4;
+pub(crate) const F16_MAX: f32 = 4e-3;
+pub(crate) const F16_MEAN: f64 = 5e-4;
 
 /// int8: the integer sums are exact on the GPU as on the CPU; what differs is the f32
 /// arithmetic around them (the G1 bilinear blend, `sum * scale + bias` possibly fused,
@@ -42,7 +42,7 @@ const INT8_MEAN: f64 = 5e-5;
 /// A derived channel (format 1.2, `docs/FORMAT.md` §6.6): the error `e` of its inputs,
 /// through the square root, whose slope grows without bound as `z` goes to 0, plus 1e-6
 /// for the GPU's square root itself. `stored` is the reference's stored value.
-fn derived_bound(e: f32, stored: f32) -> f32 {
+pub(crate) fn derived_bound(e: f32, stored: f32) -> f32 {
     let z = 2.0 * stored - 1.0;
     let d = 8.0 * e;
     e + 0.5 * d.sqrt().min(d / z.max(1e-12)) + 1e-6

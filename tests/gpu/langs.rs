@@ -16,6 +16,7 @@ use ntc_format::Material;
 use ntc_wgpu::{Bindings, Lang, Precision, Runtime, RuntimeOptions, UploadData};
 use pollster::block_on;
 
+use crate::decode::{F16_MAX, F16_MEAN, F32_MAX, F32_MEAN, derived_bound};
 use crate::{gpu, materials};
 
 pub const TESTS: &[(&str, crate::Test)] = &[
@@ -239,11 +240,7 @@ fn run(cmd: &mut Command) -> Result<(), Failed> {
 /// Debian's spirv-val (2023.1) rejects `OpSource Slang` (a source language it predates);
 /// the instruction is debug information, so it is dropped before validation.
 fn strip_op_source(spv: &Path) -> Result<(), Failed> {
-    let bytes = std::fs::read(spv)?;
-    let words: Vec<u32> = bytes
-        .chunks_exact(4)
-        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect();
+    let words = read_words(spv)?;
     let mut out = words[..5].to_vec();
     let mut at = 5;
     while at < words.len() {
@@ -303,9 +300,10 @@ fn check_on_gpu(
     assert_eq!(upload.precision, precision);
     let words = read_words(spv)?;
     let kernel = SpirvKernel::new(&g.device, &words, entry, &upload);
+    // docs/FORMAT.md §6.6's GPU bounds (as `decode.rs` states them); int8: bit for bit.
     let (bound, mean_bound) = match precision {
-        Precision::F32 => (5e-6f32, 5e-7f64),
-        Precision::F16 => (4e-3, 5e-4),
+        Precision::F32 => (F32_MAX, F32_MEAN),
+        Precision::F16 => (F16_MAX, F16_MEAN),
         Precision::Int8 => (0.0, 0.0),
     };
     let network = m.texture_set.network_channels();
@@ -338,13 +336,6 @@ fn check_on_gpu(
         return Err(format!("{name}: mean difference {mean:e}").into());
     }
     Ok(())
-}
-
-/// docs/FORMAT.md §6.6's bound for a derived channel, as in `decode.rs`.
-fn derived_bound(e: f32, stored: f32) -> f32 {
-    let z = 2.0 * stored - 1.0;
-    let d = 8.0 * e;
-    e + 0.5 * d.sqrt().min(d / z.max(1e-12)) + 1e-6
 }
 
 fn read_words(spv: &Path) -> Result<Vec<u32>, Failed> {
