@@ -362,3 +362,45 @@ fn encoded_len_is_what_the_writer_writes() {
         assert!(g.padded_len() >= bytes && g.padded_len() < bytes + 4);
     }
 }
+
+/// What decode on sample keeps resident: every grid's packed codes (each padded to a
+/// word) and every layer's weights and biases at the stored precision; no headers, names
+/// or metadata.
+#[test]
+fn resident_len_is_the_codes_and_the_weights() {
+    let golden = golden_material();
+    let mut f32s = golden.clone();
+    f32s.network.precision = WeightPrecision::F32;
+    for m in [golden.clone(), ntc_tests::to_int8(&golden), f32s.clone()] {
+        let codes: u64 = m
+            .latents
+            .levels
+            .iter()
+            .flat_map(|l| [&l.g0, &l.g1])
+            .map(|g| (g.packed().len() as u64).div_ceil(4) * 4)
+            .sum();
+        let weights: u64 = m
+            .network
+            .layers
+            .iter()
+            .map(|l| {
+                let floats = l.int8.as_ref().map_or(0, |q| q.float_inputs);
+                m.network.precision.layer_bytes(l.inputs, l.outputs, floats)
+            })
+            .sum();
+        assert_eq!(m.resident_len(), codes + weights);
+        assert!(m.resident_len() < m.encoded_len());
+        let mut bare = m.clone();
+        bare.metadata.clear();
+        bare.texture_set.channels[0].name = "a much longer channel name".to_string();
+        assert_eq!(bare.resident_len(), m.resident_len());
+    }
+    // f32 weights take two bytes more than f16 per weight and bias.
+    let values: u64 = golden
+        .network
+        .layers
+        .iter()
+        .map(|l| u64::from(l.inputs * l.outputs + l.outputs))
+        .sum();
+    assert_eq!(f32s.resident_len() - golden.resident_len(), 2 * values);
+}

@@ -71,7 +71,7 @@ mod model;
 pub use codec::{
     GridShape, LayerShape, MAGIC, MAX_CHANNELS, MAX_GRID_CHANNELS, MAX_LAYER_WIDTH, MAX_LAYERS,
     MAX_LEVELS, MAX_SOURCES, POSITIONAL_INPUTS, VERSION_MAJOR, VERSION_MINOR, encoded_len,
-    input_len, validate,
+    input_len, resident_len, validate,
 };
 pub use decode::{
     AxisSample, MipImage, ReferenceDecoder, grid_axis, lod_input, positional_encoding,

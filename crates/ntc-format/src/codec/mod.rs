@@ -17,7 +17,7 @@ mod size;
 mod validate;
 mod write;
 
-pub use size::{GridShape, LayerShape, encoded_len};
+pub use size::{GridShape, LayerShape, encoded_len, resident_len};
 pub use validate::validate;
 
 use crate::error::Tag;

@@ -102,10 +102,46 @@ pub fn encoded_len(
     HEADER_LEN as u64 + section(tset) + section(latn) + section(mlpw) + derv + meta
 }
 
+/// The bytes a decoder keeps resident to decode on sample: every grid's codes (each padded
+/// to 4 bytes, as `LATN` and a GPU buffer of 32-bit words hold them) and every layer's
+/// weights and biases at `precision` ([`WeightPrecision::layer_bytes`]); no headers, names
+/// or metadata.
+pub fn resident_len(
+    levels: &[[GridShape; 2]],
+    precision: WeightPrecision,
+    layers: &[LayerShape],
+) -> u64 {
+    let latents: u64 = levels.iter().flatten().map(GridShape::padded_len).sum();
+    let weights: u64 = layers
+        .iter()
+        .map(|l| precision.layer_bytes(l.inputs, l.outputs, l.float_inputs))
+        .sum();
+    latents + weights
+}
+
 impl Material {
     /// [`encoded_len`] of this material's shapes: the length [`Material::to_bytes`] writes,
     /// without packing anything.
     pub fn encoded_len(&self) -> u64 {
+        let (levels, layers) = self.shapes();
+        encoded_len(
+            &self.texture_set,
+            &levels,
+            self.network.precision,
+            &layers,
+            &self.metadata,
+        )
+    }
+
+    /// [`resident_len`] of this material: the latents and weights decode on sample keeps
+    /// in (GPU) memory, at the precision the file stores.
+    pub fn resident_len(&self) -> u64 {
+        let (levels, layers) = self.shapes();
+        resident_len(&levels, self.network.precision, &layers)
+    }
+
+    /// The grid shapes of every level and the layer shapes of the network.
+    fn shapes(&self) -> (Vec<[GridShape; 2]>, Vec<LayerShape>) {
         let levels: Vec<[GridShape; 2]> = self
             .latents
             .levels
@@ -129,12 +165,6 @@ impl Material {
                 float_inputs: l.int8.as_ref().map_or(0, |q| q.float_inputs),
             })
             .collect();
-        encoded_len(
-            &self.texture_set,
-            &levels,
-            self.network.precision,
-            &layers,
-            &self.metadata,
-        )
+        (levels, layers)
     }
 }
