@@ -119,6 +119,11 @@ pub enum Codec {
         /// `bc-medium` or `bc-high`.
         profile: String,
     },
+    /// A Basis Universal baseline, transcoded to BC.
+    Basis {
+        /// `basis-uastc` or `basis-etc1s`.
+        mode: String,
+    },
     /// An NTC material decoded and encoded again as BC (transcode on load, or the files of
     /// `ntc decompress --format ktx2|dds`).
     Transcoded {
@@ -136,6 +141,10 @@ impl Codec {
             Codec::Ntc { profile } if profile.is_empty() => "NTC".to_string(),
             Codec::Ntc { profile } => format!("NTC {profile}"),
             Codec::Bc { profile } => profile.replace("bc-", "BC "),
+            Codec::Basis { mode } => match mode.strip_prefix("basis-") {
+                Some(m) => format!("Basis {}", m.to_uppercase()),
+                None => mode.clone(),
+            },
             Codec::Transcoded { ntc, bc } => format!(
                 "{} -> {}",
                 Codec::Ntc {
@@ -186,10 +195,22 @@ pub struct Measurement {
     pub height: u32,
     /// Channel names, in order.
     pub channels: Vec<String>,
-    /// Stored bytes (the whole .ntc file; BC: every block of every mip).
+    /// Stored bytes (the whole .ntc file; BC: every block of every mip; Basis: its disk
+    /// bytes).
     pub bytes: u64,
     /// [`ntc_format::bppc`] of `bytes`.
     pub bppc: f64,
+    /// The bytes a user ships (docs/MODEL.md, "Two rates"): the .ntc file; BC: its
+    /// zstd-supercompressed KTX2 files; Basis: its `.basis` files, zstd'd for UASTC.
+    pub disk_bytes: u64,
+    /// [`ntc_format::bppc`] of `disk_bytes`.
+    pub disk_bppc: f64,
+    /// The bytes the GPU holds to sample it: NTC decoded on sample, its latents and
+    /// weights ([`ntc_format::Material::resident_len`]); BC, Basis and NTC transcoded, the
+    /// BC blocks.
+    pub memory_bytes: u64,
+    /// [`ntc_format::bppc`] of `memory_bytes`.
+    pub memory_bppc: f64,
     /// Pooled PSNR in dB.
     pub psnr: f64,
     /// Pooled MSE.
@@ -228,13 +249,19 @@ impl Measurement {
         quality: &Quality,
     ) -> Measurement {
         let channels: Vec<String> = reference.channels.iter().map(|c| c.name.clone()).collect();
+        let bppc =
+            |bytes| ntc_format::bppc(bytes, reference.width, reference.height, channels.len());
         Measurement {
             set: set.into(),
             codec,
             width: reference.width,
             height: reference.height,
             bytes,
-            bppc: ntc_format::bppc(bytes, reference.width, reference.height, channels.len()),
+            bppc: bppc(bytes),
+            disk_bytes: bytes,
+            disk_bppc: bppc(bytes),
+            memory_bytes: bytes,
+            memory_bppc: bppc(bytes),
             psnr: quality.psnr,
             mse: quality.mse,
             psnr_per_channel: channels
@@ -263,6 +290,13 @@ impl Measurement {
         }
     }
 
+    /// Sets the two rates from their bytes (both are `bytes` until set).
+    pub fn set_rates(&mut self, disk_bytes: u64, memory_bytes: u64) {
+        let bppc = |bytes| ntc_format::bppc(bytes, self.width, self.height, self.channels.len());
+        (self.disk_bytes, self.disk_bppc) = (disk_bytes, bppc(disk_bytes));
+        (self.memory_bytes, self.memory_bppc) = (memory_bytes, bppc(memory_bytes));
+    }
+
     /// The record as pretty-printed JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a measurement serialises")
@@ -276,6 +310,11 @@ impl fmt::Display for Measurement {
             f,
             "{}: PSNR {:.2} dB at {:.3} BPPC ({} bytes)",
             self.set, self.psnr, self.bppc, self.bytes
+        )?;
+        writeln!(
+            f,
+            "on disk {:.3} BPPC ({} bytes), in GPU memory {:.3} BPPC ({} bytes)",
+            self.disk_bppc, self.disk_bytes, self.memory_bppc, self.memory_bytes
         )?;
         if let Some(x) = self.ntc_target_bppc {
             writeln!(
@@ -321,22 +360,38 @@ pub fn measure_material(
 ) -> Result<Measurement> {
     let reference = load::load_reference(material, input)?;
     let decoded = crate::decode(material, crate::Mips::All).mips;
-    Ok(Measurement::new(
-        name,
-        Codec::Ntc {
-            profile: profile_of(material),
-        },
-        &reference,
-        bytes,
-        &quality(&reference, &decoded),
-    ))
+    Ok(ntc_measurement(name, material, bytes, &reference, &decoded))
+}
+
+/// The measurement of `material` (stored in `bytes` bytes) decoded as `decoded` against
+/// `reference`: NTC at its metadata's profile and steps, on disk its bytes, in memory its
+/// latents and weights.
+pub fn ntc_measurement(
+    name: impl Into<String>,
+    material: &Material,
+    bytes: u64,
+    reference: &TextureSetData,
+    decoded: &[Vec<f32>],
+) -> Measurement {
+    let codec = Codec::Ntc {
+        profile: profile_of(material),
+    };
+    let mut m = Measurement::new(name, codec, reference, bytes, &quality(reference, decoded));
+    m.set_rates(bytes, material.resident_len());
+    m.steps = metadata(material, "steps").and_then(|s| s.parse().ok());
+    m
 }
 
 /// The profile a material's metadata names (`META` key `profile`), empty when none.
 pub fn profile_of(material: &Material) -> String {
+    metadata(material, "profile").map_or_else(String::new, str::to_string)
+}
+
+/// The value of `key` in a material's metadata.
+fn metadata<'a>(material: &'a Material, key: &str) -> Option<&'a str> {
     material
         .metadata
         .iter()
-        .find(|(k, _)| k == "profile")
-        .map_or_else(String::new, |(_, v)| v.clone())
+        .find(|(k, _)| k == key)
+        .map(|(_, v)| v.as_str())
 }

@@ -835,6 +835,107 @@ fn report_runs_codecs_and_agrees_with_eval() {
 }
 
 #[test]
+fn report_measures_basis_and_transcodes_at_both_rates_and_resumes() {
+    let t = TempDir::new("report-basis");
+    let mat = t.path("Small");
+    std::fs::create_dir_all(&mat).unwrap();
+    write_material(&mat, 32);
+    let out = t.path("out");
+    let report = |extra: &[&str]| {
+        let mut a = vec![
+            "report",
+            mat.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--profiles",
+            "0.2",
+            "--baselines",
+            "basis-uastc,basis-etc1s",
+            "--transcode",
+            "bc-high-adaptive",
+            "--steps",
+            "20",
+            "--batch",
+            "256",
+        ];
+        a.extend_from_slice(extra);
+        ntc(&a)
+    };
+    let rows_of = || -> Vec<serde_json::Value> {
+        let text = std::fs::read_to_string(out.join("results.json")).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        json["rows"].as_array().unwrap().clone()
+    };
+    let o = report(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("[4/4] Small NTC 0.2 -> BC high-adaptive"),
+        "{}",
+        stderr(&o)
+    );
+    let rows = rows_of();
+    let kinds: Vec<&str> = rows
+        .iter()
+        .map(|r| r["codec"]["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(kinds, ["basis", "basis", "ntc", "transcoded"]);
+    let num = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
+    // NTC: on disk its file, in memory its latents and weights (less than the file);
+    // transcoded: on disk the same file, in memory BC blocks; Basis: the blocks in memory.
+    let (ntc_row, transcoded) = (&rows[2], &rows[3]);
+    assert_eq!(ntc_row["disk_bytes"], ntc_row["bytes"]);
+    assert!(num(ntc_row, "memory_bytes") < num(ntc_row, "bytes"));
+    assert_eq!(transcoded["disk_bytes"], ntc_row["bytes"]);
+    assert_eq!(transcoded["memory_bytes"], transcoded["bytes"]);
+    for r in &rows[..2] {
+        assert_eq!(r["disk_bytes"], r["bytes"]);
+        assert!(num(r, "psnr") > 20.0 && num(r, "seconds") > 0.0, "{r}");
+    }
+    for f in ["rd.png", "rd-disk.png", "rd-memory.png"] {
+        let plot = image::open(out.join(f)).unwrap();
+        assert_eq!((plot.width(), plot.height()), (1200, 800), "{f}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## On disk and in GPU memory"), "{md}");
+    assert!(
+        md.contains("| Basis UASTC | 1 |") && md.contains("basisu 1.16"),
+        "{md}"
+    );
+
+    // `ntc eval --baseline basis-uastc` measures the same.
+    let o = ntc(&[
+        "eval",
+        "--baseline",
+        "basis-uastc",
+        mat.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!((num(&e, "psnr") - num(&rows[0], "psnr")).abs() < 1e-9);
+    assert_eq!(e["disk_bytes"], rows[0]["disk_bytes"]);
+    assert_eq!(e["memory_bytes"], rows[0]["memory_bytes"]);
+
+    // --resume measures the kept file instead of training it again: the same figures and
+    // training time, the file untouched.
+    let file = out.join("ntc").join("Small_0.2.ntc");
+    let before = std::fs::read(&file).unwrap();
+    let modified = std::fs::metadata(&file).unwrap().modified().unwrap();
+    let o = report(&["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let again = rows_of();
+    assert_eq!(again[2]["psnr"], rows[2]["psnr"]);
+    assert_eq!(again[2]["seconds"], rows[2]["seconds"]);
+    assert_eq!(again[2]["steps"], 20);
+    assert_eq!(again[3]["psnr"], rows[3]["psnr"]);
+    assert_eq!(std::fs::read(&file).unwrap(), before);
+    assert_eq!(
+        std::fs::metadata(&file).unwrap().modified().unwrap(),
+        modified
+    );
+}
+
+#[test]
 fn a_closed_stdout_does_not_stop_the_work() {
     // `ntc decompress ... | head -1`: the reader goes away before the lines are written.
     let t = TempDir::new("pipe");

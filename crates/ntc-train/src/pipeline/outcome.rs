@@ -92,6 +92,7 @@ impl Compressed {
             profile: eval::profile_of(&self.material),
         };
         let mut m = Measurement::new(set, codec, data, self.bytes, &self.quality);
+        m.set_rates(self.bytes, self.material.resident_len());
         m.seconds = Some(self.seconds);
         m.steps = Some(self.training.steps);
         m

@@ -8,8 +8,8 @@ use ntc_format::Addressing;
 use ntc_train::Kernel;
 use ntc_train::io::decompress::OutputFormat;
 use ntc_train::pipeline::profile::{Bits, G0Divisor, Profile, ShapeOverrides};
-use ntc_train::tools::baseline::BcProfile;
 use ntc_train::tools::baseline::bcfile::Supercompression;
+use ntc_train::tools::baseline::{Baseline, BcProfile};
 use ntc_train::train::TrainConfig;
 
 mod shader;
@@ -518,9 +518,20 @@ pub struct ReportArgs {
     /// NTC profiles to train, comma-separated (an empty value, `--profiles ''`, for none).
     #[arg(long, default_value = "0.2,0.5,1.0,2.25")]
     pub profiles: List<Profile>,
-    /// BC baselines to encode, comma-separated (`--baselines ''` for none).
+    /// Baselines to encode, comma-separated (`--baselines ''` for none): BC profiles
+    /// (bc-medium, bc-high, ...) and Basis Universal transcoded to BC (basis-uastc,
+    /// basis-etc1s).
     #[arg(long, default_value = "bc-medium,bc-high")]
-    pub baselines: List<BcProfile>,
+    pub baselines: List<Baseline>,
+    /// Also measure each NTC material transcoded to this BC profile (as transcode on load
+    /// does; e.g. bc-high-adaptive): on disk the .ntc, in memory the BC blocks.
+    #[arg(long, value_parser = parse_bc)]
+    pub transcode: Option<BcProfile>,
+    /// Measure the .ntc files an earlier run of this report left in OUTPUT/ntc instead of
+    /// training them again (their training time from its results.json; the settings are
+    /// not checked), and replace the report files.
+    #[arg(long)]
+    pub resume: bool,
     /// Also train NTC at a third of each set's BC medium rate (`ntc eval --baseline
     /// bc-medium`'s `ntc_target_bppc`), as `--bppc` would: the row `NTC 1/3 BC medium`.
     #[arg(long)]
@@ -556,10 +567,11 @@ pub struct EvalArgs {
     /// The material folder or manifest the .ntc file was made from.
     #[arg(value_name = "MATERIAL")]
     pub material: Option<PathBuf>,
-    /// Encode the material with a BC profile (bc-medium or bc-high: BC1/BC4/BC5/BC7, all
-    /// mips) and measure that instead of a .ntc file.
+    /// Encode the material with a baseline and measure that instead of a .ntc file: a BC
+    /// profile (bc-medium or bc-high: BC1/BC4/BC5/BC7, all mips), or Basis Universal
+    /// transcoded to BC (basis-uastc, basis-etc1s).
     #[arg(long)]
-    pub baseline: Option<BcProfile>,
+    pub baseline: Option<Baseline>,
     /// Also measure FILE.ntc decoded and encoded again as BC with this profile (bc-medium,
     /// bc-high, bc-high-normals or bc-high-adaptive), as transcode on load and `decompress
     /// --format ktx2|dds` do: the cost of the second lossy step, against the same maps.

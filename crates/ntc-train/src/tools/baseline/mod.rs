@@ -20,11 +20,15 @@ use ntc_format::TextureSet;
 use ntc_format::bc::{BcChannel, BcTexturePlan, bc_layout, prefer_split, split_alternative};
 use rayon::prelude::*;
 
+#[cfg(feature = "basis")]
+pub mod basis;
 pub mod bcfile;
+mod kind;
 
 use crate::eval::{self, Codec, Measurement, TextureBytes};
 use crate::io::load::TextureSetData;
 
+pub use kind::{Baseline, BasisMode, measure_baseline};
 pub use ntc_format::bc::{BcEncoderPreset, BcFormat, BcProfile};
 
 /// The `block_compression` variant the baseline encodes `preset` with (the table's choice,
@@ -88,26 +92,46 @@ impl BcEncoded {
 }
 
 /// Encodes `set` with `profile` and measures it (PSNR, bytes, BPPC, each texture's format
-/// and bytes, the encode time), on the threads of the current rayon pool.
+/// and bytes, the encode time), on the threads of the current rayon pool. On disk it is
+/// the zstd-supercompressed KTX2 files `ntc decompress --format ktx2` writes
+/// ([`bcfile::Supercompression::DEFAULT`]; their supercompression is in the time); in
+/// memory its blocks.
 pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile) -> Measurement {
     let start = std::time::Instant::now();
     let encoded = encode(set, profile);
+    let disk = ktx2_bytes(&encoded, set.width, set.height);
     let seconds = start.elapsed().as_secs_f64();
     let codec = Codec::Bc {
         profile: profile.name().to_string(),
     };
     let quality = eval::quality(set, &encoded.decoded);
     let mut m = Measurement::new(name, codec, set, encoded.bytes(), &quality);
+    m.set_rates(disk, encoded.bytes());
     m.seconds = Some(seconds);
     m.ntc_target_bppc = Some(m.bppc / 3.0);
     m.textures = texture_bytes(&encoded);
     m
 }
 
+/// Bytes of `encoded`'s textures as zstd-supercompressed KTX2 files (mip 0 `width x
+/// height`), compressed in parallel.
+fn ktx2_bytes(encoded: &BcEncoded, width: u32, height: u32) -> u64 {
+    let container = bcfile::Container::Ktx2(bcfile::Supercompression::DEFAULT);
+    encoded
+        .textures
+        .par_iter()
+        .map(|t| {
+            let file = container
+                .bytes(t, width, height)
+                .expect("the encoder makes every mip of the chain");
+            file.len() as u64
+        })
+        .sum()
+}
+
 /// Measures `material` (from the material folder or manifest `input`) as decoded, and as
-/// transcoded to `profile`'s BC textures from its decode: both against the same source maps,
-/// so the difference is the cost of the second lossy step. The transcode's bytes are its
-/// blocks.
+/// transcoded to `profile`'s BC textures from its decode ([`transcoded`]): both against the
+/// same source maps, so the difference is the cost of the second lossy step.
 ///
 /// # Errors
 /// As [`eval::measure_material`].
@@ -120,32 +144,50 @@ pub fn measure_transcoded(
 ) -> anyhow::Result<(Measurement, Measurement)> {
     let reference = crate::io::load::load_reference(material, input)?;
     let decoded = crate::decode(material, crate::Mips::All).mips;
-    let ntc_profile = eval::profile_of(material);
-    let ntc = Measurement::new(
-        name,
-        Codec::Ntc {
-            profile: ntc_profile.clone(),
-        },
-        &reference,
-        bytes,
-        &eval::quality(&reference, &decoded),
-    );
+    let ntc = eval::ntc_measurement(name, material, bytes, &reference, &decoded);
+    let bc = transcoded_from(name, material, bytes, &reference, &decoded, profile);
+    Ok((ntc, bc))
+}
+
+/// `material` (stored in `bytes` bytes) decoded and encoded again as `profile`'s BC
+/// textures, as transcode on load does, measured against `reference`: its bytes are the
+/// blocks (in memory; on disk it is the .ntc's `bytes`), its time the BC encode's.
+pub fn transcoded(
+    name: &str,
+    material: &ntc_format::Material,
+    bytes: u64,
+    reference: &TextureSetData,
+    profile: BcProfile,
+) -> Measurement {
+    let decoded = crate::decode(material, crate::Mips::All).mips;
+    transcoded_from(name, material, bytes, reference, &decoded, profile)
+}
+
+fn transcoded_from(
+    name: &str,
+    material: &ntc_format::Material,
+    bytes: u64,
+    reference: &TextureSetData,
+    decoded: &[Vec<f32>],
+    profile: BcProfile,
+) -> Measurement {
     let start = std::time::Instant::now();
-    let encoded = encode_mips(&material.texture_set, &decoded, profile);
+    let encoded = encode_mips(&material.texture_set, decoded, profile);
     let seconds = start.elapsed().as_secs_f64();
     let mut bc = Measurement::new(
         format!("{name} -> {}", profile.name()),
         Codec::Transcoded {
-            ntc: ntc_profile,
+            ntc: eval::profile_of(material),
             bc: profile.name().to_string(),
         },
-        &reference,
+        reference,
         encoded.bytes(),
-        &eval::quality(&reference, &encoded.decoded),
+        &eval::quality(reference, &encoded.decoded),
     );
+    bc.set_rates(bytes, encoded.bytes());
     bc.seconds = Some(seconds);
     bc.textures = texture_bytes(&encoded);
-    Ok((ntc, bc))
+    bc
 }
 
 fn texture_bytes(encoded: &BcEncoded) -> Vec<TextureBytes> {
@@ -226,16 +268,7 @@ pub fn encode_mips(
             let rest = encode_texture(&plan, &mips[encoded.len()..], c, false);
             encoded.extend(rest);
             for (e, out) in encoded.iter().zip(&mut decoded) {
-                let w = e.width as usize;
-                let pw = w.div_ceil(4) * 4;
-                out.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
-                    for (x, texel) in row.chunks_exact_mut(c).enumerate() {
-                        let px = &e.back[(y * pw + x) * 4..][..4];
-                        for (k, &ch) in plan.channels.iter().enumerate() {
-                            texel[ch] = f32::from(px[k]) / 255.0;
-                        }
-                    }
-                });
+                write_back(&e.back, e.width as usize, &plan.channels, c, out);
             }
             textures.push(BcTexture {
                 name: plan.name,
@@ -257,6 +290,22 @@ pub fn encode_mips(
         textures,
         decoded,
     }
+}
+
+/// Writes decoded blocks `back` (RGBA8, padded to whole blocks) of a mip `width` texels wide
+/// into `channels` of `out` (`c` channels a texel): component `k` into `channels[k]`.
+fn write_back(back: &[u8], width: usize, channels: &[usize], c: usize, out: &mut [f32]) {
+    let pw = width.div_ceil(4) * 4;
+    out.par_chunks_mut(width * c)
+        .enumerate()
+        .for_each(|(y, row)| {
+            for (x, texel) in row.chunks_exact_mut(c).enumerate() {
+                let px = &back[(y * pw + x) * 4..][..4];
+                for (k, &ch) in channels.iter().enumerate() {
+                    texel[ch] = f32::from(px[k]) / 255.0;
+                }
+            }
+        });
 }
 
 /// One mip of one BC texture, encoded and decoded back.

@@ -8,7 +8,7 @@ use ntc_format::{ColorSpace, SampleFormat, Semantic, SourceMap};
 
 /// A `w x h` set like a real material: correlated colour (3), the normal map of a
 /// smooth height field (3), and roughness (1).
-fn material(w: u32, h: u32) -> TextureSetData {
+pub(super) fn material(w: u32, h: u32) -> TextureSetData {
     use std::f32::consts::TAU;
     let mut data = Vec::new();
     for y in 0..h {

@@ -49,6 +49,27 @@ pub const PAPER_TABLE_3: [(&str, f64, f64); 6] = [
     ("BC high", 3.94, 40.23),
 ];
 
+/// The means of both rates per codec.
+fn rates(rows: &[Row], codecs: &[Codec]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "\n## On disk and in GPU memory (means)\n");
+    let _ = writeln!(s, "| codec | sets | mean PSNR | disk BPPC | memory BPPC |");
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for c in codecs {
+        let of: Vec<&Row> = rows.iter().filter(|r| &r.codec == c).collect();
+        let n = of.len().max(1) as f64;
+        let disk = of.iter().map(|r| r.disk_bppc).sum::<f64>() / n;
+        let memory = of.iter().map(|r| r.memory_bppc).sum::<f64>() / n;
+        let (_, psnr, count) = mean(rows, c);
+        let _ = writeln!(
+            s,
+            "| {} | {count} | {psnr:.2} dB | {disk:.3} | {memory:.3} |",
+            c.label()
+        );
+    }
+    s
+}
+
 /// The markdown report: means, a row per (set, codec), NTC against BC medium, and per-channel
 /// PSNR. `preamble` (how it was made) goes first.
 pub fn markdown(rows: &[Row], preamble: &str) -> String {
@@ -74,16 +95,17 @@ pub fn markdown(rows: &[Row], preamble: &str) -> String {
             "| {label} | {n} | {bppc:.3} | {psnr:.2} dB | {pb} | {pp} |"
         );
     }
+    s.push_str(&rates(rows, &codecs));
     let _ = writeln!(s, "\n## Every run\n");
     let _ = writeln!(
         s,
-        "| set | size, channels | codec | PSNR | BPPC | bytes | compression time | steps |"
+        "| set | size, channels | codec | PSNR | BPPC | disk BPPC | memory BPPC | bytes | compression time | steps |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {}x{}, {} | {} | {:.2} dB | {:.3} | {} | {:.1} s | {} |",
+            "| {} | {}x{}, {} | {} | {:.2} dB | {:.3} | {:.3} | {:.3} | {} | {:.1} s | {} |",
             r.set,
             r.width,
             r.height,
@@ -91,6 +113,8 @@ pub fn markdown(rows: &[Row], preamble: &str) -> String {
             r.codec.label(),
             r.psnr,
             r.bppc,
+            r.disk_bppc,
+            r.memory_bppc,
             r.bytes,
             r.seconds.unwrap_or(0.0),
             r.steps.map_or("-".to_string(), |n| n.to_string())

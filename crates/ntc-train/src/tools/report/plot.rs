@@ -1,5 +1,6 @@
-//! The report's plot: PSNR over BPPC, every run as a small point, each codec's mean over
-//! the sets as a large one (NTC profiles joined as a curve), the paper's Table 3 in grey.
+//! The report's plots: PSNR over a rate ([`Rate`]: the stored BPPC, the bytes on disk or
+//! those in GPU memory), every run as a small point, each codec's mean over the sets as a
+//! large one (NTC profiles joined as a curve), the paper's Table 3 in grey on the first.
 
 use anyhow::{Context as _, Result};
 use plotters::coord::types::RangedCoordf64;
@@ -15,18 +16,73 @@ pub const PLOT_SIZE: (u32, u32) = (1200, 800);
 type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// Which rate a plot's x axis is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rate {
+    /// [`Row::bppc`], as the paper counts it (`rd.png`).
+    Stored,
+    /// [`Row::disk_bppc`], what a user ships (`rd-disk.png`).
+    Disk,
+    /// [`Row::memory_bppc`], what the GPU holds (`rd-memory.png`).
+    Memory,
+}
+
+impl Rate {
+    /// The rate of `r`.
+    pub fn of(self, r: &Row) -> f64 {
+        match self {
+            Rate::Stored => r.bppc,
+            Rate::Disk => r.disk_bppc,
+            Rate::Memory => r.memory_bppc,
+        }
+    }
+
+    fn axis(self) -> &'static str {
+        match self {
+            Rate::Stored => "BPPC (all mips, whole file)",
+            Rate::Disk => "BPPC on disk (.ntc; BC as KTX2 + zstd; Basis files)",
+            Rate::Memory => "BPPC in GPU memory (NTC latents + weights; BC blocks)",
+        }
+    }
+
+    fn caption(self) -> &'static str {
+        match self {
+            Rate::Stored => "PSNR over bits per texel per channel",
+            Rate::Disk => "PSNR over bits on disk",
+            Rate::Memory => "PSNR over bits in GPU memory",
+        }
+    }
+}
+
+/// The mean rate and PSNR of `codec`'s rows.
+fn mean_at(rows: &[Row], codec: &Codec, rate: Rate) -> (f64, f64) {
+    let of: Vec<&Row> = rows.iter().filter(|r| &r.codec == codec).collect();
+    let n = of.len().max(1) as f64;
+    let (_, psnr, _) = mean(rows, codec);
+    (of.iter().map(|r| rate.of(r)).sum::<f64>() / n, psnr)
+}
+
 /// A drawing failure as an error.
 fn error(e: &dyn std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("cannot draw the plot: {e}")
 }
 
-/// Draws PSNR over BPPC as an RGB8 image of [`PLOT_SIZE`]: every run as a small point, the
-/// mean over the sets of each codec as a large one (NTC profiles joined as a curve), and
-/// the paper's Table 3 in grey.
+/// [`plot_rate`] at [`Rate::Stored`], with the paper's Table 3.
 ///
 /// # Errors
 /// A drawing failure.
 pub fn plot(rows: &[Row]) -> Result<image::RgbImage> {
+    plot_rate(rows, Rate::Stored)
+}
+
+/// Draws PSNR over `rate` as an RGB8 image of [`PLOT_SIZE`]: every run as a small point,
+/// the mean over the sets of each codec as a large one (NTC profiles joined as a curve; on
+/// disk, BC's plain blocks as a hollow marker beside its KTX2 + zstd files), and at
+/// [`Rate::Stored`] the paper's Table 3 in grey.
+///
+/// # Errors
+/// A drawing failure.
+pub fn plot_rate(rows: &[Row], rate: Rate) -> Result<image::RgbImage> {
     static FONT: std::sync::Once = std::sync::Once::new();
     FONT.call_once(|| {
         // Bundled with egui; plotters draws text with ab_glyph, so no system fonts are read.
@@ -41,10 +97,12 @@ pub fn plot(rows: &[Row]) -> Result<image::RgbImage> {
     {
         let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| error(&e))?;
-        let mut chart = axes(&root, rows)?;
-        draw_paper(&mut chart)?;
-        draw_runs(&mut chart, rows)?;
-        draw_means(&mut chart, rows)?;
+        let mut chart = axes(&root, rows, rate)?;
+        if rate == Rate::Stored {
+            draw_paper(&mut chart)?;
+        }
+        draw_runs(&mut chart, rows, rate)?;
+        draw_means(&mut chart, rows, rate)?;
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::LowerRight)
@@ -62,16 +120,28 @@ pub fn plot(rows: &[Row]) -> Result<image::RgbImage> {
 fn axes<'a, 'b>(
     root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
     rows: &[Row],
+    rate: Rate,
 ) -> Result<Chart<'a, 'b>> {
+    let paper = if rate == Rate::Stored {
+        &PAPER_TABLE_3[..]
+    } else {
+        &[]
+    };
+    // On disk BC's plain blocks are drawn too.
+    let plain = rows
+        .iter()
+        .filter(|r| rate == Rate::Disk && matches!(r.codec, Codec::Bc { .. }))
+        .map(|r| r.bppc);
     let all_bppc = rows
         .iter()
-        .map(|r| r.bppc)
-        .chain(PAPER_TABLE_3.iter().map(|p| p.1));
+        .map(|r| rate.of(r))
+        .chain(plain)
+        .chain(paper.iter().map(|p| p.1));
     let all_psnr = rows
         .iter()
         .map(|r| r.psnr)
         .filter(|p| p.is_finite())
-        .chain(PAPER_TABLE_3.iter().map(|p| p.2));
+        .chain(paper.iter().map(|p| p.2));
     let max_bppc = all_bppc.fold(0.0f64, f64::max) * 1.08;
     let (lo, hi) = all_psnr.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
         (lo.min(p), hi.max(p))
@@ -80,7 +150,7 @@ fn axes<'a, 'b>(
     let sets = sets(rows).len();
     let mut chart = ChartBuilder::on(root)
         .caption(
-            format!("PSNR over bits per texel per channel ({sets} sets)"),
+            format!("{} ({sets} sets)", rate.caption()),
             ("sans-serif", 28),
         )
         .margin(20)
@@ -90,7 +160,7 @@ fn axes<'a, 'b>(
         .map_err(|e| error(&e))?;
     chart
         .configure_mesh()
-        .x_desc("BPPC (all mips, whole file)")
+        .x_desc(rate.axis())
         .y_desc("PSNR (dB), all channels and mips down to 4x4")
         .axis_desc_style(("sans-serif", 20))
         .label_style(("sans-serif", 16))
@@ -137,33 +207,35 @@ fn colour(c: &Codec) -> RGBColor {
         Codec::Ntc { .. } => RGBColor(200, 40, 40),
         Codec::Bc { profile } if profile == "bc-high" => RGBColor(30, 90, 200),
         Codec::Bc { .. } => RGBColor(30, 150, 60),
+        Codec::Basis { mode } if mode == "basis-uastc" => RGBColor(230, 140, 20),
+        Codec::Basis { .. } => RGBColor(140, 90, 40),
         Codec::Transcoded { .. } => RGBColor(150, 60, 160),
     }
 }
 
 /// Every run, small.
-fn draw_runs(chart: &mut Chart<'_, '_>, rows: &[Row]) -> Result<()> {
+fn draw_runs(chart: &mut Chart<'_, '_>, rows: &[Row], rate: Rate) -> Result<()> {
     for c in &codecs(rows) {
         let col = colour(c);
         chart
             .draw_series(
                 rows.iter()
                     .filter(|r| &r.codec == c && r.psnr.is_finite())
-                    .map(|r| Circle::new((r.bppc, r.psnr), 3, col.mix(0.45).filled())),
+                    .map(|r| Circle::new((rate.of(r), r.psnr), 3, col.mix(0.45).filled())),
             )
             .map_err(|e| error(&e))?;
     }
     Ok(())
 }
 
-/// Means: NTC as one curve through its profiles, each BC profile as a point.
-fn draw_means(chart: &mut Chart<'_, '_>, rows: &[Row]) -> Result<()> {
+/// Means: NTC as one curve through its profiles, each other codec as a marker.
+fn draw_means(chart: &mut Chart<'_, '_>, rows: &[Row], rate: Rate) -> Result<()> {
     let codecs = codecs(rows);
     let mut ntc: Vec<(f64, f64, String)> = codecs
         .iter()
         .filter(|c| matches!(c, Codec::Ntc { .. }))
         .map(|c| {
-            let (b, p, _) = mean(rows, c);
+            let (b, p) = mean_at(rows, c, rate);
             (b, p, c.label())
         })
         .collect();
@@ -191,9 +263,17 @@ fn draw_means(chart: &mut Chart<'_, '_>, rows: &[Row]) -> Result<()> {
             }))
             .map_err(|e| error(&e))?;
     }
-    for c in codecs.iter().filter(|c| matches!(c, Codec::Bc { .. })) {
-        let (b, p, _) = mean(rows, c);
+    for c in codecs.iter().filter(|c| !matches!(c, Codec::Ntc { .. })) {
+        let (b, p) = mean_at(rows, c, rate);
         let col = colour(c);
+        let label = match c {
+            Codec::Bc { .. } if rate == Rate::Disk => {
+                format!("{} (block_compression), KTX2 + zstd, mean", c.label())
+            }
+            Codec::Bc { .. } => format!("{} (block_compression), mean", c.label()),
+            Codec::Basis { .. } => format!("{} (basisu), mean", c.label()),
+            _ => format!("{}, mean", c.label()),
+        };
         chart
             .draw_series(std::iter::once(TriangleMarker::new(
                 (b, p),
@@ -201,8 +281,20 @@ fn draw_means(chart: &mut Chart<'_, '_>, rows: &[Row]) -> Result<()> {
                 col.filled(),
             )))
             .map_err(|e| error(&e))?
-            .label(format!("{} (block_compression), mean", c.label()))
+            .label(label)
             .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, col.filled()));
+        if rate == Rate::Disk && matches!(c, Codec::Bc { .. }) {
+            let (plain, _) = mean_at(rows, c, Rate::Stored);
+            chart
+                .draw_series(std::iter::once(TriangleMarker::new(
+                    (plain, p),
+                    9,
+                    col.stroke_width(2),
+                )))
+                .map_err(|e| error(&e))?
+                .label(format!("{}, plain blocks, mean", c.label()))
+                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, col.stroke_width(2)));
+        }
     }
     Ok(())
 }

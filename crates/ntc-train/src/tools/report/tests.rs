@@ -15,6 +15,10 @@ fn row(set: &str, codec: Codec, bppc: f64, psnr: f64) -> Row {
         psnr_per_mip: Vec::new(),
         bppc,
         bytes: (bppc * 64.0 * 32.0 * 2.0 / 8.0) as u64,
+        disk_bppc: bppc * 0.5,
+        disk_bytes: (bppc * 0.5 * 64.0 * 32.0 * 2.0 / 8.0) as u64,
+        memory_bppc: bppc * 0.8,
+        memory_bytes: (bppc * 0.8 * 64.0 * 32.0 * 2.0 / 8.0) as u64,
         seconds: Some(1.5),
         steps: None,
         textures: Vec::new(),
@@ -48,7 +52,12 @@ fn markdown_has_means_runs_comparison_and_channels() {
         "{md}"
     );
     assert!(md.contains("| BC medium | 2 | 3.500 | 33.00 dB | 3.12 | 37.38 dB |"));
-    assert!(md.contains("| A | 64x32, 2 | NTC 1.0 | 37.00 dB | 1.000 |"));
+    assert!(md.contains("| A | 64x32, 2 | NTC 1.0 | 37.00 dB | 1.000 | 0.500 | 0.800 |"));
+    // The two rates' means: (3 + 4) / 2 x 0.5 and x 0.8.
+    assert!(
+        md.contains("| BC medium | 2 | 33.00 dB | 1.750 | 2.800 |"),
+        "{md}"
+    );
     assert!(md.contains("| A | +1.00 dB at 0.33x |"), "{md}");
     assert!(md.contains("| B | -1.00 dB at 0.25x |"));
     assert!(md.contains("| NTC 1.0 | 28.00 | 30.00 |"));
@@ -69,4 +78,39 @@ fn plot_draws_every_codec() {
     assert!(count(|p| p[1] > 120 && p[0] < 80 && p[2] < 100) > 50);
     assert!(count(|p| p[0] == 150 && p[1] == 150 && p[2] == 150) > 200);
     assert!(count(|p| p[0] < 60 && p[1] < 60 && p[2] < 60) > 2000);
+}
+
+#[test]
+fn each_rate_has_its_plot() {
+    let basis = Codec::Basis {
+        mode: "basis-uastc".into(),
+    };
+    let rows = [
+        row("A", bc(), 3.0, 36.0),
+        row("A", basis.clone(), 2.0, 35.0),
+        row("A", ntc("1.0"), 1.0, 37.0),
+    ];
+    let orange = |img: &image::RgbImage| {
+        img.pixels()
+            .filter(|p| p[0] > 200 && (110..170).contains(&p[1]) && p[2] < 60)
+            .count()
+    };
+    let grey = |img: &image::RgbImage| {
+        img.pixels()
+            .filter(|p| p[0] == 150 && p[1] == 150 && p[2] == 150)
+            .count()
+    };
+    let stored = plot_rate(&rows, Rate::Stored).unwrap();
+    let disk = plot_rate(&rows, Rate::Disk).unwrap();
+    let memory = plot_rate(&rows, Rate::Memory).unwrap();
+    // The paper's grey figures only against the stored rate; Basis (orange) on every plot;
+    // the plots differ because the x values do.
+    assert!(grey(&stored) > 200);
+    assert!(grey(&disk) < 50 && grey(&memory) < 50);
+    for img in [&stored, &disk, &memory] {
+        assert!(orange(img) > 50);
+    }
+    assert_ne!(disk, memory);
+    assert_eq!(Rate::Disk.of(&rows[0]), 1.5);
+    assert_eq!(Rate::Memory.of(&rows[0]), 3.0 * 0.8);
 }

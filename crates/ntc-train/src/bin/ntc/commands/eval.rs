@@ -33,12 +33,12 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         return Ok(());
     }
     let measured = match (args.baseline, &args.material) {
-        (Some(profile), None) => {
+        (Some(b), None) => {
             let options = LoadOptions::default();
             let data = load::load(&load::discover(&args.file, &options)?, &options)?;
             with_threads(args.threads, || {
-                baseline::measure(format!("{profile} {label}"), &data, profile)
-            })?
+                baseline::measure_baseline(format!("{b} {label}"), &data, b)
+            })??
         }
         (Some(_), Some(_)) => bail!(
             "--baseline measures a material folder or manifest: give only MATERIAL, not a .ntc file too"

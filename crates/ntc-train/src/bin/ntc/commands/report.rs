@@ -27,11 +27,13 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         config: ReportConfig {
             profiles: args.profiles.0.clone(),
             baselines: args.baselines.0.clone(),
+            transcode: args.transcode,
             train: options.train,
             third_of_bc_medium: args.third_of_bc_medium,
         },
         max_size: args.max_size,
         force: args.force,
+        resume: args.resume,
         command: std::env::args().collect(),
     };
     let files = with_threads(Some(threads), || {
