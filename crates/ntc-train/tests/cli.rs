@@ -687,32 +687,33 @@ fn eval_baseline_measures_bc_profiles_by_the_same_definitions() {
     assert_fails(&o, "absent");
 }
 
-#[test]
-fn report_runs_codecs_and_agrees_with_eval() {
-    let t = TempDir::new("report");
+/// A 32x32 material folder `Small` in `t`, and `ntc report` on it into `t/out` with the
+/// arguments that follow (a quick profile 0.2 run of `steps` steps at batch 256).
+fn small_report(t: &TempDir, steps: &str) -> (PathBuf, PathBuf, impl Fn(&[&str]) -> Output) {
     let mat = t.path("Small");
     std::fs::create_dir_all(&mat).unwrap();
     write_material(&mat, 32);
     let out = t.path("out");
-    let args = |extra: &[&str]| {
-        let mut a = vec![
-            "report",
-            mat.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--profiles",
-            "0.2",
-            "--baselines",
-            "bc-medium",
-            "--time-budget",
-            "20",
-            "--steps",
-            "40",
-            "--batch",
-            "256",
-        ];
+    let (m, o) = (mat.clone(), out.clone());
+    let steps = steps.to_string();
+    let run = move |extra: &[&str]| {
+        let (m, o) = (m.to_str().unwrap(), o.to_str().unwrap());
+        let mut a = vec!["report", m, "-o", o, "--profiles", "0.2", "--steps", &steps];
+        a.extend_from_slice(&["--batch", "256"]);
         a.extend_from_slice(extra);
         ntc(&a)
+    };
+    (mat, out, run)
+}
+
+#[test]
+fn report_runs_codecs_and_agrees_with_eval() {
+    let t = TempDir::new("report");
+    let (mat, out, report) = small_report(&t, "40");
+    let args = |extra: &[&str]| {
+        let mut a = vec!["--baselines", "bc-medium", "--time-budget", "20"];
+        a.extend_from_slice(extra);
+        report(&a)
     };
     let o = args(&[]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -837,29 +838,12 @@ fn report_runs_codecs_and_agrees_with_eval() {
 #[test]
 fn report_measures_basis_and_transcodes_at_both_rates_and_resumes() {
     let t = TempDir::new("report-basis");
-    let mat = t.path("Small");
-    std::fs::create_dir_all(&mat).unwrap();
-    write_material(&mat, 32);
-    let out = t.path("out");
+    let (mat, out, small) = small_report(&t, "20");
     let report = |extra: &[&str]| {
-        let mut a = vec![
-            "report",
-            mat.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--profiles",
-            "0.2",
-            "--baselines",
-            "basis-uastc,basis-etc1s",
-            "--transcode",
-            "bc-high-adaptive",
-            "--steps",
-            "20",
-            "--batch",
-            "256",
-        ];
+        let mut a = vec!["--baselines", "basis-uastc,basis-etc1s"];
+        a.extend_from_slice(&["--transcode", "bc-high-adaptive"]);
         a.extend_from_slice(extra);
-        ntc(&a)
+        small(&a)
     };
     let rows_of = || -> Vec<serde_json::Value> {
         let text = std::fs::read_to_string(out.join("results.json")).unwrap();
@@ -915,6 +899,36 @@ fn report_measures_basis_and_transcodes_at_both_rates_and_resumes() {
     assert!((num(&e, "psnr") - num(&rows[0], "psnr")).abs() < 1e-9);
     assert_eq!(e["disk_bytes"], rows[0]["disk_bytes"]);
     assert_eq!(e["memory_bytes"], rows[0]["memory_bytes"]);
+    // Other settings: more RDO ships fewer bytes, none more; a higher ETC1S quality measures
+    // better; a setting without its baseline, or out of range, is refused.
+    let eval = |extra: &[&str]| {
+        let mut a = vec!["eval", mat.to_str().unwrap(), "--json"];
+        a.extend_from_slice(extra);
+        let o = ntc(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str::<serde_json::Value>(&stdout(&o)).unwrap()
+    };
+    let uastc = ["--baseline", "basis-uastc", "--uastc-rdo"];
+    let more = eval(&[&uastc[..], &["8"]].concat());
+    let none = eval(&[&uastc[..], &["none"]].concat());
+    assert!(num(&more, "disk_bytes") < num(&e, "disk_bytes"));
+    assert!(num(&none, "disk_bytes") > num(&e, "disk_bytes"));
+    let best = eval(&["--baseline", "basis-etc1s", "--etc1s-quality", "255"]);
+    assert!(num(&best, "psnr") > num(&rows[1], "psnr"));
+    let bad = ["--baseline", "bc-medium", "--uastc-rdo", "2"];
+    assert_fails(
+        &ntc(&[&["eval", mat.to_str().unwrap()], &bad[..]].concat()),
+        "goes with",
+    );
+    let o = ntc(&[
+        "eval",
+        "--baseline",
+        "basis-uastc",
+        "--uastc-rdo",
+        "99",
+        mat.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 
     // --resume measures the kept file instead of training it again: the same figures and
     // training time, the file untouched.

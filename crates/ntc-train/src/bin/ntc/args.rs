@@ -471,6 +471,22 @@ pub struct DecompressArgs {
     pub threads: Option<usize>,
 }
 
+/// `--uastc-rdo`: a quality scalar, or none.
+#[derive(Clone, Copy, Debug)]
+pub struct Rdo(pub Option<f32>);
+
+fn parse_rdo(s: &str) -> Result<Rdo, String> {
+    if s.eq_ignore_ascii_case("none") {
+        return Ok(Rdo(None));
+    }
+    match s.parse::<f32>() {
+        Ok(x) if (0.001..=50.0).contains(&x) => Ok(Rdo(Some(x))),
+        _ => Err(format!(
+            "{s:?} is not an RDO quality scalar (0.001 to 50) or none"
+        )),
+    }
+}
+
 fn parse_bc(s: &str) -> Result<BcProfile, String> {
     s.parse()
 }
@@ -572,6 +588,13 @@ pub struct EvalArgs {
     /// transcoded to BC (basis-uastc, basis-etc1s).
     #[arg(long)]
     pub baseline: Option<Baseline>,
+    /// With --baseline basis-uastc: the RDO quality scalar (0.001 to 50, default 1.0; higher
+    /// is smaller after zstd and worse), or `none` for no RDO.
+    #[arg(long, value_name = "X|none", value_parser = parse_rdo)]
+    pub uastc_rdo: Option<Rdo>,
+    /// With --baseline basis-etc1s: the quality, 1 to 255 (default 128).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=255))]
+    pub etc1s_quality: Option<u32>,
     /// Also measure FILE.ntc decoded and encoded again as BC with this profile (bc-medium,
     /// bc-high, bc-high-normals or bc-high-adaptive), as transcode on load and `decompress
     /// --format ktx2|dds` do: the cost of the second lossy step, against the same maps.

@@ -43,6 +43,56 @@ pub const ETC1S_QUALITY: u32 = basis_universal::ETC1S_QUALITY_DEFAULT;
 /// The zstd level a UASTC file is shipped at (as the KTX2 files' [`super::bcfile`]).
 pub const ZSTD_LEVEL: i32 = 19;
 
+/// The encoder's settings; [`Default`] is the module's constants, what `ntc report` runs
+/// (`ntc eval --uastc-rdo`, `--etc1s-quality` choose others).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BasisSettings {
+    /// UASTC pack level, 0 to 4.
+    pub uastc_level: u32,
+    /// UASTC RDO quality scalar (0.001 to 50), or `None` for no RDO.
+    pub uastc_rdo: Option<f32>,
+    /// ETC1S quality, 1 to 255.
+    pub etc1s_quality: u32,
+}
+
+impl Default for BasisSettings {
+    fn default() -> Self {
+        BasisSettings {
+            uastc_level: UASTC_LEVEL,
+            uastc_rdo: Some(UASTC_RDO),
+            etc1s_quality: ETC1S_QUALITY,
+        }
+    }
+}
+
+impl BasisSettings {
+    /// Checks every setting against basisu's ranges (the crate asserts on them).
+    ///
+    /// # Errors
+    /// The first setting out of its range, named.
+    pub fn check(&self) -> Result<()> {
+        ensure!(
+            (basis_universal::UASTC_QUALITY_MIN..=basis_universal::UASTC_QUALITY_MAX)
+                .contains(&self.uastc_level),
+            "UASTC level {} is not in 0..=4",
+            self.uastc_level
+        );
+        if let Some(r) = self.uastc_rdo {
+            ensure!(
+                (0.001..=50.0).contains(&r),
+                "UASTC RDO quality scalar {r} is not in 0.001..=50"
+            );
+        }
+        ensure!(
+            (basis_universal::ETC1S_QUALITY_MIN..=basis_universal::ETC1S_QUALITY_MAX)
+                .contains(&self.etc1s_quality),
+            "ETC1S quality {} is not in 1..=255",
+            self.etc1s_quality
+        );
+        Ok(())
+    }
+}
+
 /// One texture: its `.basis` file, the bytes it ships as, and its transcode.
 #[derive(Clone, Debug)]
 pub struct BasisTexture {
@@ -76,8 +126,21 @@ pub fn measure(
     set: &TextureSetData,
     mode: BasisMode,
 ) -> Result<Measurement> {
+    measure_with(name, set, mode, &BasisSettings::default())
+}
+
+/// [`measure`] with `settings`.
+///
+/// # Errors
+/// A setting out of basisu's range, or basisu failing to encode or transcode a texture.
+pub fn measure_with(
+    name: impl Into<String>,
+    set: &TextureSetData,
+    mode: BasisMode,
+    settings: &BasisSettings,
+) -> Result<Measurement> {
     let start = Instant::now();
-    let encoded = encode(set, mode)?;
+    let encoded = encode_with(set, mode, settings)?;
     let seconds = start.elapsed().as_secs_f64();
     let disk: u64 = encoded.textures.iter().map(|t| t.disk_bytes).sum();
     let memory: u64 = encoded.textures.iter().map(|t| t.bc.bytes()).sum();
@@ -113,6 +176,27 @@ fn source_format(mode: BasisMode) -> &'static str {
 /// # Errors
 /// basisu failing to encode or transcode a texture.
 pub fn encode(set: &TextureSetData, mode: BasisMode) -> Result<BasisEncoded> {
+    encode_with(set, mode, &BasisSettings::default())
+}
+
+/// [`encode`] with `settings`.
+///
+/// # Errors
+/// A setting out of basisu's range, a set too large for it, basisu failing to encode or
+/// transcode a texture.
+pub fn encode_with(
+    set: &TextureSetData,
+    mode: BasisMode,
+    settings: &BasisSettings,
+) -> Result<BasisEncoded> {
+    settings.check()?;
+    let most = basis_universal::TEXTURE_DIMENSION_MAX;
+    ensure!(
+        set.width <= most && set.height <= most,
+        "Basis Universal encodes textures of at most {most} texels a side, not {}x{}",
+        set.width,
+        set.height
+    );
     let t = crate::model::texture_set_of(set, set.mips.len() as u32, Default::default());
     let c = t.channels.len();
     let channels: Vec<BcChannel> = t.channels.iter().map(BcChannel::from).collect();
@@ -129,7 +213,7 @@ pub fn encode(set: &TextureSetData, mode: BasisMode) -> Result<BasisEncoded> {
             .iter()
             .map(|m| (m.width, m.height, rgba8(&plan, &m.data, c)))
             .collect();
-        let file = encode_file(&images, mode, plan.srgb, normal)
+        let file = encode_file(&images, mode, settings, plan.srgb, normal)
             .with_context(|| format!("Basis Universal encoding {}", plan.name))?;
         let disk_bytes = match mode {
             BasisMode::Uastc => zstd::bulk::compress(&file, ZSTD_LEVEL)
@@ -193,6 +277,7 @@ fn rgba8(plan: &BcTexturePlan, data: &[f32], c: usize) -> Vec<u8> {
 fn encode_file(
     images: &[(u32, u32, Vec<u8>)],
     mode: BasisMode,
+    settings: &BasisSettings,
     srgb: bool,
     normal: bool,
 ) -> Result<Vec<u8>> {
@@ -200,12 +285,12 @@ fn encode_file(
     match mode {
         BasisMode::Uastc => {
             params.set_basis_format(BasisTextureFormat::UASTC4x4);
-            params.set_uastc_quality_level(UASTC_LEVEL);
-            params.set_rdo_uastc(Some(UASTC_RDO));
+            params.set_uastc_quality_level(settings.uastc_level);
+            params.set_rdo_uastc(settings.uastc_rdo);
         }
         BasisMode::Etc1s => {
             params.set_basis_format(BasisTextureFormat::ETC1S);
-            params.set_etc1s_quality_level(ETC1S_QUALITY);
+            params.set_etc1s_quality_level(settings.etc1s_quality);
         }
     }
     params.set_color_space(if srgb {

@@ -3,13 +3,16 @@
 use anyhow::{Result, bail};
 use ntc_train::eval;
 use ntc_train::io::load::{self, LoadOptions};
-use ntc_train::tools::baseline;
+use ntc_train::tools::baseline::{self, Baseline, BasisMode, basis};
 
 use super::{read_material, with_threads};
 use crate::args::EvalArgs;
 
 pub fn run(args: &EvalArgs) -> Result<()> {
     let label = args.file.display().to_string();
+    if args.baseline.is_none() && (args.uastc_rdo.is_some() || args.etc1s_quality.is_some()) {
+        bail!("--uastc-rdo and --etc1s-quality go with --baseline basis-uastc|basis-etc1s");
+    }
     if let Some(profile) = args.transcode {
         let (Some(dir), None) = (&args.material, args.baseline) else {
             bail!(
@@ -34,10 +37,13 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     let measured = match (args.baseline, &args.material) {
         (Some(b), None) => {
+            let settings = basis_settings(args, b)?;
             let options = LoadOptions::default();
             let data = load::load(&load::discover(&args.file, &options)?, &options)?;
-            with_threads(args.threads, || {
-                baseline::measure_baseline(format!("{b} {label}"), &data, b)
+            let name = format!("{b} {label}");
+            with_threads(args.threads, || match (b, settings) {
+                (Baseline::Basis(mode), Some(s)) => basis::measure_with(name, &data, mode, &s),
+                _ => baseline::measure_baseline(name, &data, b),
             })??
         }
         (Some(_), Some(_)) => bail!(
@@ -59,4 +65,23 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         print!("{measured}");
     }
     Ok(())
+}
+
+/// The Basis settings `--uastc-rdo` and `--etc1s-quality` ask for, `None` without them; an
+/// error for one that does not go with `baseline`.
+fn basis_settings(args: &EvalArgs, baseline: Baseline) -> Result<Option<basis::BasisSettings>> {
+    let mut s = basis::BasisSettings::default();
+    if let Some(rdo) = args.uastc_rdo {
+        if baseline != Baseline::Basis(BasisMode::Uastc) {
+            bail!("--uastc-rdo goes with --baseline basis-uastc");
+        }
+        s.uastc_rdo = rdo.0;
+    }
+    if let Some(q) = args.etc1s_quality {
+        if baseline != Baseline::Basis(BasisMode::Etc1s) {
+            bail!("--etc1s-quality goes with --baseline basis-etc1s");
+        }
+        s.etc1s_quality = q;
+    }
+    Ok((args.uastc_rdo.is_some() || args.etc1s_quality.is_some()).then_some(s))
 }

@@ -131,3 +131,12 @@ fn the_rates_are_the_shipped_files_and_the_blocks() {
         );
     }
 }
+
+#[test]
+fn a_set_basisu_cannot_encode_is_an_error_that_says_why() {
+    let set = material(16385, 4);
+    for mode in BasisMode::ALL {
+        let e = measure("wide", &set, mode).unwrap_err().to_string();
+        assert!(e.contains("16384") && e.contains("16385x4"), "{e}");
+    }
+}
