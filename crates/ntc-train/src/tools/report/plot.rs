@@ -77,7 +77,7 @@ pub fn plot(rows: &[Row]) -> Result<image::RgbImage> {
 
 /// Draws PSNR over `rate` as an RGB8 image of [`PLOT_SIZE`]: every run as a small point,
 /// the mean over the sets of each codec as a large one (NTC profiles joined as a curve; on
-/// disk, BC's plain blocks as a hollow marker beside its KTX2 + zstd files), and at
+/// disk, BC's plain blocks as a cross beside its KTX2 + zstd files), and at
 /// [`Rate::Stored`] the paper's Table 3 in grey.
 ///
 /// # Errors
@@ -285,15 +285,16 @@ fn draw_means(chart: &mut Chart<'_, '_>, rows: &[Row], rate: Rate) -> Result<()>
             .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, col.filled()));
         if rate == Rate::Disk && matches!(c, Codec::Bc { .. }) {
             let (plain, _) = mean_at(rows, c, Rate::Stored);
+            // (plotters fills every triangle: a cross tells the plain blocks apart.)
             chart
-                .draw_series(std::iter::once(TriangleMarker::new(
+                .draw_series(std::iter::once(Cross::new(
                     (plain, p),
-                    9,
-                    col.stroke_width(2),
+                    7,
+                    col.stroke_width(3),
                 )))
                 .map_err(|e| error(&e))?
                 .label(format!("{}, plain blocks, mean", c.label()))
-                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, col.stroke_width(2)));
+                .legend(move |(x, y)| Cross::new((x + 10, y), 5, col.stroke_width(3)));
         }
     }
     Ok(())
