@@ -17,7 +17,7 @@ mod options;
 mod outcome;
 pub mod profile;
 mod rate;
-mod run;
+pub(crate) mod run;
 pub mod search;
 mod target;
 

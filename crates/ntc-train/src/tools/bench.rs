@@ -3,12 +3,13 @@
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context as _, Result, ensure};
 
 use crate::io::load::TextureSetData;
 use crate::kernels::{Kernel, Simd};
 use crate::model::Model;
 use crate::model::Shape;
+use crate::pipeline::Options;
 use crate::train::{TrainConfig, init_model, train};
 
 /// FLOPs of the MLP per texel-sample in training, counting a multiply-add as 2: the forward
@@ -64,6 +65,64 @@ pub fn measure_training(
     Ok(Throughput {
         samples_per_second: samples,
         gflops: samples * training_flops_per_sample(&model) / 1e9,
+    })
+}
+
+/// A real set's training throughput on the path `ntc compress` runs: the shape fitted to
+/// `options`' rate for `data`, the latents started from the data, the trainer's schedule
+/// (batch growth, importance sampling, the latent passes, the rounded tail), with
+/// `kernel`.
+#[derive(Clone, Copy, Debug)]
+pub struct SetThroughput {
+    /// Texel-samples per second and GFLOP/s.
+    pub throughput: Throughput,
+    /// The fitted model's MLP multiply-adds per texel (its FLOPs differ from a synthetic
+    /// run's at the same profile, as its layer widths do).
+    pub multiply_adds: u64,
+}
+
+/// Trains `data` as [`crate::pipeline::compress_set`] does for `options` (their `steps` are
+/// the steps timed), on fresh models, twice: for a fifth of the steps (at least 10), and
+/// for that many more. The throughput is the difference of the two runs' texel-samples
+/// over the difference of their loop times, so the one-time costs (threads, first touches
+/// of the gradient and optimiser buffers) cancel, as the synthetic figure's warm-up
+/// excludes them; loading, the shape fit, initialisation and packing are outside both.
+///
+/// # Errors
+/// Options without `steps`, a kernel this CPU lacks, or a run that fails.
+pub fn measure_set(
+    data: &TextureSetData,
+    options: &Options,
+    kernel: Kernel,
+) -> Result<SetThroughput> {
+    let steps = options.train.steps.context("the steps to time")?;
+    let warm = (steps / 5).max(10);
+    let chosen = options.choose_shape(data)?;
+    let fit = data.network_view();
+    let run = |steps: u32| -> Result<(crate::train::TrainReport, Model)> {
+        let mut model = crate::pipeline::run::fresh_model(data, options, &chosen.shape);
+        ensure!(
+            model.set_kernel(kernel),
+            "{kernel:?} is not supported on this CPU"
+        );
+        let config = TrainConfig {
+            steps: Some(steps),
+            time_budget: None,
+            ..options.train.clone()
+        };
+        Ok((train(&mut model, &fit, &config, |_| {})?, model))
+    };
+    let (short, _) = run(warm)?;
+    let (long, model) = run(warm + steps)?;
+    let dt = (long.elapsed.as_secs_f64() - short.elapsed.as_secs_f64())
+        .max(1e-3 * long.elapsed.as_secs_f64());
+    let samples = (long.texel_samples - short.texel_samples) as f64 / dt;
+    Ok(SetThroughput {
+        throughput: Throughput {
+            samples_per_second: samples,
+            gflops: samples * training_flops_per_sample(&model) / 1e9,
+        },
+        multiply_adds: model.multiply_adds(),
     })
 }
 

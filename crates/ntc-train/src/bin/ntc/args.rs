@@ -521,6 +521,11 @@ pub struct BenchTrainArgs {
     /// `amx`).
     #[arg(long)]
     pub kernel: Option<Kernel>,
+    /// Also train this material folder or manifest (repeatable) on the path `ntc compress`
+    /// runs (its rate fit, initialisation and schedule, seed 1), with the same profile,
+    /// steps, batch, threads and kernel, and report it beside the synthetic figure.
+    #[arg(long = "set", value_name = "MATERIAL")]
+    pub sets: Vec<PathBuf>,
 }
 
 #[derive(Args, Debug)]
