@@ -82,7 +82,7 @@ fn profile_table(
             )?;
             print_row(&format!("{kernel:?}"), kernel, t, m, peak, None);
             for real in reals {
-                let (r, multiply_adds) = measure_real(args, real, profile, kernel, t)?;
+                let (r, multiply_adds, peak) = measure_real(args, real, profile, kernel, t)?;
                 let label = format!("  {}: {multiply_adds} MAC", real.name);
                 print_row(&label, kernel, t, r, peak, Some(r.gflops / m.gflops));
             }
@@ -108,14 +108,16 @@ fn kernels(args: &BenchTrainArgs) -> Result<Vec<Kernel>> {
     })
 }
 
-/// The best of `--repeats` measurements of a real set on the compress path.
+/// The best of `--repeats` measurements of a real set on the compress path, and the best
+/// peak of the kernel's unit measured between them (the machine is shared: a peak taken
+/// beside the synthetic rows would not be this row's).
 fn measure_real(
     args: &BenchTrainArgs,
     real: &RealSet,
     profile: Profile,
     kernel: Kernel,
     threads: usize,
-) -> Result<(Throughput, u64)> {
+) -> Result<(Throughput, u64, Option<f64>)> {
     let options = Options {
         profile,
         train: train::TrainConfig {
@@ -128,7 +130,11 @@ fn measure_real(
         ..Default::default()
     };
     let mut best: Option<bench::SetThroughput> = None;
+    let mut peak: Option<f64> = None;
     for _ in 0..args.repeats.max(1) {
+        if let Some(p) = bench::peak_for(kernel, threads) {
+            peak = Some(peak.map_or(p, |q| q.max(p)));
+        }
         let m = bench::measure_set(&real.data, &options, kernel)
             .with_context(|| format!("training {}", real.name))?;
         if best.is_none_or(|b| m.throughput.samples_per_second > b.throughput.samples_per_second) {
@@ -136,7 +142,7 @@ fn measure_real(
         }
     }
     let best = best.expect("at least one repeat");
-    Ok((best.throughput, best.multiply_adds))
+    Ok((best.throughput, best.multiply_adds, peak))
 }
 
 fn print_row(
