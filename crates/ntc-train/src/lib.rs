@@ -69,6 +69,7 @@
 pub mod kernels;
 pub mod eval;
 pub mod io;
+mod mem;
 pub mod model;
 pub mod pipeline;
 pub mod rng;

@@ -88,11 +88,11 @@ impl LatentGrad {
     /// Allocates the gradient for `grid` if it is not yet.
     pub fn ensure(&mut self, grid: &LatentGrid) {
         if self.values.len() != grid.values.len() {
-            self.values = vec![0.0; grid.values.len()];
+            self.values = crate::mem::zeros(grid.values.len());
         }
         let words = grid.cells().div_ceil(64);
         if self.touched.len() != words {
-            self.touched = vec![0; words];
+            self.touched = crate::mem::zeros(words);
         }
     }
 

@@ -21,8 +21,8 @@ pub(super) const EPS: f32 = 1e-8;
 impl Adam {
     pub(super) fn new(len: usize) -> Adam {
         Adam {
-            m: vec![0.0; len],
-            v: vec![0.0; len],
+            m: crate::mem::zeros(len),
+            v: crate::mem::zeros(len),
             t: 0,
         }
     }

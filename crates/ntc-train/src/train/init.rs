@@ -29,9 +29,10 @@ pub fn init_model(data: &TextureSetData, shape: &Shape, seed: u64) -> Model {
                     values: Vec::new(),
                 };
                 let (lo, hi) = g.range();
-                g.values = (0..w as usize * h as usize * channels as usize)
-                    .map(|_| rng.uniform(-init, init).clamp(lo, hi))
-                    .collect();
+                g.values = crate::mem::zeros(w as usize * h as usize * channels as usize);
+                for v in &mut g.values {
+                    *v = rng.uniform(-init, init).clamp(lo, hi);
+                }
                 g
             };
             ModelLevel {

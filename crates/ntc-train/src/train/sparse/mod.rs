@@ -219,7 +219,7 @@ impl Sparse {
             return;
         }
         if self.last.len() != grid.cells() {
-            self.last = vec![0; grid.cells()];
+            self.last = crate::mem::zeros(grid.cells());
         }
         let (c1, c2) = adam.advance();
         let t = adam.t;
