@@ -229,8 +229,9 @@ pub struct Measurement {
     /// BC: one entry per texture.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub textures: Vec<TextureBytes>,
-    /// BC: the rate NTC aims at against this baseline, a third of its bits (what to give
-    /// `ntc compress --bppc`).
+    /// BC: the rate NTC aims at against this baseline (what to give `ntc compress
+    /// --bppc`): a quarter of BC high's bits, a third of the other profiles'
+    /// (`tools::baseline::BcAim`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ntc_target_bppc: Option<f64>,
 }
@@ -317,9 +318,14 @@ impl fmt::Display for Measurement {
             self.disk_bppc, self.disk_bytes, self.memory_bppc, self.memory_bytes
         )?;
         if let Some(x) = self.ntc_target_bppc {
+            let fraction = if (self.bppc / x).round() == 4.0 {
+                "a quarter"
+            } else {
+                "a third"
+            };
             writeln!(
                 f,
-                "NTC's aim, a third of these bits: ntc compress --bppc {x:.3}"
+                "NTC's aim, {fraction} of these bits: ntc compress --bppc {x:.3}"
             )?;
         }
         if !self.textures.is_empty() {

@@ -638,7 +638,7 @@ fn eval_baseline_measures_bc_profiles_by_the_same_definitions() {
     assert!(has(&medium, "Test_roughness.png", "BC4"));
     assert!(has(&medium, "Test_height.png", "BC4"));
     assert!(has(&high, "Test_color.png", "BC7"), "{high}");
-    for j in [&medium, &high] {
+    for (j, divisor) in [(&medium, 3.0), (&high, 4.0)] {
         // Every block of every mip (32, 16, 8, 4, 2, 1: 64 + 16 + 4 + 1 + 1 + 1 blocks).
         let block_bytes: u64 = formats(j)
             .iter()
@@ -655,9 +655,9 @@ fn eval_baseline_measures_bc_profiles_by_the_same_definitions() {
         assert_eq!(sum, bytes);
         let bppc = j["bppc"].as_f64().unwrap();
         assert!((bppc - bytes as f64 * 8.0 / (32.0 * 32.0 * 8.0)).abs() < 1e-9);
-        // The figure NTC aims at: a third of the bits.
+        // The figure NTC aims at: a third of BC medium's bits, a quarter of BC high's.
         let aim = j["ntc_target_bppc"].as_f64().unwrap();
-        assert!((aim - bppc / 3.0).abs() < 1e-12, "{aim} of {bppc}");
+        assert!((aim - bppc / divisor).abs() < 1e-12, "{aim} of {bppc}");
         let psnr = j["psnr"].as_f64().unwrap();
         assert!(psnr > 25.0 && psnr < 80.0, "PSNR {psnr}");
         assert_eq!(j["psnr_per_channel"].as_object().unwrap().len(), 8);
@@ -669,6 +669,11 @@ fn eval_baseline_measures_bc_profiles_by_the_same_definitions() {
     let o = ntc(&["eval", "--baseline", "bc-high", mat.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("Test_normal.png") && stdout(&o).contains("BC7"));
+    assert!(
+        stdout(&o).contains("NTC's aim, a quarter of these bits"),
+        "{}",
+        stdout(&o)
+    );
 
     // Misuse is named.
     let o = ntc(&[
@@ -752,31 +757,32 @@ fn report_runs_codecs_and_agrees_with_eval() {
     let e: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert!((e["psnr"].as_f64().unwrap() - rows[1]["psnr"].as_f64().unwrap()).abs() < 1e-9);
     assert_eq!(e["bytes"], rows[1]["bytes"]);
-    // `ntc eval --baseline bc-medium SET --json`, parsed.
-    let bc_medium = |set: &std::path::Path| -> serde_json::Value {
+    // `ntc eval --baseline PROFILE SET --json`, parsed.
+    let bc = |profile: &str, set: &std::path::Path| -> serde_json::Value {
         let o = ntc(&[
             "eval",
             "--baseline",
-            "bc-medium",
+            profile,
             set.to_str().unwrap(),
             "--json",
         ]);
         serde_json::from_str(&stdout(&o)).unwrap()
     };
-    let b = bc_medium(&mat);
+    let b = bc("bc-medium", &mat);
     assert!((b["psnr"].as_f64().unwrap() - rows[0]["psnr"].as_f64().unwrap()).abs() < 1e-9);
     assert_eq!(b["bytes"], rows[0]["bytes"]);
 
     // Nothing is replaced without --force; bad sets fail before any work.
     assert_fails(&args(&[]), "already exists");
 
-    // At a third of BC medium's rate: BC medium is encoded for it though no baseline is
-    // asked for, and the NTC file is within the rate tolerance of the figure `eval` gives
-    // (on a set large enough for that rate: at 32^2 the network alone is 12 BPPC).
+    // At a third of BC medium's rate and a quarter of BC high's: the BC profiles are
+    // encoded for them though no baseline is asked for, and each NTC file is within the
+    // rate tolerance of the figure `eval` gives (on a set large enough for that rate: at
+    // 32^2 the network alone is 12 BPPC).
     let big = t.path("Big");
     std::fs::create_dir_all(&big).unwrap();
     write_material(&big, 256);
-    let b = bc_medium(&big);
+    let (medium, high) = (bc("bc-medium", &big), bc("bc-high", &big));
     let third = t.path("third");
     let o = ntc(&[
         "report",
@@ -788,6 +794,7 @@ fn report_runs_codecs_and_agrees_with_eval() {
         "--baselines",
         "",
         "--third-of-bc-medium",
+        "--quarter-of-bc-high",
         "--time-budget",
         "20",
         "--steps",
@@ -797,7 +804,8 @@ fn report_runs_codecs_and_agrees_with_eval() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("[2/2] Big NTC 1/3 BC medium"),
+        stderr(&o).contains("[3/4] Big NTC 1/3 BC medium")
+            && stderr(&o).contains("[4/4] Big NTC 1/4 BC high"),
         "{}",
         stderr(&o)
     );
@@ -805,16 +813,53 @@ fn report_runs_codecs_and_agrees_with_eval() {
         serde_json::from_str(&std::fs::read_to_string(third.join("results.json")).unwrap())
             .unwrap();
     let rows = json["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 2);
-    assert_eq!(rows[0]["codec"]["kind"], "bc");
-    assert_eq!(rows[1]["codec"]["profile"], "1/3 BC medium");
-    let aim = b["ntc_target_bppc"].as_f64().unwrap();
-    let got = rows[1]["bppc"].as_f64().unwrap();
-    assert!((got / aim - 1.0).abs() <= 0.02, "{got} BPPC for {aim}");
-    assert!(third.join("ntc").join("Big_third-bc-medium.ntc").exists());
+    assert_eq!(rows.len(), 4);
+    assert_eq!(rows[0]["codec"]["profile"], "bc-medium");
+    assert_eq!(rows[1]["codec"]["profile"], "bc-high");
+    for (row, label, bc, tag) in [
+        (&rows[2], "1/3 BC medium", &medium, "third-bc-medium"),
+        (&rows[3], "1/4 BC high", &high, "quarter-bc-high"),
+    ] {
+        assert_eq!(row["codec"]["profile"], label);
+        let aim = bc["ntc_target_bppc"].as_f64().unwrap();
+        let got = row["bppc"].as_f64().unwrap();
+        assert!(
+            (got / aim - 1.0).abs() <= 0.02,
+            "{label}: {got} BPPC for {aim}"
+        );
+        assert!(third.join("ntc").join(format!("Big_{tag}.ntc")).exists());
+    }
+    assert!(
+        (high["ntc_target_bppc"].as_f64().unwrap() * 4.0 - high["bppc"].as_f64().unwrap()).abs()
+            < 1e-9
+    );
     let md = std::fs::read_to_string(third.join("report.md")).unwrap();
     assert!(md.contains("--profiles '' --baselines ''"), "{md}");
     assert!(md.contains("| Big | "), "{md}");
+    assert!(
+        md.contains("NTC 1/4 BC high: trained for a quarter of each set's bc-high BPPC"),
+        "{md}"
+    );
+    // Against BC high, the quarter's row is at a quarter of its size.
+    let high_table = &md[md
+        .find("## NTC against BC high")
+        .expect("the BC high section")..];
+    let big_row = high_table
+        .lines()
+        .find(|l| l.starts_with("| Big |"))
+        .unwrap();
+    let quarter: f64 = big_row
+        .split('|')
+        .nth(3)
+        .unwrap()
+        .split(" at ")
+        .nth(1)
+        .unwrap()
+        .trim()
+        .trim_end_matches('x')
+        .parse()
+        .unwrap();
+    assert!((quarter - 0.25).abs() <= 0.011, "{big_row}");
     let o = ntc(&[
         "report",
         mat.to_str().unwrap(),

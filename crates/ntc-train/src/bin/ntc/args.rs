@@ -557,6 +557,10 @@ pub struct ReportArgs {
     /// bc-medium`'s `ntc_target_bppc`), as `--bppc` would: the row `NTC 1/3 BC medium`.
     #[arg(long)]
     pub third_of_bc_medium: bool,
+    /// Also train NTC at a quarter of each set's BC high rate (`ntc eval --baseline
+    /// bc-high`'s `ntc_target_bppc`), as `--bppc` would: the row `NTC 1/4 BC high`.
+    #[arg(long)]
+    pub quarter_of_bc_high: bool,
     /// Training time per NTC run, in seconds.
     #[arg(long, value_name = "SECS", default_value = "100", value_parser = time_budget)]
     pub time_budget: Duration,

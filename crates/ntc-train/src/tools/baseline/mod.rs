@@ -21,6 +21,7 @@ use ntc_format::bc::{BcChannel, BcTexturePlan, bc_layout, prefer_split, split_al
 use rayon::prelude::*;
 
 #[cfg(feature = "basis")]
+mod aim;
 pub mod basis;
 pub mod bcfile;
 mod kind;
@@ -28,6 +29,7 @@ mod kind;
 use crate::eval::{self, Codec, Measurement, TextureBytes};
 use crate::io::load::TextureSetData;
 
+pub use aim::BcAim;
 pub use kind::{Baseline, BasisMode, measure_baseline};
 pub use ntc_format::bc::{BcEncoderPreset, BcFormat, BcProfile};
 
@@ -108,7 +110,7 @@ pub fn measure(name: impl Into<String>, set: &TextureSetData, profile: BcProfile
     let mut m = Measurement::new(name, codec, set, encoded.bytes(), &quality);
     m.set_rates(disk, encoded.bytes());
     m.seconds = Some(seconds);
-    m.ntc_target_bppc = Some(m.bppc / 3.0);
+    m.ntc_target_bppc = Some(m.bppc / BcAim::of(profile).divisor());
     m.textures = texture_bytes(&encoded);
     m
 }

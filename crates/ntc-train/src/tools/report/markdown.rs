@@ -1,5 +1,5 @@
 //! The report's markdown: means over the sets beside the paper's, a row per run, NTC
-//! against BC medium, and PSNR per channel.
+//! against BC medium and BC high, and PSNR per channel.
 
 use std::fmt::Write as _;
 
@@ -70,8 +70,8 @@ fn rates(rows: &[Row], codecs: &[Codec]) -> String {
     s
 }
 
-/// The markdown report: means, a row per (set, codec), NTC against BC medium, and per-channel
-/// PSNR. `preamble` (how it was made) goes first.
+/// The markdown report: means, a row per (set, codec), NTC against BC medium and BC high
+/// (where they ran), and per-channel PSNR. `preamble` (how it was made) goes first.
 pub fn markdown(rows: &[Row], preamble: &str) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "{preamble}");
@@ -120,41 +120,19 @@ pub fn markdown(rows: &[Row], preamble: &str) -> String {
             r.steps.map_or("-".to_string(), |n| n.to_string())
         );
     }
-    let medium = Codec::Bc {
-        profile: BcProfile::Medium.name().to_string(),
-    };
     let ntc: Vec<&Codec> = codecs
         .iter()
         .filter(|c| matches!(c, Codec::Ntc { .. }))
         .collect();
-    if codecs.contains(&medium) && !ntc.is_empty() {
-        let _ = writeln!(
-            s,
-            "\n## NTC against BC medium\n\nPSNR difference (NTC - BC medium) and size as a fraction of BC medium's.\n"
-        );
-        let _ = write!(s, "| set |");
-        for c in &ntc {
-            let _ = write!(s, " {} |", c.label());
-        }
-        let _ = writeln!(s, "\n|---|{}", "---|".repeat(ntc.len()));
-        for set in &sets {
-            let find = |c: &Codec| rows.iter().find(|r| r.set == *set && &r.codec == c);
-            let Some(bc) = find(&medium) else { continue };
-            let _ = write!(s, "| {set} |");
-            for c in &ntc {
-                match find(c) {
-                    Some(r) => {
-                        let _ = write!(
-                            s,
-                            " {:+.2} dB at {:.2}x |",
-                            r.psnr - bc.psnr,
-                            r.bppc / bc.bppc
-                        );
-                    }
-                    None => s.push_str(" - |"),
-                }
-            }
-            s.push('\n');
+    for (profile, name) in [
+        (BcProfile::Medium, "BC medium"),
+        (BcProfile::High, "BC high"),
+    ] {
+        let bc = Codec::Bc {
+            profile: profile.name().to_string(),
+        };
+        if codecs.contains(&bc) && !ntc.is_empty() {
+            against(&mut s, rows, &sets, &ntc, &bc, name);
         }
     }
     let _ = writeln!(s, "\n## PSNR per channel (dB)\n");
@@ -175,4 +153,37 @@ pub fn markdown(rows: &[Row], preamble: &str) -> String {
         s.push('\n');
     }
     s
+}
+
+/// The section "NTC against `name`": per set, each NTC row's PSNR minus the BC row's and
+/// its size as a fraction of the BC row's.
+fn against(s: &mut String, rows: &[Row], sets: &[&str], ntc: &[&Codec], bc: &Codec, name: &str) {
+    let _ = writeln!(
+        s,
+        "\n## NTC against {name}\n\nPSNR difference (NTC - {name}) and size as a fraction of {name}'s.\n"
+    );
+    let _ = write!(s, "| set |");
+    for c in ntc {
+        let _ = write!(s, " {} |", c.label());
+    }
+    let _ = writeln!(s, "\n|---|{}", "---|".repeat(ntc.len()));
+    for set in sets {
+        let find = |c: &Codec| rows.iter().find(|r| r.set == *set && r.codec == *c);
+        let Some(base) = find(bc) else { continue };
+        let _ = write!(s, "| {set} |");
+        for c in ntc {
+            match find(c) {
+                Some(r) => {
+                    let _ = write!(
+                        s,
+                        " {:+.2} dB at {:.2}x |",
+                        r.psnr - base.psnr,
+                        r.bppc / base.bppc
+                    );
+                }
+                None => s.push_str(" - |"),
+            }
+        }
+        s.push('\n');
+    }
 }

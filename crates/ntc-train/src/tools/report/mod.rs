@@ -10,7 +10,7 @@ use anyhow::{Context as _, Result, ensure};
 use crate::io::load::{self, LoadOptions, MapSpec, TextureSetData};
 use crate::pipeline::profile::Profile;
 use crate::pipeline::{self, Options};
-use crate::tools::baseline::{self, Baseline, BcProfile};
+use crate::tools::baseline::{self, Baseline, BcAim, BcProfile};
 use crate::train::TrainConfig;
 
 mod markdown;
@@ -35,27 +35,25 @@ pub struct ReportConfig {
     pub transcode: Option<BcProfile>,
     /// Training settings for every NTC run (its `time_budget` is the per-run budget).
     pub train: TrainConfig,
-    /// Also train NTC at a third of each set's BC medium rate (its
-    /// [`Measurement::ntc_target_bppc`], the figure `ntc eval --baseline bc-medium` gives),
-    /// the comparison the project's quality aim is stated in. BC medium is encoded for it
-    /// even when `baselines` leaves it out.
-    pub third_of_bc_medium: bool,
+    /// Also train NTC at these fractions of each set's BC rate (a third of BC medium's, a
+    /// quarter of BC high's: the figures `ntc eval --baseline` gives as
+    /// [`Measurement::ntc_target_bppc`]), the comparisons the project's quality aims are
+    /// stated in. The BC profile is encoded for it even when `baselines` leaves it out.
+    pub aims: Vec<BcAim>,
 }
 
 impl ReportConfig {
     /// How many runs (codecs) one set takes.
     pub fn runs_per_set(&self) -> usize {
-        let extra_medium = !self.baselines.contains(&Baseline::Bc(BcProfile::Medium));
-        let ntc = self.profiles.len() + usize::from(self.third_of_bc_medium);
-        ntc * (1 + usize::from(self.transcode.is_some()))
-            + self.baselines.len()
-            + usize::from(self.third_of_bc_medium && extra_medium)
+        let extra = self
+            .aims
+            .iter()
+            .filter(|a| !self.baselines.contains(&Baseline::Bc(a.profile())))
+            .count();
+        let ntc = self.profiles.len() + self.aims.len();
+        ntc * (1 + usize::from(self.transcode.is_some())) + self.baselines.len() + extra
     }
 }
-
-/// The NTC profile name of [`ReportConfig::third_of_bc_medium`]'s runs (their label is
-/// `NTC 1/3 BC medium`).
-pub const THIRD_OF_BC_MEDIUM: &str = "1/3 BC medium";
 
 /// An NTC material a report kept from an earlier, interrupted run of it (`--resume`).
 #[derive(Clone, Debug)]
@@ -69,7 +67,7 @@ pub struct Kept {
 }
 
 /// What [`run_set`] does with NTC materials, each named for its file by the profile or
-/// `third-bc-medium`.
+/// the aim's tag (`third-bc-medium`, [`BcAim::tag`]).
 pub trait Store {
     /// The material an earlier run kept under `tag`, to be measured instead of trained.
     ///
@@ -103,8 +101,8 @@ pub fn run_set(
         done(&r);
         rows.push(r);
     }
-    // (options, what a failure names, the kept file's tag: the profile or third-bc-medium).
-    let mut runs: Vec<(Options, String, &str)> = config
+    // (options, what a failure names, the kept file's tag, the row's NTC profile name).
+    let mut runs: Vec<(Options, String, &str, &str)> = config
         .profiles
         .iter()
         .map(|&profile| {
@@ -113,36 +111,41 @@ pub fn run_set(
                 train: config.train.clone(),
                 ..Options::default()
             };
-            (options, format!("profile {profile}"), profile.name())
+            (
+                options,
+                format!("profile {profile}"),
+                profile.name(),
+                profile.name(),
+            )
         })
         .collect();
-    if config.third_of_bc_medium {
-        let medium = Codec::Bc {
-            profile: BcProfile::Medium.name().to_string(),
+    for &aim in &config.aims {
+        let bc = Codec::Bc {
+            profile: aim.profile().name().to_string(),
         };
-        let aim = match rows.iter().find(|r| r.codec == medium) {
-            Some(r) => r.ntc_target_bppc,
+        let bppc = match rows.iter().find(|r| r.codec == bc) {
+            Some(r) => r.bppc,
             None => {
-                let r = baseline::measure(name, set, BcProfile::Medium);
+                let r = baseline::measure(name, set, aim.profile());
                 done(&r);
-                let aim = r.ntc_target_bppc;
+                let bppc = r.bppc;
                 rows.push(r);
-                aim
+                bppc
             }
-        }
-        .context("BC medium's measurement has no NTC target rate")?;
+        } / aim.divisor();
         let options = Options {
-            bppc: Some(aim),
+            bppc: Some(bppc),
             train: config.train.clone(),
             ..Options::default()
         };
-        runs.push((
-            options,
-            format!("{aim:.3} BPPC (a third of BC medium's)"),
-            "third-bc-medium",
-        ));
+        let what = format!(
+            "{bppc:.3} BPPC ({} of {}'s)",
+            aim.fraction(),
+            aim.profile().name()
+        );
+        runs.push((options, what, aim.tag(), aim.label()));
     }
-    for (options, what, tag) in runs {
+    for (options, what, tag, ntc_profile) in runs {
         let (material, mut r) = match store.kept(tag)? {
             Some(kept) => {
                 let decoded = crate::decode(&kept.material, crate::Mips::All).mips;
@@ -159,10 +162,7 @@ pub fn run_set(
                 (compressed.material, r)
             }
         };
-        let ntc_profile = match options.bppc {
-            Some(_) => THIRD_OF_BC_MEDIUM.to_string(),
-            None => options.profile.name().to_string(),
-        };
+        let ntc_profile = ntc_profile.to_string();
         r.codec = Codec::Ntc {
             profile: ntc_profile.clone(),
         };
@@ -237,10 +237,9 @@ impl Store for Folder<'_> {
         let bytes = ntc_format::read_bounded(&path, limits.max_file_size)?;
         let material = ntc_format::Material::from_bytes(&bytes, &limits)
             .with_context(|| format!("{} is not a valid .ntc file", path.display()))?;
-        let profile = if tag == "third-bc-medium" {
-            THIRD_OF_BC_MEDIUM
-        } else {
-            tag
+        let profile: &str = match BcAim::from_tag(tag) {
+            Some(aim) => aim.label(),
+            None => tag,
         };
         let seconds = self
             .earlier
@@ -398,11 +397,16 @@ fn preamble(run: &ReportRun, machine: &str, minutes: f64) -> String {
             .join(" "),
         config.train.seed,
         config.train.batch,
-        if config.third_of_bc_medium {
-            " NTC 1/3 BC medium: trained for a third of each set's BC medium BPPC (as `--bppc`)."
-        } else {
-            ""
-        },
+        config
+            .aims
+            .iter()
+            .map(|a| format!(
+                " NTC {}: trained for {} of each set's {} BPPC (as `--bppc`).",
+                a.label(),
+                a.fraction(),
+                a.profile().name()
+            ))
+            .collect::<String>(),
         basis_settings(&config.baselines),
     )
 }

@@ -1,6 +1,7 @@
 //! `ntc report`: NTC profiles and BC baselines over many sets.
 
 use anyhow::Result;
+use ntc_train::tools::baseline::BcAim;
 use ntc_train::tools::report::{ReportConfig, ReportRun};
 use ntc_train::train::TrainConfig;
 
@@ -29,7 +30,13 @@ pub fn run(args: &ReportArgs) -> Result<()> {
             baselines: args.baselines.0.clone(),
             transcode: args.transcode,
             train: options.train,
-            third_of_bc_medium: args.third_of_bc_medium,
+            aims: [
+                (args.third_of_bc_medium, BcAim::ThirdOfMedium),
+                (args.quarter_of_bc_high, BcAim::QuarterOfHigh),
+            ]
+            .into_iter()
+            .filter_map(|(on, aim)| on.then_some(aim))
+            .collect(),
         },
         max_size: args.max_size,
         force: args.force,
