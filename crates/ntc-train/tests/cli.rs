@@ -992,6 +992,13 @@ fn report_measures_basis_and_transcodes_at_both_rates_and_resumes() {
         std::fs::metadata(&file).unwrap().modified().unwrap(),
         modified
     );
+    // A kept file trained with other settings is refused, and left as it is.
+    let o = report(&["--resume", "--seed", "7"]);
+    assert_fails(
+        &o,
+        "kept 0.2 file was trained with seed 1, and this report asks for 7",
+    );
+    assert_eq!(std::fs::read(&file).unwrap(), before);
 }
 
 #[test]

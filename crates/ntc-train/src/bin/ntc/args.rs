@@ -549,8 +549,9 @@ pub struct ReportArgs {
     #[arg(long, value_parser = parse_bc)]
     pub transcode: Option<BcProfile>,
     /// Measure the .ntc files an earlier run of this report left in OUTPUT/ntc instead of
-    /// training them again (their training time from its results.json; the settings are
-    /// not checked), and replace the report files.
+    /// training them again (their training time from its results.json; a file trained with
+    /// another profile, rate, batch, seed or weights is an error), and replace
+    /// the report files.
     #[arg(long)]
     pub resume: bool,
     /// Also train NTC at a third of each set's BC medium rate (`ntc eval --baseline

@@ -148,6 +148,7 @@ pub fn run_set(
     for (options, what, tag, ntc_profile) in runs {
         let (material, mut r) = match store.kept(tag)? {
             Some(kept) => {
+                check_kept(&kept.material, &options, name, tag)?;
                 let decoded = crate::decode(&kept.material, crate::Mips::All).mips;
                 let mut r =
                     crate::eval::ntc_measurement(name, &kept.material, kept.bytes, set, &decoded);
@@ -181,6 +182,35 @@ pub fn run_set(
         }
     }
     Ok(rows)
+}
+
+/// A kept file must be what this report would train: the settings its options write in
+/// the metadata (the profile or rate, batch, seed, weights) are the file's, else an error
+/// naming the first that differs. Not the thread count, so that a report cut off on one
+/// machine can be resumed on another; the time budget is not in the file.
+fn check_kept(
+    material: &ntc_format::Material,
+    options: &Options,
+    set: &str,
+    tag: &str,
+) -> Result<()> {
+    for (key, want) in options.metadata(0) {
+        if matches!(key.as_str(), "steps" | "encoder" | "threads") {
+            continue;
+        }
+        let got = material
+            .metadata
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, v)| v.as_str());
+        ensure!(
+            got == Some(want.as_str()),
+            "--resume: {set}'s kept {tag} file was trained with {key} {}, and this report \
+             asks for {want}; run it without --resume, or remove the file",
+            got.unwrap_or("(not recorded)")
+        );
+    }
+    Ok(())
 }
 
 /// A whole report: where the sets are and where it goes.
