@@ -20,8 +20,8 @@ use ntc_format::TextureSet;
 use ntc_format::bc::{BcChannel, BcTexturePlan, bc_layout, prefer_split, split_alternative};
 use rayon::prelude::*;
 
-#[cfg(feature = "basis")]
 mod aim;
+#[cfg(feature = "basis")]
 pub mod basis;
 pub mod bcfile;
 mod kind;
