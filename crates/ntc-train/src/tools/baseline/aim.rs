@@ -66,11 +66,6 @@ impl BcAim {
             BcAim::QuarterOfHigh => "quarter-bc-high",
         }
     }
-
-    /// The aim whose [`Self::tag`] is `tag`.
-    pub fn from_tag(tag: &str) -> Option<BcAim> {
-        BcAim::ALL.into_iter().find(|a| a.tag() == tag)
-    }
 }
 
 #[cfg(test)]
@@ -78,17 +73,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn each_aim_is_its_profile_over_its_divisor_and_round_trips_its_tag() {
+    fn each_aim_names_its_profile() {
         assert_eq!(BcAim::of(BcProfile::Medium), BcAim::ThirdOfMedium);
         assert_eq!(BcAim::of(BcProfile::High), BcAim::QuarterOfHigh);
         for a in BcAim::ALL {
             assert_eq!(BcAim::of(a.profile()), a);
-            assert_eq!(BcAim::from_tag(a.tag()), Some(a));
             assert!(
                 a.label()
                     .ends_with(&a.profile().name()[3..].replace('-', " "))
             );
         }
-        assert_eq!(BcAim::from_tag("1.0"), None);
     }
 }

@@ -69,11 +69,12 @@ pub struct Kept {
 /// What [`run_set`] does with NTC materials, each named for its file by the profile or
 /// the aim's tag (`third-bc-medium`, [`BcAim::tag`]).
 pub trait Store {
-    /// The material an earlier run kept under `tag`, to be measured instead of trained.
+    /// The material an earlier run kept under `tag` (its row's NTC profile `profile`), to
+    /// be measured instead of trained.
     ///
     /// # Errors
     /// A kept file that cannot be read.
-    fn kept(&mut self, tag: &str) -> Result<Option<Kept>>;
+    fn kept(&mut self, tag: &str, profile: &str) -> Result<Option<Kept>>;
 
     /// Keeps a trained material (e.g. writes it next to the report).
     ///
@@ -146,7 +147,7 @@ pub fn run_set(
         runs.push((options, what, aim.tag(), aim.label()));
     }
     for (options, what, tag, ntc_profile) in runs {
-        let (material, mut r) = match store.kept(tag)? {
+        let (material, mut r) = match store.kept(tag, ntc_profile)? {
             Some(kept) => {
                 check_kept(&kept.material, &options, name, tag)?;
                 let decoded = crate::decode(&kept.material, crate::Mips::All).mips;
@@ -258,7 +259,7 @@ impl Folder<'_> {
 }
 
 impl Store for Folder<'_> {
-    fn kept(&mut self, tag: &str) -> Result<Option<Kept>> {
+    fn kept(&mut self, tag: &str, profile: &str) -> Result<Option<Kept>> {
         let path = self.path(tag);
         if !self.resume || !path.exists() {
             return Ok(None);
@@ -267,10 +268,6 @@ impl Store for Folder<'_> {
         let bytes = ntc_format::read_bounded(&path, limits.max_file_size)?;
         let material = ntc_format::Material::from_bytes(&bytes, &limits)
             .with_context(|| format!("{} is not a valid .ntc file", path.display()))?;
-        let profile: &str = match BcAim::from_tag(tag) {
-            Some(aim) => aim.label(),
-            None => tag,
-        };
         let seconds = self
             .earlier
             .iter()
